@@ -1,0 +1,354 @@
+"""Voronoi cells of a packing in a container: volumes, face counts, bulk flags.
+
+Three engines compute the same cells:
+
+``"qhull"`` (default)
+    scipy's qhull Delaunay triangulation; the volume of every cell that lies
+    inside the container follows from the circumcentres in one vectorised pass
+    (``_delaunay``); the cells that reach the wall, the bottom or the top are
+    rebuilt and clipped one by one by the numba kernel (``_clip``).
+``"clip"``
+    every cell by the numba kernel (the box cut by each Delaunay neighbour's
+    bisector plane, then by the walls), the way voro++ builds cells.
+``"voro++"``
+    the cells of the voro++ library (the optional ``pyvoro2`` binding) in the
+    container's bounding box (periodic for a ``PeriodicBox``); voro++ has no
+    curved wall in its Python bindings, so cells that reach the cylinder are
+    clipped by the numba kernel as in ``"qhull"``.
+
+The cylinder wall (``wall=``):
+
+``"prism"`` (default)
+    the cylinder is replaced by the regular ``wall_facets``-gon prism of the
+    same cross-section area (circumradius R_M = R sqrt(2 pi / (M sin(2 pi/M))));
+    cells are the exact intersection with that prism, so they add up to
+    pi R^2 H to round-off; the prism's surface is within
+    (pi^2 / 3M^2) R of the cylinder (7.8e-7 R for M = 2048), which bounds the
+    error of a cell to its wall area times that distance.
+``"tangent"``
+    voro++'s ``wall_cylinder``: each cell is cut by the one plane tangent to
+    the cylinder at the azimuth of its grain. Cells then overhang the curved
+    wall, and the clipped cells add up to more than the tube's volume.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy.spatial import Delaunay
+
+from ftlab.errors import InputError, NumericalError
+from ftlab.structure.containers import Cylinder, PeriodicBox
+
+ENGINES = ("qhull", "clip", "voro++")
+WALLS = ("prism", "tangent")
+COLUMNS = ["id", "x", "y", "z", "radius", "volume", "bulk", "faces",
+           "volume_ok", "at_wall", "at_bottom", "at_top"]
+
+
+def prism_radius(radius: float, n_facets: int) -> float:
+    """Circumradius of the regular n-gon whose area is pi radius^2."""
+    x = 2.0 * np.pi / n_facets
+    return float(radius * np.sqrt(x / np.sin(x)))
+
+
+def _as_arrays(positions, radii, ids):
+    P = np.asarray(positions, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise InputError(f"positions: expected shape (N, 3), got {P.shape}")
+    n = P.shape[0]
+    r = np.asarray(radii, dtype=float)
+    if r.ndim == 0:
+        r = np.full(n, float(r))
+    if r.shape != (n,):
+        raise InputError(f"radii: expected shape ({n},) to match positions, got {r.shape}")
+    if not np.all(np.isfinite(P)):
+        bad = int(np.nonzero(~np.all(np.isfinite(P), axis=1))[0][0])
+        raise InputError(f"positions: row {bad} is not finite ({P[bad].tolist()})")
+    if not np.all(np.isfinite(r)) or np.any(r <= 0):
+        raise InputError("radii: every radius must be a positive finite length")
+    if ids is None:
+        ids = np.arange(n, dtype=np.int64)
+    else:
+        ids = np.asarray(ids)
+        if ids.shape != (n,):
+            raise InputError(f"ids: expected shape ({n},), got {ids.shape}")
+    if n < 5:
+        raise InputError(f"positions: need at least 5 points for a 3-D tessellation, got {n}")
+    return np.ascontiguousarray(P), r, ids
+
+
+def _delaunay(P, what):
+    try:
+        tri = Delaunay(P)
+    except Exception as exc:  # qhull raises QhullError for flat or degenerate input
+        raise InputError(f"{what}: qhull could not triangulate the points ({str(exc).splitlines()[0]})") from None
+    if len(tri.coplanar):
+        i, j = int(tri.coplanar[0, 0]), int(tri.coplanar[0, 2])
+        raise InputError(f"{what}: points {i} and {j} coincide (duplicate positions); remove duplicates")
+    return tri
+
+
+def _clip(cells, P, tri, n_real, box, wall_kind, cx, cy, r_wall, n_facets, scale, area_tol):
+    from ftlab.structure import _clip as K
+    ptr, idx = tri.vertex_neighbor_vertices
+    K_ = np.asarray(cells, dtype=np.int64)
+    vol = np.empty(K_.size)
+    nface = np.empty(K_.size, np.int64)
+    flags = np.empty(K_.size, np.int64)
+    max_faces = 160 + (n_facets // 8 if wall_kind == K.WALL_PRISM else 0)
+    for attempt in range(3):
+        K.clip_cells(K_, P, ptr.astype(np.int64), idx.astype(np.int64), n_real,
+                     np.asarray(box, dtype=float), wall_kind, cx, cy, r_wall, n_facets,
+                     1e-12 * scale, area_tol, max_faces, max_faces, vol, nface, flags)
+        if not np.any(flags & K.FLAG_OVERFLOW):
+            return vol, nface, flags
+        max_faces *= 2
+    raise NumericalError(f"Voronoi clipping: a cell needs more than {max_faces // 2} faces; "
+                         f"lower wall_facets (now {n_facets}) or check the input for outliers")
+
+
+def voronoi_cells(positions, radii, container, *, ids=None, bulk_margin: float = 2.0, top=None,
+                  engine: str = "qhull", wall: str = "prism", wall_facets: int = 2048) -> pd.DataFrame:
+    """Voronoi cell of every grain, clipped by the container.
+
+    Parameters
+    ----------
+    positions : array (N, 3)
+        Grain centres, length units of the file.
+    radii : array (N,) or float
+        Grain radii, same units.
+    container : Cylinder or PeriodicBox
+        The tube (wall, flat bottom, lid or open top) or a periodic box.
+    ids : array (N,), optional
+        Particle ids to carry into the table (default 0..N-1).
+    bulk_margin : float
+        Bulk grains are at least ``bulk_margin`` grain diameters (d = 2 x the
+        median radius) from the wall, the bottom and the top.
+    top : None, "exclude" or float
+        The open top of a pile. ``None``: the container's lid if it has one,
+        else ``"exclude"``. ``"exclude"``: cells are closed by the plane at the
+        top of the highest grain, max(z + r); cells that reach that plane get
+        ``volume_ok = 0`` (their volume depends on where the plane is), and the
+        top of the bulk region is the free surface z_s = 10th percentile of the
+        centre heights of those open cells. A float: cells are clipped by that
+        plane (a real lid), and the top of the bulk region is that plane.
+    engine : "qhull", "clip" or "voro++"
+        See the module docstring; all three give the same cells to round-off.
+    wall : "prism" or "tangent"
+        How the curved wall clips cells (module docstring).
+    wall_facets : int
+        M, the number of facets of the prism standing in for the cylinder.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per grain, in input order: ``id, x, y, z, radius, volume``
+        (clipped cell volume, length^3), ``bulk`` (0/1), ``faces`` (face count,
+        the curved wall counted once), ``volume_ok`` (0 where the volume is not
+        that of a physical cell: the cell is closed only by the artificial top
+        plane of an open pile; the volume is still a finite number there, never
+        NaN), ``at_wall``, ``at_bottom``, ``at_top`` (0/1: the cell touches it).
+        ``df.attrs`` holds the container, ``z_surface``, the engine and wall model.
+    """
+    P, r, ids = _as_arrays(positions, radii, ids)
+    if engine not in ENGINES:
+        raise InputError(f"engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
+    if wall not in WALLS:
+        raise InputError(f"wall: expected one of {', '.join(WALLS)}, got {wall!r}")
+    if not (np.isfinite(bulk_margin) and bulk_margin >= 0):
+        raise InputError(f"bulk_margin: expected a length >= 0 in grain diameters, got {bulk_margin!r}")
+    d = 2.0 * float(np.median(r))
+    if isinstance(container, PeriodicBox):
+        df = _periodic(P, r, ids, container, engine)
+        df.attrs.update(container=repr(container), engine=engine, wall="none", z_surface=None,
+                        bulk_margin=float(bulk_margin), grain_diameter=d)
+        return df
+    if not isinstance(container, Cylinder):
+        raise InputError(f"container: expected ftlab.structure.Cylinder or PeriodicBox, got {type(container).__name__}")
+    return _cylinder(P, r, ids, container, d, bulk_margin, top, engine, wall, int(wall_facets))
+
+
+def _cylinder(P, r, ids, cyl: Cylinder, d, bulk_margin, top, engine, wall, M):
+    from ftlab.structure import _clip as K
+    from ftlab.structure._delaunay import circumcenters, delaunay_volumes
+
+    n = P.shape[0]
+    cx, cy = cyl.center
+    R = cyl.radius
+    z0 = cyl.z_bottom
+    rho = np.hypot(P[:, 0] - cx, P[:, 1] - cy)
+    tol = 1e-9 * max(R, 1.0)
+    out = np.nonzero(rho > R + tol)[0]
+    if out.size:
+        i = int(out[0])
+        raise InputError(f"positions: grain {ids[i]} is outside the cylinder (distance {rho[i]:.6g} from the "
+                         f"axis at {cyl.center}, radius {R:g}); {out.size} grain(s) outside; check --cylinder-radius")
+    below = np.nonzero(P[:, 2] < z0 - tol)[0]
+    if below.size:
+        i = int(below[0])
+        raise InputError(f"positions: grain {ids[i]} is below the bottom (z = {P[i, 2]:.6g} < z_bottom = {z0:g}); "
+                         f"{below.size} grain(s) below")
+    if top is None:
+        top = "exclude" if cyl.z_top is None else float(cyl.z_top)
+    if isinstance(top, str):
+        if top != "exclude":
+            raise InputError(f"top: expected None, 'exclude' or a height, got {top!r}")
+        z1 = float(np.max(P[:, 2] + r))
+        open_top = True
+    else:
+        z1 = float(top)
+        open_top = False
+        above = np.nonzero(P[:, 2] > z1 + tol)[0]
+        if above.size:
+            i = int(above[0])
+            raise InputError(f"positions: grain {ids[i]} is above the top plane (z = {P[i, 2]:.6g} > {z1:g}); "
+                             f"crop with z_range or raise the top")
+    if not z1 > z0:
+        raise InputError(f"top: the top plane ({z1:g}) must be above the bottom ({z0:g})")
+    if wall == "prism":
+        wall_kind, r_wall, n_fac = K.WALL_PRISM, prism_radius(R, M), M
+        r_safe = r_wall * np.cos(np.pi / M)
+        if M < 16:
+            raise InputError(f"wall_facets: expected at least 16, got {M}")
+    else:
+        wall_kind, r_wall, n_fac = K.WALL_TANGENT, R, 0
+        r_safe = R
+    H = z1 - z0
+    scale = float(np.hypot(2 * r_wall, H))
+    # eight far corners bound every cell; their bisectors never reach the tube
+    A = 3.0 * scale
+    zc = 0.5 * (z0 + z1)
+    ghosts = np.array([[cx + sx * A, cy + sy * A, zc + sz * A]
+                       for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    PG = np.ascontiguousarray(np.vstack([P, ghosts]))
+    area_tol = 1e-9 * d * d
+    box = (cx - r_wall, cx + r_wall, cy - r_wall, cy + r_wall, z0, z1)
+    tri = _delaunay(PG, "positions")
+
+    vol = np.empty(n)
+    nface = np.empty(n, np.int64)
+    flags = np.zeros(n, np.int64)
+    if engine == "clip":
+        todo = np.arange(n)
+    else:
+        C = circumcenters(PG, tri)
+        rc = np.hypot(C[:, 0] - cx, C[:, 1] - cy)
+        inside = (rc <= r_safe) & (C[:, 2] >= z0) & (C[:, 2] <= z1)
+        S = tri.simplices
+        n_bad = np.bincount(S[~inside].ravel(), minlength=PG.shape[0])[:n]
+        todo = np.nonzero(n_bad > 0)[0]
+        ok = n_bad == 0
+        if engine == "qhull":
+            v, f, _ = delaunay_volumes(PG, tri, C, n, area_tol=area_tol)
+            vol[ok] = v[ok]
+            nface[ok] = f[ok]
+        else:
+            v, f, inside_box = _voro_box(P, box)
+            # voro++ cells: exact where qhull says the cell lies inside the tube
+            vol[ok] = v[ok]
+            nface[ok] = f[ok]
+    if todo.size:
+        v, f, fl = _clip(todo, PG, tri, n, box, wall_kind, cx, cy, r_wall, n_fac, scale, area_tol)
+        vol[todo] = v
+        nface[todo] = f
+        flags[todo] = fl
+    if np.any(flags & K.FLAG_BOXSIDE) and wall_kind == K.WALL_TANGENT:
+        pass  # with a tangent plane, a cell may still reach the bounding box's side: voro++ does the same
+    if not np.all(np.isfinite(vol)) or np.any(vol <= 0):
+        bad = int(np.nonzero(~(np.isfinite(vol) & (vol > 0)))[0][0])
+        raise NumericalError(f"Voronoi: cell of grain {ids[bad]} came out with volume {vol[bad]!r}; "
+                             f"this needs a look (engine={engine!r}, wall={wall!r})")
+    at_wall = (flags & K.FLAG_WALL) > 0
+    at_bottom = (flags & K.FLAG_BOTTOM) > 0
+    at_top = (flags & K.FLAG_TOP) > 0
+    volume_ok = ~(at_top & open_top)
+    if open_top:
+        zs = P[at_top, 2]
+        z_surface = float(np.percentile(zs, 10)) if zs.size else z1
+    else:
+        z_surface = z1
+    m = bulk_margin * d
+    bulk = (rho <= R - m) & (P[:, 2] >= z0 + m) & (P[:, 2] <= z_surface - m) & volume_ok
+    df = pd.DataFrame({
+        "id": ids, "x": P[:, 0], "y": P[:, 1], "z": P[:, 2], "radius": r, "volume": vol,
+        "bulk": bulk.astype(np.int8), "faces": nface,
+        "volume_ok": volume_ok.astype(np.int8), "at_wall": at_wall.astype(np.int8),
+        "at_bottom": at_bottom.astype(np.int8), "at_top": at_top.astype(np.int8),
+    })
+    df.attrs.update(container=repr(cyl), engine=engine, wall=wall, wall_facets=M if wall == "prism" else None,
+                    z_top_plane=z1, open_top=open_top, z_surface=z_surface,
+                    bulk_margin=float(bulk_margin), grain_diameter=d)
+    return df
+
+
+def _voro_box(P, box, periodic=False):
+    """Volumes and face counts of voro++ (pyvoro2) in a box."""
+    try:
+        import pyvoro2
+    except ImportError:
+        raise InputError("engine='voro++' needs the optional pyvoro2 package (pip install pyvoro2)") from None
+    bounds = ((box[0], box[1]), (box[2], box[3]), (box[4], box[5]))
+    dom = (pyvoro2.OrthorhombicCell(bounds, (True, True, True)) if periodic else pyvoro2.Box(bounds))
+    cells = pyvoro2.compute(P, domain=dom, return_vertices=False, return_adjacency=False,
+                            return_faces=True, output="cells")
+    n = P.shape[0]
+    vol = np.zeros(n)
+    nf = np.zeros(n, np.int64)
+    for c in cells:
+        vol[c["id"]] = c["volume"]
+        nf[c["id"]] = len(c["faces"])
+    return vol, nf, None
+
+
+def _periodic(P, r, ids, box: PeriodicBox, engine):
+    from ftlab.structure._delaunay import circumcenters, delaunay_volumes
+
+    n = P.shape[0]
+    lo = np.asarray(box.lo)
+    L = box.lengths
+    P = lo + np.mod(P - lo, L)  # periodic: wrap into the primary box
+    d = 2.0 * float(np.median(r))
+    area_tol = 1e-9 * d * d
+    if engine == "voro++":
+        v, f, _ = _voro_box(P, (lo[0], lo[0] + L[0], lo[1], lo[1] + L[1], lo[2], lo[2] + L[2]), periodic=True)
+        return _periodic_df(ids, P, r, v, f)
+    spacing = (box.volume() / n) ** (1 / 3)
+    w = 3.0 * spacing
+    shifts = np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij")).reshape(3, -1).T
+    shifts = shifts[np.any(shifts != 0, axis=1)]
+    for attempt in range(6):
+        w = min(w, float(L.min()))
+        imgs = (P[None, :, :] + (shifts * L)[:, None, :]).reshape(-1, 3)
+        keep = np.all((imgs > lo - w) & (imgs < lo + L + w), axis=1)
+        PG = np.ascontiguousarray(np.vstack([P, imgs[keep]]))
+        tri = _delaunay(PG, "positions")
+        C = circumcenters(PG, tri)
+        S = tri.simplices
+        # a cell is exact when every point within 2 rho_i (rho_i: its farthest vertex) is present
+        dist = np.linalg.norm(C[:, None, :] - PG[S], axis=2)  # (T, 4): circumradius per vertex slot
+        rho = np.zeros(PG.shape[0])
+        np.maximum.at(rho, S.ravel(), dist.ravel())
+        need = 2.0 * float(rho[:n].max())
+        if need <= w:
+            break
+        if w >= L.min():
+            raise InputError(f"positions: {n} points are too few for a periodic tessellation of this box "
+                             f"(a cell reaches {need / 2:.3g}, box side {L.min():.3g})")
+        w = 1.05 * need
+    if engine == "clip":
+        from ftlab.structure import _clip as K
+        bx = (lo[0] - w, lo[0] + L[0] + w, lo[1] - w, lo[1] + L[1] + w, lo[2] - w, lo[2] + L[2] + w)
+        v, f, _ = _clip(np.arange(n), PG, tri, PG.shape[0], bx, K.WALL_NONE, 0.0, 0.0, 0.0, 0,
+                        float(np.linalg.norm(L)), area_tol)
+    else:
+        v, f, _ = delaunay_volumes(PG, tri, C, n, area_tol=area_tol)
+    return _periodic_df(ids, P, r, v, f)
+
+
+def _periodic_df(ids, P, r, v, f):
+    n = P.shape[0]
+    one = np.ones(n, np.int8)
+    zero = np.zeros(n, np.int8)
+    return pd.DataFrame({"id": ids, "x": P[:, 0], "y": P[:, 1], "z": P[:, 2], "radius": r, "volume": v,
+                         "bulk": one, "faces": f, "volume_ok": one, "at_wall": zero, "at_bottom": zero,
+                         "at_top": zero})
