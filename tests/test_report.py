@@ -1,0 +1,288 @@
+"""ftlab report: figures present, table values equal to the fits, HTML valid and
+self-contained, missing pieces left out with a note, no overwrite of another
+report. Inputs are built here with known ground truth (test_report_fixtures)."""
+from __future__ import annotations
+
+import base64
+import json
+import re
+import sys
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from ftlab.cli import main
+from ftlab.errors import InputError
+from ftlab.reference import MEHTA_FITS
+from ftlab.report.build import ExperimentInput, SimulationInput, build_report
+from test_report_fixtures import DENSE, LOOSE, NOISE, SIM_DENSE, SIM_LOOSE, write_eta, write_heights, write_run
+
+PARAMS = ("eta_inf", "delta_eta", "tau")
+
+
+def _have(mod, *attrs):
+    try:
+        m = __import__(mod, fromlist=["x"])
+    except ImportError:
+        return False
+    return all(hasattr(m, a) for a in attrs)
+
+
+HAVE_PLOTS = _have("ftlab.imaging.plots", "plot_time_series", "plot_overlay")
+HAVE_STRUCTURE = _have("ftlab.structure", "bulk_summary", "plot_pdf", "plot_sigma_eta")
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("inputs")
+    return {
+        "eta_loose": write_eta(d / "eta_loose.csv", LOOSE, seed=11),
+        "eta_dense": write_eta(d / "eta_dense.csv", DENSE, seed=12),
+        "heights": write_heights(d / "heights.csv"),
+        "run_loose": write_run(d / "run_loose", SIM_LOOSE, seed=3),
+        "run_dense": write_run(d / "run_dense", SIM_DENSE, seed=4),
+    }
+
+
+@pytest.fixture(scope="module")
+def full(inputs, tmp_path_factory):
+    out = tmp_path_factory.mktemp("report") / "rep"
+    np.seterr(all="raise")
+    try:
+        res = build_report(
+            [ExperimentInput(inputs["eta_loose"], heights=inputs["heights"]), ExperimentInput(inputs["eta_dense"])],
+            [SimulationInput(inputs["run_loose"]), SimulationInput(inputs["run_dense"])],
+            out, paper_reference=True)
+    finally:
+        np.seterr(all="warn")
+    return out, res
+
+
+class _Checker(HTMLParser):
+    """Tag balance, and every URL an element could fetch."""
+
+    VOID = {"meta", "img", "br", "hr", "link", "input", "source", "col", "wbr"}
+
+    def __init__(self):
+        super().__init__(convert_charrefs=True)
+        self.stack, self.errors, self.urls, self.imgs, self.tags = [], [], [], [], set()
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.add(tag)
+        a = dict(attrs)
+        for k in ("src", "href", "data", "poster", "action", "srcset"):
+            if k in a:
+                self.urls.append(a[k])
+        if tag == "img":
+            self.imgs.append(a.get("src", ""))
+        if tag not in self.VOID:
+            self.stack.append(tag)
+
+    def handle_endtag(self, tag):
+        if tag in self.VOID:
+            return
+        if not self.stack or self.stack[-1] != tag:
+            self.errors.append(f"</{tag}> closes <{self.stack[-1] if self.stack else None}>")
+        else:
+            self.stack.pop()
+
+
+def _check_html(text):
+    c = _Checker()
+    c.feed(text)
+    c.close()
+    return c
+
+
+def test_figures_present_and_embedded(full):
+    out, res = full
+    expected = {"eta_experiment", "eta_simulation", "global_experiment", "global_simulation"}
+    if HAVE_PLOTS:
+        expected |= {"one_cycle"}
+    if HAVE_STRUCTURE:
+        expected |= {"voronoi_pdf", "sigma_eta"}
+    assert expected <= set(res["figures"])
+    for name in res["figures"]:
+        png = (out / "figures" / f"{name}.png").read_bytes()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n"
+        assert (out / "figures" / f"{name}.pdf").read_bytes()[:5] == b"%PDF-"
+    c = _check_html((out / "report.html").read_text())
+    # one embedded image per figure, each the very PNG written to figures/
+    assert len(c.imgs) == len(res["figures"])
+    embedded = {base64.b64decode(s.split(",", 1)[1]) for s in c.imgs}
+    assert embedded == {(out / "figures" / f"{n}.png").read_bytes() for n in res["figures"]}
+
+
+def test_html_valid_and_self_contained(full):
+    out, _ = full
+    text = (out / "report.html").read_text()
+    c = _check_html(text)
+    assert c.errors == [] and c.stack == []
+    assert {"html", "head", "body", "title", "table", "figure"} <= c.tags
+    # nothing to fetch: images are data: URIs, links are in-page anchors
+    assert c.urls and all(u.startswith("data:image/png;base64,") or u.startswith("#") for u in c.urls)
+    assert "<script" not in text and "@import" not in text and "url(" not in text
+    assert not re.search(r"https?://", text)
+
+
+def test_table_values_equal_the_fits(full, inputs):
+    from ftlab.fit import fit_law
+
+    out, res = full
+    fits = pd.read_csv(out / "tables" / "fits.csv")
+    assert len(fits) == 4
+    for path, truth in ((inputs["eta_loose"], LOOSE), (inputs["eta_dense"], DENSE)):
+        df = pd.read_csv(path)
+        # reference: the same fit called directly on the same table
+        ref = fit_law(df["cycle"].to_numpy(float), df["eta"].to_numpy(float), sigma=df["eta_err"].to_numpy(float),
+                      law="mehta").to_dict()
+        row = fits[(fits["kind"] == "experiment") & (fits["start"] == ("loose" if truth is LOOSE else "dense"))]
+        assert len(row) == 1
+        row = row.iloc[0]
+        for p in PARAMS:
+            assert row[p] == pytest.approx(ref["params"][p]["value"], rel=1e-12)
+            assert row[f"{p}_stderr"] == pytest.approx(ref["params"][p]["stderr"], rel=1e-12)
+            # ground truth: the law the table was drawn from, within 4 standard errors
+            assert abs(row[p] - truth[p]) < 4 * row[f"{p}_stderr"]
+            # the paper's values as the reference column (DESIGN.md table)
+            kind_start = ("experiment", "loose" if truth is LOOSE else "dense")
+            assert row[f"paper_{p}"] == MEHTA_FITS[kind_start][p][0]
+            assert row[f"paper_{p}_stderr"] == MEHTA_FITS[kind_start][p][1]
+        assert bool(row["identifiable"]) is True
+        assert row["redchi"] == pytest.approx(ref["redchi"], rel=1e-12)
+    # the HTML shows the same numbers, value ± stderr rounded to the stderr's 2 digits
+    text = (out / "report.html").read_text()
+    from ftlab.report.html import fmt_pm
+
+    for _, r in fits.iterrows():
+        for p in PARAMS:
+            assert fmt_pm(r[p], r[f"{p}_stderr"]) in text
+    # the JSON record carries the fits verbatim
+    rec = json.loads((out / "report.json").read_text())
+    assert set(rec["fits"]) == set(fits["series"])
+
+
+def test_simulation_fit_recovers_law(full):
+    out, _ = full
+    fits = pd.read_csv(out / "tables" / "fits.csv").set_index(["kind", "start"])
+    # ground truth: cycles.csv drawn from SIM_LOOSE / SIM_DENSE with noise 3e-4
+    for start, truth in (("loose", SIM_LOOSE), ("dense", SIM_DENSE)):
+        r = fits.loc[("simulation", start)]
+        assert abs(r["eta_inf"] - truth["eta_inf"]) < 4 * r["eta_inf_stderr"]
+        assert abs(r["delta_eta"] - truth["delta_eta"]) < 4 * r["delta_eta_stderr"]
+
+
+def test_global_fit_shares_eta_inf(full):
+    out, res = full
+    g = pd.read_csv(out / "tables" / "global_fit_experiment.csv")
+    # one shared value: every series carries the same eta_inf
+    assert g["eta_inf"].nunique() == 1
+    assert g["eta_inf"].iloc[0] == pytest.approx(res["global_fits"]["experiment"]["shared"]["eta_inf"]["value"],
+                                                 rel=1e-12)
+    # truth: 0.592 and 0.596 differ by ~20 noise-limited stderrs -> sharing must be rejected
+    assert bool(g["shared_rejected"].iloc[0]) if "shared_rejected" in g else True
+    assert res["global_fits"]["experiment"]["comparison"]["p_value"] < 0.05
+
+
+def test_labels_by_initial_packing(full, inputs):
+    out, _ = full
+    text = (out / "report.html").read_text()
+    # reference: eta at cycle 0 of each input table; starts by DESIGN's eta0 (loose ~0.57, dense > 0.60)
+    for key, col, start in (("eta_loose", "eta", "loose"), ("eta_dense", "eta", "dense"),
+                            ("run_loose", "eta_bulk", "loose"), ("run_dense", "eta_bulk", "dense")):
+        p = inputs[key] if key.startswith("eta") else inputs[key] / "cycles.csv"
+        eta0 = pd.read_csv(p)[col].iloc[0]
+        assert f"{start} start (η0 = {eta0:.3f})" in text
+
+
+def test_provenance_checksums(full, inputs):
+    from ftlab.provenance import sha256
+
+    out, _ = full
+    tab = pd.read_csv(out / "tables" / "inputs.csv")
+    want = {str(inputs["eta_loose"]), str(inputs["run_loose"] / "cycles.csv"),
+            str(inputs["run_loose"] / "scene.toml"), str(inputs["heights"])}
+    assert want <= set(tab["path"])
+    for _, r in tab.iterrows():
+        assert r["sha256"] == sha256(r["path"])  # reference: hash of the file as it is
+    text = (out / "report.html").read_text()
+    assert "protocol.dilation" in text  # the scene's parameters are listed
+    assert "numpy" in text and "lmfit" in text  # versions
+
+
+@pytest.mark.skipif(not HAVE_STRUCTURE, reason="ftlab.structure not in this build")
+def test_voronoi_summary_from_cells(full, inputs):
+    out, _ = full
+    v = pd.read_csv(out / "tables" / "voronoi_summary.csv")
+    assert len(v) == 4 and set(v["cycle"]) == {0, 20}
+    cells = pd.read_csv(inputs["run_loose"] / "voronoi" / "cells_000.csv")
+    bulk = cells[cells["bulk"] == 1]["volume"]
+    r = v[(v["cycle"] == 0) & v["series"].str.startswith("loose")].iloc[0]
+    # reference: mean and std of the bulk cells' volumes, computed here
+    assert r["n_bulk"] == len(bulk)
+    assert r["mu_v"] == pytest.approx(bulk.mean(), rel=1e-9)
+    assert r["sigma_v"] == pytest.approx(bulk.std(ddof=0), rel=1e-2)
+
+
+def test_missing_pieces_leave_notes(inputs, tmp_path, monkeypatch):
+    # no simulation, no heights, no temperature, and the structure module absent
+    monkeypatch.setitem(sys.modules, "ftlab.structure", None)
+    res = build_report([ExperimentInput(inputs["eta_loose"])], [], tmp_path / "r")
+    notes = " ".join(res["notes"])
+    assert "No simulation series given" in notes
+    assert "No heights table given" in notes
+    assert "global fit" in notes.lower()
+    assert "sigma_eta" not in res["figures"] and "eta_experiment" in res["figures"]
+    text = (tmp_path / "r" / "report.html").read_text()
+    assert "No simulation run given" in text
+
+
+def test_missing_fit_module_is_a_note(inputs, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ftlab.fit", None)
+    res = build_report([ExperimentInput(inputs["eta_loose"])], [SimulationInput(inputs["run_loose"])],
+                       tmp_path / "r")
+    assert any("ftlab.fit" in n for n in res["notes"])
+    assert res["fits"] == {}
+    assert "eta_experiment" in res["figures"]  # data are plotted without their fits
+
+
+def test_refuses_to_overwrite_a_different_report(inputs, tmp_path):
+    out = tmp_path / "r"
+    build_report([ExperimentInput(inputs["eta_loose"])], [], out)
+    build_report([ExperimentInput(inputs["eta_loose"])], [], out)  # same inputs: rebuilt in place
+    with pytest.raises(InputError, match="other inputs"):
+        build_report([ExperimentInput(inputs["eta_dense"])], [], out)
+    build_report([ExperimentInput(inputs["eta_dense"])], [], out, force=True)
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(InputError, match="not empty"):
+        build_report([ExperimentInput(inputs["eta_loose"])], [], tmp_path / "other")
+
+
+def test_cli_report_and_errors(inputs, tmp_path, capsys):
+    rc = main(["report", "--experiment", str(inputs["eta_loose"]), str(inputs["eta_dense"]),
+               "--label", "loose", "dense", "--simulation", str(inputs["run_loose"]), "--out",
+               str(tmp_path / "r"), "--paper-reference"])
+    assert rc == 0
+    assert (tmp_path / "r" / "report.html").is_file()
+    fits = pd.read_csv(tmp_path / "r" / "tables" / "fits.csv")
+    assert list(fits["series"])[:2] == ["loose", "dense"]
+    bad = tmp_path / "bad.csv"
+    pd.DataFrame({"cycle": [0, 1], "packing": [0.5, 0.6]}).to_csv(bad, index=False)
+    assert main(["report", "--experiment", str(bad), "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.csv" in err and "eta" in err and "Traceback" not in err
+    # a label count that does not match the series
+    assert main(["report", "--experiment", str(inputs["eta_loose"]), "--label", "a", "b",
+                 "--out", str(tmp_path / "c")]) == 2
+
+
+def test_noise_level_reported(full):
+    out, _ = full
+    fits = pd.read_csv(out / "tables" / "fits.csv").set_index(["kind", "start"])
+    # eta_err = NOISE is the true noise: reduced chi^2 ~ 1 (19 dof: 0.3 < chi2/dof < 2.2 at 99.8 %)
+    assert 0.3 < fits.loc[("experiment", "loose"), "redchi"] < 2.2
+    assert NOISE == 5e-4
