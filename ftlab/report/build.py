@@ -241,8 +241,11 @@ def _params_section(R: _Report, exps, sims) -> str:
         legend += "[rendered: …] the parameters the synthetic frames were rendered from. "
     if R.paper_reference:
         legend += f"[paper: …] {PAPER}, Fig. 3. "
-    legend += "identifiable = every parameter's error bar is finite and smaller than its value's scale (ftlab.fit)."
+    legend += ("identifiable (ftlab.fit, docs/fit.md): the law beats a constant η (F-test, p < 0.05) and "
+               "τ has a finite error bar smaller than its value; otherwise the constant model is reported.")
     parts.append(f'<p class="muted">{escape(legend)} Table: tables/fits.csv.</p>')
+    if any_rendered:
+        parts.append(_closing_loop(R, exps))
     R.computed_from.append(("tables/fits.csv", "ftlab.fit.fit_law(law='mehta') on each series' η(n): "
                             "experiment η weighted by eta_err where given, simulation unweighted"))
     # global fits
@@ -255,6 +258,35 @@ def _params_section(R: _Report, exps, sims) -> str:
     else:
         parts.append(R.note("Global fit left out: it needs two or more series of one kind."))
     return "".join(parts)
+
+
+def _closing_loop(R: _Report, exps) -> str:
+    """Parameters recovered from the pixels against those rendered, in stderrs."""
+    rows, csv = [], []
+    for s in exps:
+        d = R.fits.get(s.label)
+        if not s.rendered or d is None:
+            continue
+        cells = _param_cells(d)
+        hr, row = [s.label], {"series": s.label}
+        for p in MEHTA_PARAMS:
+            v, e = cells[p]
+            t = s.rendered.get(p)
+            z = (v - t) / e if (v is not None and e and t is not None) else None
+            hr += [H.fmt_num(t), H.fmt_pm(v, e), H.fmt_num(z, 2)]
+            row.update({f"rendered_{p}": t, p: v, f"{p}_stderr": e, f"{p}_z": z})
+        rows.append(hr)
+        csv.append(row)
+    if not rows:
+        return ""
+    R.table(pd.DataFrame(csv), "closing_loop")
+    R.computed_from.append(("tables/closing_loop.csv", "fitted (from frames → heights → η) against the "
+                            "parameters the frames were rendered from; z = (fit − rendered)/stderr"))
+    head = ["series"] + [f"{sym} {w}" for sym in ("η∞", "Δη", "τ") for w in ("rendered", "recovered", "z")]
+    return ("<h3>Closing the loop: parameters recovered from pixels against those rendered</h3>"
+            + H.table(head, rows, num_cols=set(range(1, 10)))
+            + '<p class="muted">z = (recovered − rendered)/stderr: |z| ≲ 2 means the imaging chain '
+            "returns the law it was given, within its own error bars.</p>")
 
 
 def _global_block(R: _Report, kind: str, g: dict) -> str:
