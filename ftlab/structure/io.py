@@ -1,0 +1,276 @@
+"""Reading packings: ftlab snapshots, LAMMPS/LIGGGHTS text dumps, CSV and npz.
+
+Lengths stay in the file's units. Reading never executes anything from the
+file (``np.load(allow_pickle=False)``, no eval).
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ftlab.errors import InputError
+from ftlab.structure.containers import Cylinder, PeriodicBox
+
+
+@dataclass(frozen=True)
+class Packing:
+    """Grains of one packing and the container they are in.
+
+    ``ids (N,)``, ``positions (N, 3)``, ``radii (N,)`` in the file's length
+    units; ``container`` a Cylinder or PeriodicBox; ``source`` the path;
+    ``box`` the file's box bounds ((lo, hi) per axis) when it has one.
+    """
+
+    ids: np.ndarray
+    positions: np.ndarray
+    radii: np.ndarray
+    container: Cylinder | PeriodicBox
+    source: str = ""
+    box: tuple | None = None
+
+
+def _crop(ids, pos, rad, z_range, path):
+    if z_range is None:
+        return ids, pos, rad
+    z0, z1 = float(z_range[0]), float(z_range[1])
+    if not z1 > z0:
+        raise InputError(f"{path}: z_range ({z0}, {z1}) must have Z1 > Z0")
+    keep = (pos[:, 2] >= z0) & (pos[:, 2] <= z1)
+    if not keep.any():
+        raise InputError(f"{path}: no grain has its centre in z_range ({z0}, {z1}); "
+                         f"centres span z = {pos[:, 2].min():.6g} .. {pos[:, 2].max():.6g}")
+    return ids[keep], pos[keep], rad[keep]
+
+
+def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_bottom: float | None = None,
+                 z_top: float | None = None, center=None, periodic: bool = False) -> Packing:
+    """Read a packing and build its container.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.npz``: an ftlab simulation snapshot (arrays ``pos (N,3)``,
+        ``radius (N,)``, optional ``kind`` (only kind 0, grains, is kept),
+        optional ``id``/``ids``, optional scalar ``cylinder_radius`` or the
+        container in the snapshot metadata) or a plain npz with ``pos`` or
+        ``positions`` and ``radius``/``radii``/``diameter``.
+        ``.csv``: columns x, y, z and radius (or diameter), optional id.
+        Anything else: a LAMMPS/LIGGGHTS text dump (``ITEM: ATOMS ...`` with
+        x y z (or xu yu zu) and radius or diameter in any column order; the
+        last frame is read).
+    cylinder_radius : float, optional
+        Tube radius; overrides what the file says. Needed for a dump or CSV
+        (a dump's box is not a tube) unless ``periodic``.
+    z_range : (Z0, Z1), optional
+        Keep only grains whose centre is in [Z0, Z1]. The tube's bottom then
+        defaults to Z0 and its top to Z1 (a cut, treated as a closed plane).
+    z_bottom, z_top : float, optional
+        Floor and lid heights; default: the file's (snapshot), else the lowest
+        grain bottom min(z - r) and an open top.
+    center : (x, y), optional
+        Tube axis; default: the snapshot's, the middle of a dump's x-y box, or (0, 0).
+    periodic : bool
+        Treat the file's box as a periodic box (dumps with ``pp pp pp``
+        bounds are periodic without asking).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: file not found")
+    meta = {}
+    box = None
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        ids, pos, rad, meta = _read_npz(path)
+    elif suffix == ".csv":
+        ids, pos, rad = _read_csv(path)
+    else:
+        ids, pos, rad, box, pbc = _read_dump(path)
+        periodic = periodic or all(pbc)
+    ids, pos, rad = _crop(ids, pos, rad, z_range, path)
+    if pos.shape[0] == 0:
+        raise InputError(f"{path}: no grains in the file")
+    if periodic:
+        if box is None:
+            raise InputError(f"{path}: periodic needs a box; only LAMMPS dumps carry one")
+        cont = PeriodicBox(tuple(b[0] for b in box), tuple(b[1] for b in box))
+        return Packing(ids, pos, rad, cont, str(path), box)
+    R = cylinder_radius if cylinder_radius is not None else meta.get("cylinder_radius")
+    if R is None:
+        raise InputError(f"{path}: the file does not give the tube radius; pass --cylinder-radius R "
+                         f"(in the file's length units; grain radius here {np.median(rad):.4g})")
+    if center is None:
+        if meta.get("center") is not None:
+            center = meta["center"]
+        elif box is not None:
+            center = (0.5 * (box[0][0] + box[0][1]), 0.5 * (box[1][0] + box[1][1]))
+        else:
+            center = (0.0, 0.0)
+    if z_bottom is None:
+        if z_range is not None:
+            z_bottom = float(z_range[0])
+        elif meta.get("z_bottom") is not None:
+            z_bottom = float(meta["z_bottom"])
+        else:
+            z_bottom = float(np.min(pos[:, 2] - rad))
+    if z_top is None:
+        if z_range is not None:
+            z_top = float(z_range[1])
+        elif meta.get("z_top") is not None:
+            z_top = float(meta["z_top"])
+    cont = Cylinder(float(R), z_bottom=z_bottom, z_top=z_top, center=tuple(center))
+    return Packing(ids, pos, rad, cont, str(path), box)
+
+
+def _npz_get(z, names):
+    for n in names:
+        if n in z:
+            return z[n]
+    return None
+
+
+def _read_npz(path):
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            z = {k: f[k] for k in f.files}
+    except (ValueError, OSError) as exc:
+        raise InputError(f"{path}: not a readable .npz ({exc})") from None
+    pos = _npz_get(z, ("pos", "positions"))
+    if pos is None:
+        raise InputError(f"{path}: no positions: expected an array 'pos' (N, 3); arrays found: {', '.join(sorted(z))}")
+    pos = np.asarray(pos, float)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise InputError(f"{path}: array 'pos' has shape {pos.shape}, expected (N, 3)")
+    rad = _npz_get(z, ("radius", "radii"))
+    if rad is None:
+        dia = _npz_get(z, ("diameter", "diameters"))
+        if dia is None:
+            raise InputError(f"{path}: no grain size: expected an array 'radius' (N,) or 'diameter'; "
+                             f"arrays found: {', '.join(sorted(z))}")
+        rad = 0.5 * np.asarray(dia, float)
+    rad = np.broadcast_to(np.asarray(rad, float), (pos.shape[0],)).copy()
+    ids = _npz_get(z, ("id", "ids"))
+    ids = np.arange(pos.shape[0]) if ids is None else np.asarray(ids).astype(np.int64)
+    meta = {}
+    if "meta_json" in z:
+        try:
+            m = json.loads(str(z["meta_json"]))
+        except ValueError:
+            m = {}
+        extra = m.get("extra", {}) if isinstance(m, dict) else {}
+        for src in (m, extra):
+            if not isinstance(src, dict):
+                continue
+            c = src.get("container")
+            if isinstance(c, dict) and c.get("kind", "cylinder") == "cylinder" and c.get("radius"):
+                meta["cylinder_radius"] = float(c["radius"])
+                if c.get("bottom") is not None:
+                    meta["z_bottom"] = float(c["bottom"])
+                if c.get("lid") is not None:
+                    meta["z_top"] = float(c["lid"])
+            if src.get("cylinder_radius") is not None:
+                meta["cylinder_radius"] = float(src["cylinder_radius"])
+    for k in ("cylinder_radius", "z_bottom", "z_top"):
+        if k in z and np.ndim(z[k]) == 0:
+            meta[k] = float(z[k])
+    for k in ("extra_cylinder_radius",):
+        if k in z and np.ndim(z[k]) == 0:
+            meta["cylinder_radius"] = float(z[k])
+    kind = _npz_get(z, ("kind",))
+    if kind is not None:
+        keep = np.asarray(kind) == 0
+        pos, rad, ids = pos[keep], rad[keep], ids[keep]
+    return ids, np.ascontiguousarray(pos), rad, meta
+
+
+def _read_csv(path):
+    import pandas as pd
+    try:
+        df = pd.read_csv(path)
+    except Exception as exc:
+        raise InputError(f"{path}: not a readable CSV ({exc})") from None
+    cols = {c.strip().lower(): c for c in df.columns}
+    miss = [c for c in ("x", "y", "z") if c not in cols]
+    if miss:
+        raise InputError(f"{path}: column(s) {', '.join(miss)} missing; columns found: {', '.join(map(str, df.columns))}")
+    pos = df[[cols["x"], cols["y"], cols["z"]]].to_numpy(float)
+    if "radius" in cols:
+        rad = df[cols["radius"]].to_numpy(float)
+    elif "diameter" in cols:
+        rad = 0.5 * df[cols["diameter"]].to_numpy(float)
+    else:
+        raise InputError(f"{path}: column 'radius' (or 'diameter') missing; columns found: "
+                         f"{', '.join(map(str, df.columns))}")
+    ids = df[cols["id"]].to_numpy().astype(np.int64) if "id" in cols else np.arange(len(df))
+    return ids, np.ascontiguousarray(pos), rad
+
+
+def _read_dump(path):
+    """Last frame of a LAMMPS/LIGGGHTS text dump."""
+    with open(path, "r", errors="replace") as f:
+        lines = f.read().splitlines()
+    starts = [i for i, ln in enumerate(lines) if ln.startswith("ITEM: TIMESTEP")]
+    if not starts:
+        raise InputError(f"{path}: not a LAMMPS/LIGGGHTS text dump (no 'ITEM: TIMESTEP' line)")
+    frame = lines[starts[-1]:]
+    box = None
+    pbc = (False, False, False)
+    n = None
+    header = None
+    body_at = None
+    for i, ln in enumerate(frame):
+        if ln.startswith("ITEM: NUMBER OF ATOMS"):
+            try:
+                n = int(frame[i + 1].split()[0])
+            except (IndexError, ValueError):
+                raise InputError(f"{path}: bad 'ITEM: NUMBER OF ATOMS' line") from None
+        elif ln.startswith("ITEM: BOX BOUNDS"):
+            flags = ln.split()[3:]
+            try:
+                box = tuple(tuple(float(v) for v in frame[i + 1 + c].split()[:2]) for c in range(3))
+            except (IndexError, ValueError):
+                raise InputError(f"{path}: bad box bounds under 'ITEM: BOX BOUNDS'") from None
+            if len(flags) >= 3:
+                pbc = tuple(fl == "pp" for fl in flags[-3:])
+        elif ln.startswith("ITEM: ATOMS"):
+            header = ln.split()[2:]
+            body_at = i + 1
+            break
+    if header is None or n is None:
+        raise InputError(f"{path}: dump frame lacks 'ITEM: NUMBER OF ATOMS' or 'ITEM: ATOMS' lines")
+    col = {h: k for k, h in enumerate(header)}
+    xyz = None
+    for names in (("x", "y", "z"), ("xu", "yu", "zu"), ("xs", "ys", "zs")):
+        if all(c in col for c in names):
+            xyz = names
+            break
+    if xyz is None:
+        raise InputError(f"{path}: ITEM: ATOMS has no x y z columns; columns found: {' '.join(header)}")
+    if "radius" in col:
+        rcol, rfac = col["radius"], 1.0
+    elif "diameter" in col:
+        rcol, rfac = col["diameter"], 0.5
+    else:
+        raise InputError(f"{path}: ITEM: ATOMS has no 'radius' or 'diameter' column; columns found: {' '.join(header)}")
+    try:
+        data = np.loadtxt(frame[body_at:body_at + n], ndmin=2)
+    except ValueError as exc:
+        raise InputError(f"{path}: unreadable atom line in the last frame ({exc})") from None
+    if data.shape[0] != n or data.shape[1] < len(header):
+        raise InputError(f"{path}: expected {n} atom lines of {len(header)} columns, got {data.shape}")
+    pos = data[:, [col[c] for c in xyz]]
+    if xyz[0] == "xs":
+        if box is None:
+            raise InputError(f"{path}: scaled coordinates (xs ys zs) need the box bounds")
+        lo = np.array([b[0] for b in box])
+        hi = np.array([b[1] for b in box])
+        pos = lo + pos * (hi - lo)
+    rad = rfac * data[:, rcol]
+    ids = data[:, col["id"]].astype(np.int64) if "id" in col else np.arange(n)
+    if "type" in col:
+        pass  # every type is a grain in a dump (no void spheres there)
+    order = np.argsort(ids, kind="stable")
+    return ids[order], np.ascontiguousarray(pos[order]), rad[order], box, pbc
