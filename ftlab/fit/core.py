@@ -182,21 +182,26 @@ def fit_model(
             _warnings.simplefilter("ignore", RuntimeWarning)
             common = dict(weights=weights, scale_covar=not absolute_sigma, max_nfev=MAX_NFEV)
             res = model.fit(y, params, method="leastsq", fit_kws=FIT_KWS, **common, **{xname: x})
-            if polish and res.success:
-                # Levenberg-Marquardt with forward differences stops ~1e-6 short
-                # on flat minima (BoxBOD); a trust-region pass with central
-                # differences from its optimum reaches ~1e-9.
-                pol = model.fit(y, res.params, method="least_squares", fit_kws=POLISH_KWS,
-                                **common, **{xname: x})
-                if pol.success and pol.chisqr <= res.chisqr:
-                    pol.nfev += res.nfev
-                    res = pol
     except ValueError as exc:
         # lmfit raises ValueError when the model gives NaN (nan_policy='raise')
         raise FitError(
             f"{law_name or model.name}: the model produced NaN/inf during the fit ({exc}); "
             "try other start values or bounds"
         ) from None
+    if polish and res.success:
+        # Levenberg-Marquardt with forward differences stops ~1e-6 short on
+        # flat minima (BoxBOD); a trust-region pass with central differences
+        # from its optimum reaches ~1e-9.  Kept only if it is no worse.
+        try:
+            with np.errstate(all="ignore"), _warnings.catch_warnings():
+                _warnings.simplefilter("ignore", RuntimeWarning)
+                pol = model.fit(y, res.params, method="least_squares", fit_kws=POLISH_KWS,
+                                **common, **{xname: x})
+        except ValueError:
+            pol = None  # the polish wandered into NaN; keep the LM optimum
+        if pol is not None and pol.success and np.isfinite(pol.chisqr) and pol.chisqr <= res.chisqr:
+            pol.nfev += res.nfev
+            res = pol
     return _report_from_result(res, model, x, y, sigma, absolute_sigma, scales, law_name, formula)
 
 

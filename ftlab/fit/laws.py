@@ -54,7 +54,8 @@ def mehta(n, eta_inf=0.6, delta_eta=0.02, tau=1.0):
     """
     n = np.asarray(n, dtype=float)
     tau = max(float(tau), _TINY)
-    return eta_inf - delta_eta * _safe_exp(-n / tau)
+    with np.errstate(under="ignore"):
+        return eta_inf - delta_eta * _safe_exp(-n / tau)
 
 
 def kww(n, eta_inf=0.6, delta_eta=0.02, tau=1.0, beta=1.0):
@@ -68,7 +69,7 @@ def kww(n, eta_inf=0.6, delta_eta=0.02, tau=1.0, beta=1.0):
     beta = max(float(beta), _TINY)
     with np.errstate(under="ignore"):
         z = np.power(np.clip(n / tau, 0.0, 1e300), beta)
-    return eta_inf - delta_eta * _safe_exp(-np.minimum(z, _EXP_CLIP))
+        return eta_inf - delta_eta * _safe_exp(-np.minimum(z, _EXP_CLIP))
 
 
 def nowak(n, eta_inf=0.6, delta_eta=0.02, B=1.0, tau=1.0):
@@ -79,7 +80,8 @@ def nowak(n, eta_inf=0.6, delta_eta=0.02, B=1.0, tau=1.0):
     """
     n = np.asarray(n, dtype=float)
     tau = max(float(tau), _TINY)
-    return eta_inf - delta_eta / (1.0 + B * np.log1p(np.clip(n / tau, 0.0, 1e300)))
+    with np.errstate(under="ignore"):
+        return eta_inf - delta_eta / (1.0 + B * np.log1p(np.clip(n / tau, 0.0, 1e300)))
 
 
 # --- guesses -----------------------------------------------------------------
@@ -211,7 +213,8 @@ class _Law(lmfit.Model):
         """
         if n is None:
             raise TypeError("guess() needs the independent variable n")
-        start = type(self)._guess(data, n, sigma)
+        with np.errstate(under="ignore"):  # underflow to 0 is harmless here
+            start = type(self)._guess(data, n, sigma)
         params = self.make_params()
         for name, value in start.items():
             params[name].set(value=value)
