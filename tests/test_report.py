@@ -224,7 +224,8 @@ def test_voronoi_summary_from_cells(full, inputs):
     # reference: mean and std of the bulk cells' volumes, computed here
     assert r["n_bulk"] == len(bulk)
     assert r["mu_v"] == pytest.approx(bulk.mean(), rel=1e-9)
-    assert r["sigma_v"] == pytest.approx(bulk.std(ddof=0), rel=1e-2)
+    assert r["sigma_v"] == pytest.approx(bulk.std(ddof=1), rel=1e-9)  # sample std (docs/structure.md)
+    assert r["eta"] == pytest.approx(np.pi / 6 / bulk.mean(), rel=1e-9)  # V_grain / mu_v, d = 1
 
 
 def test_missing_pieces_leave_notes(inputs, tmp_path, monkeypatch):

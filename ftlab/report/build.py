@@ -251,8 +251,8 @@ def _params_section(R: _Report, exps, sims) -> str:
     # global fits
     if R.global_fits:
         parts.append("<h3>Global fit: one η∞ shared by the starts of each kind</h3>")
-        for kind, g in R.global_fits.items():
-            parts.append(_global_block(R, kind, g))
+        parts.append('<div class="figs">' + "".join(f"<div>{_global_block(R, kind, g)}</div>"
+                                                    for kind, g in R.global_fits.items()) + "</div>")
     elif len(exps) >= 2 or len(sims) >= 2:
         parts.append(R.note("Global fit left out (see the notes above)."))
     else:
@@ -420,7 +420,10 @@ def _structure_section(R: _Report, sims) -> str:
             s.files.append(InputFile.of(f"Voronoi cells, cycle {c}", s.cells[c]))
             cells.append(df)
             labels.append(f"{s.label}, {'initial' if c == min(s.cells) and c == 0 else f'cycle {c}'}")
-            b = structure.bulk_summary(df)
+            try:
+                b = structure.bulk_summary(df)
+            except InputError as exc:
+                raise InputError(f"{s.cells[c]}: {exc}") from None
             summary.append({"series": s.label, "cycle": c, **{k: b.get(k) for k in
                             ("n_bulk", "mu_v", "sigma_v", "eta", "k", "ks")}})
     if cells:
@@ -444,7 +447,9 @@ def _structure_section(R: _Report, sims) -> str:
         R.computed_from.append(("figures/sigma_eta", "RUN/cycles.csv columns eta_bulk, sigma_v"))
     else:
         parts.append(R.note("No run has columns eta_bulk and sigma_v in cycles.csv: Fig. 6 left out."))
-    return "".join(parts)
+    figs = [p for p in parts if p.startswith("<figure")]
+    rest = [p for p in parts if not p.startswith("<figure")]
+    return '<div class="figs">' + "".join(figs) + "</div>" + "".join(rest)
 
 
 def _flat_toml(d: dict, prefix="") -> list[list]:
