@@ -73,9 +73,9 @@ def test_f_test_against_direct_computation():
 
 
 def test_false_rejection_rate_near_five_percent():
-    # With a true common eta_inf the F-test at 5 % rejects ~5 % of the time;
-    # 120 pairs, binomial 3-sigma band (plus the F-test being approximate
-    # for a nonlinear model: band widened to 0.05 +- 0.065).
+    # With a true common eta_inf the F-test at 5 % must not reject much more
+    # than 5 % of the time: over 120 pairs, the rejected fraction stays
+    # below 0.05 + 3 binomial sd (one-sided: fewer is conservative).
     rej = 0
     for s in range(120):
         g = fit_global([_make(0.595, 0.019, 3.5, 100 + s), _make(0.595, -0.021, 3.4, 900 + s)])

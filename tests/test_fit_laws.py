@@ -240,3 +240,17 @@ def test_compare_laws_ranks_by_aic():
     assert aics == sorted(aics)
     assert reps[0].law == "kww"
     assert reps[0].params["beta"].value == pytest.approx(0.5, abs=3 * reps[0].params["beta"].stderr)
+
+
+def test_conf_interval_matches_linear_theory():
+    # With tau fixed the law is linear in (eta_inf, delta_eta): the profile
+    # likelihood 1-sigma interval (lmfit's F-test form) is then exactly
+    # value ± stderr * t_{N-p}(0.8413), the Student quantile.
+    x, y, s = _series({"eta_inf": 0.592, "delta_eta": 0.019, "tau": 3.5}, seed=8)
+    r = fit_law(x, y, s, fix={"tau": 3.5}, conf_interval=True)
+    t = stats.t.ppf(stats.norm.cdf(1.0), df=21 - 2)
+    for k in ("eta_inf", "delta_eta"):
+        p, ci = r.params[k], r.ci[k]
+        assert ci["best"] == pytest.approx(p.value, rel=1e-9)
+        assert ci["+1s"] - p.value == pytest.approx(p.stderr * t, rel=2e-3)
+        assert p.value - ci["-1s"] == pytest.approx(p.stderr * t, rel=2e-3)

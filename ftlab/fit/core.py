@@ -573,6 +573,9 @@ def _add_ci(rep):
     try:
         with np.errstate(all="ignore"), _warnings.catch_warnings():
             _warnings.simplefilter("ignore")
+            # conf_interval re-optimises with leastsq using the fit's keywords;
+            # those of the polishing pass (jac=...) are least_squares-only
+            res.kws = dict(FIT_KWS)
             ci = res.conf_interval(sigmas=(1, 2))
     except (ValueError, RuntimeError, lmfit.minimizer.MinimizerException, ArithmeticError) as exc:
         rep.warnings.append(f"confidence intervals failed: {type(exc).__name__}: {exc}")
