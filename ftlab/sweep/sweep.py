@@ -1,0 +1,365 @@
+"""Sweeps: expand a base scene by overrides and seeds, run every point
+(local process pool or dask.distributed, one code path), resume, gather.
+
+Sweep file (TOML)::
+
+    base = "../scenes/quick_loose.toml"   # relative to the sweep file
+    runner = "protocol"                   # "protocol" (ftlab sim run) or "pile" (ftlab sim pile)
+    seeds = [1, 2, 3]
+    seed_key = "seed"                     # dotted key of the scene's seed
+    [grid]                                # Cartesian product of these
+    "time.dt_fraction" = [0.02, 0.04]
+    [[points]]                            # and/or explicit points (each a set of overrides)
+    "contact.kn" = 2000.0
+
+Each point runs in ``OUT/runs/<name>/`` (``scene.toml``, ``status.json``,
+``out/`` = the run folder). ``OUT/results.csv`` has one row per run (the
+overridden keys as columns, then status, wall time and results) and
+``OUT/cycles.csv`` one row per run and cycle.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import os
+import time
+import tomllib
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import as_completed as cf_as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from ftlab.errors import InputError
+from ftlab.provenance import atomic_write_text, write_json
+
+RUNNERS = ("protocol", "pile")
+_SPEC_KEYS = {"base", "runner", "seeds", "seed_key", "grid", "points", "threads_per_run"}
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One run of a sweep: its folder name and the overrides applied to the base."""
+
+    name: str
+    overrides: dict
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A parsed sweep file (paths resolved)."""
+
+    path: Path
+    base: Path
+    base_scene: dict
+    runner: str = "protocol"
+    seeds: tuple = (None,)
+    seed_key: str = "seed"
+    grid: dict = field(default_factory=dict)
+    points: tuple = ()
+    threads_per_run: int | None = None
+
+
+def load_sweep(path: str | os.PathLike) -> SweepSpec:
+    """Read and validate a sweep TOML file."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: sweep file not found")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML ({exc})") from None
+    unknown = set(raw) - _SPEC_KEYS
+    if unknown:
+        raise InputError(f"{path}: unknown key(s) {sorted(unknown)}; expected some of {sorted(_SPEC_KEYS)}")
+    if "base" not in raw:
+        raise InputError(f"{path}: key 'base' (the base scene file) is missing")
+    base = (path.parent / raw["base"]).resolve()
+    if not base.is_file():
+        raise InputError(f"{path}: base scene {raw['base']!r} not found (looked at {base})")
+    try:
+        base_scene = tomllib.loads(base.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{base}: not valid TOML ({exc})") from None
+    runner = raw.get("runner", "protocol")
+    if runner not in RUNNERS:
+        raise InputError(f"{path}: runner = {runner!r}; expected one of {RUNNERS}")
+    seeds = raw.get("seeds", [None])
+    if not isinstance(seeds, list) or not seeds or not all(s is None or isinstance(s, int) for s in seeds):
+        raise InputError(f"{path}: 'seeds' must be a non-empty list of integers")
+    grid = raw.get("grid", {})
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise InputError(f"{path}: grid key {key!r} must be a non-empty list of values")
+    points = raw.get("points", [])
+    if not isinstance(points, list) or not all(isinstance(p, dict) for p in points):
+        raise InputError(f"{path}: 'points' must be an array of tables ([[points]])")
+    tpr = raw.get("threads_per_run")
+    if tpr is not None and (not isinstance(tpr, int) or tpr < 1):
+        raise InputError(f"{path}: threads_per_run must be a positive integer")
+    spec = SweepSpec(path=path, base=base, base_scene=base_scene, runner=runner, seeds=tuple(seeds),
+                     seed_key=raw.get("seed_key", "seed"), grid=dict(grid),
+                     points=tuple(dict(p) for p in points), threads_per_run=tpr)
+    for point in expand(spec):  # check every override lands on a table, not on a value
+        apply_overrides(base_scene, point.overrides, where=str(path))
+    return spec
+
+
+def expand(spec: SweepSpec) -> list[SweepPoint]:
+    """Every run of the sweep: (explicit points or one empty point) × grid × seeds.
+
+    Names are ``p<hash>`` of the overrides, so they do not depend on the order
+    of the sweep file and a resumed sweep finds its runs again.
+    """
+    keys = list(spec.grid)
+    combos = [dict(zip(keys, vals)) for vals in itertools.product(*(spec.grid[k] for k in keys))] or [{}]
+    bases = list(spec.points) or [{}]
+    out = []
+    seen = set()
+    for b in bases:
+        for c in combos:
+            for seed in spec.seeds:
+                ov = {**b, **c}
+                if seed is not None:
+                    ov[spec.seed_key] = seed
+                digest = hashlib.sha1(json.dumps(ov, sort_keys=True).encode()).hexdigest()[:10]
+                name = f"p{digest}"
+                if name in seen:
+                    continue
+                seen.add(name)
+                out.append(SweepPoint(name=name, overrides=ov))
+    return out
+
+
+def apply_overrides(scene: dict, overrides: dict, where: str = "sweep") -> dict:
+    """A deep copy of `scene` with dotted keys (``"contact.kn"``) set."""
+    out = copy.deepcopy(scene)
+    for dotted, value in overrides.items():
+        parts = dotted.split(".")
+        node = out
+        for part in parts[:-1]:
+            nxt = node.setdefault(part, {})
+            if not isinstance(nxt, dict):
+                raise InputError(f"{where}: override {dotted!r}: {part!r} is a value, not a table")
+            node = nxt
+        node[parts[-1]] = value
+    return out
+
+
+# ---------------------------------------------------------------- running
+
+def _execute(run_dir: str, runner: str, threads: int | None) -> dict:
+    """Run one point in `run_dir` (top-level so that it pickles to any worker).
+
+    Never raises: the outcome goes to ``status.json`` and is returned.
+    """
+    import socket
+    import traceback
+
+    run_dir = Path(run_dir)
+    status_path = run_dir / "status.json"
+    out_dir = run_dir / "out"
+    t0 = time.time()
+    resume = out_dir.exists()
+    write_json(status_path, {"state": "running", "started": t0, "host": socket.gethostname(), "resumed": resume})
+    try:
+        if threads:
+            import numba
+
+            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        if runner == "protocol":
+            from ftlab.sim.freeze_thaw import run_protocol
+
+            run_protocol(run_dir / "scene.toml", out_dir, resume=resume, quiet=True)
+        else:
+            from ftlab.sim.pile import make_pile
+            from ftlab.sim.scene import load_scene
+
+            make_pile(load_scene(run_dir / "scene.toml"), out_dir=out_dir, resume=resume, quiet=True)
+        status = {"state": "done", "wall_s": time.time() - t0, "resumed": resume}
+    except Exception as exc:  # recorded, and the sweep goes on
+        status = {"state": "failed", "wall_s": time.time() - t0, "resumed": resume,
+                  "error": f"{type(exc).__name__}: {exc}".splitlines()[0],
+                  "traceback": traceback.format_exc()}
+    write_json(status_path, status)
+    return status
+
+
+def _read_status(run_dir: Path) -> dict:
+    try:
+        return json.loads((run_dir / "status.json").read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return {"state": "new"}
+
+
+def prepare(spec: SweepSpec, out: str | os.PathLike) -> list[tuple[SweepPoint, Path]]:
+    """Write every run's scene (checking it against one already there)."""
+    import tomli_w
+
+    out = Path(out)
+    runs = []
+    for point in expand(spec):
+        run_dir = out / "runs" / point.name
+        text = tomli_w.dumps(apply_overrides(spec.base_scene, point.overrides))
+        scene_path = run_dir / "scene.toml"
+        if scene_path.exists():
+            if scene_path.read_text() != text:
+                raise InputError(
+                    f"{scene_path}: holds a different scene than this sweep asks for "
+                    f"(the base scene changed?); use a new --out folder")
+        else:
+            atomic_write_text(scene_path, text)
+        atomic_write_text(run_dir / "overrides.json", json.dumps(point.overrides, sort_keys=True) + "\n")
+        runs.append((point, run_dir))
+    return runs
+
+
+def _validate_scenes(runs, runner: str) -> None:
+    """Load each run's scene with the simulation's own loader: a typo in an
+    override key fails the whole sweep before anything runs."""
+    from ftlab.sim.scene import load_scene
+
+    for _, run_dir in runs:
+        scene = load_scene(run_dir / "scene.toml")
+        if runner == "protocol" and getattr(scene, "freeze_thaw", None) is not None:
+            try:
+                from ftlab.sim.freeze_thaw import FreezeThawConfig
+            except ImportError:
+                continue
+            if hasattr(FreezeThawConfig, "from_scene"):
+                FreezeThawConfig.from_scene(scene)
+
+
+def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int | None = None,
+              scheduler: str | None = None, client=None, quiet: bool = False,
+              parquet: bool = False) -> pd.DataFrame:
+    """Run every unfinished point of `spec` and gather the results.
+
+    Parameters
+    ----------
+    workers : local worker processes (default ``os.cpu_count()``), ignored with a scheduler.
+    scheduler : address of a dask.distributed scheduler; or pass an existing
+        ``client`` (a ``distributed.Client``). The run folders must be on a file
+        system the workers share.
+
+    Returns
+    -------
+    The results table (also written to ``OUT/results.csv``).
+    """
+    from tqdm.auto import tqdm
+
+    out = Path(out)
+    runs = prepare(spec, out)
+    _validate_scenes(runs, spec.runner)
+    todo = [(p, d) for p, d in runs if _read_status(d).get("state") != "done"]
+    own_client = None
+    if scheduler is not None and client is None:
+        from distributed import Client
+
+        try:
+            client = own_client = Client(scheduler, timeout="20s")
+        except OSError as exc:
+            raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+    if client is not None:
+        n_parallel = max(1, sum(client.nthreads().values()))
+    else:
+        n_parallel = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
+    threads = spec.threads_per_run or max(1, (os.cpu_count() or 1) // n_parallel)
+    bar = tqdm(total=len(runs), initial=len(runs) - len(todo), desc="sweep", unit="run",
+               disable=quiet, file=None)
+    try:
+        if todo and client is not None:
+            from distributed import as_completed
+
+            futs = {client.submit(_execute, str(d), spec.runner, threads, pure=False): (p, d) for p, d in todo}
+            for fut in as_completed(futs):
+                _collect(fut, futs[fut][1], bar)
+        elif todo:
+            import multiprocessing as mp
+
+            with ProcessPoolExecutor(max_workers=n_parallel, mp_context=mp.get_context("spawn")) as ex:
+                futs = {ex.submit(_execute, str(d), spec.runner, threads): (p, d) for p, d in todo}
+                for fut in cf_as_completed(futs):
+                    _collect(fut, futs[fut][1], bar)
+    finally:
+        bar.close()
+        if own_client is not None:
+            own_client.close()
+    return gather(out, parquet=parquet)
+
+
+def _collect(fut, run_dir: Path, bar) -> None:
+    try:
+        status = fut.result()
+    except Exception as exc:  # the worker itself died (killed, out of memory)
+        status = {"state": "failed", "error": f"worker lost: {type(exc).__name__}: {exc}".splitlines()[0]}
+        write_json(run_dir / "status.json", status)
+    bar.update(1)
+    if status.get("state") == "failed":
+        bar.write(f"{run_dir.name}: failed: {status.get('error')}")
+
+
+# ---------------------------------------------------------------- gathering
+
+def _fit_columns(cycles: pd.DataFrame) -> dict:
+    from ftlab.fit import fit_law
+
+    ycol = "eta_bulk" if "eta_bulk" in cycles else "eta"
+    if ycol not in cycles or len(cycles) < 4:
+        return {}
+    try:
+        rep = fit_law(cycles["cycle"].to_numpy(float), cycles[ycol].to_numpy(float), law="mehta")
+    except Exception as exc:
+        return {"fit_error": f"{type(exc).__name__}: {exc}".splitlines()[0]}
+    d = rep.to_dict()
+    row = {"identifiable": d.get("identifiable")}
+    for name, p in d["params"].items():
+        row[f"fit_{name}"] = p.get("value")
+        row[f"fit_{name}_stderr"] = p.get("stderr")
+    return row
+
+
+def gather(out: str | os.PathLike, *, parquet: bool = False) -> pd.DataFrame:
+    """Collect every run under ``OUT/runs`` into ``results.csv`` and ``cycles.csv``."""
+    out = Path(out)
+    rows, cyc = [], []
+    for run_dir in sorted((out / "runs").glob("p*")):
+        try:
+            overrides = json.loads((run_dir / "overrides.json").read_text())
+        except FileNotFoundError:
+            continue
+        st = _read_status(run_dir)
+        row = {"run": run_dir.name, **overrides, "status": st.get("state"),
+               "wall_s": st.get("wall_s"), "error": st.get("error")}
+        cpath = run_dir / "out" / "cycles.csv"
+        if st.get("state") == "done" and cpath.exists():
+            c = pd.read_csv(cpath)
+            last = c.iloc[-1]
+            for col in ("eta_bulk", "eta_height", "sigma_v"):
+                if col in c:
+                    row[f"{col}_0"] = float(c[col].iloc[0])
+                    row[f"{col}_final"] = float(last[col])
+            row["cycles"] = int(last["cycle"]) if "cycle" in c else len(c) - 1
+            row.update(_fit_columns(c))
+            c.insert(0, "run", run_dir.name)
+            cyc.append(c)
+        mpath = run_dir / "out" / "manifest.json"
+        if st.get("state") == "done" and mpath.exists():
+            man = json.loads(mpath.read_text())
+            for key in ("steps", "eta_height", "eta_region", "eta"):
+                if isinstance(man.get(key), (int, float)):
+                    row[key] = man[key]
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    atomic_write_text(out / "results.csv", table.to_csv(index=False))
+    if cyc:
+        atomic_write_text(out / "cycles.csv", pd.concat(cyc, ignore_index=True).to_csv(index=False))
+    if parquet:
+        try:
+            table.to_parquet(out / "results.parquet")
+        except ImportError:
+            raise InputError("--parquet needs pyarrow: pip install pyarrow") from None
+    return table
