@@ -35,13 +35,15 @@ def gamma_pdf_std(x, k):
     from scipy.stats import gamma
     x = np.asarray(x, float)
     sk = np.sqrt(k)
-    return sk * gamma.pdf(k + x * sk, k)
+    with np.errstate(under="ignore"):  # far tails underflow to 0, as they should
+        return sk * gamma.pdf(k + x * sk, k)
 
 
 def gamma_cdf_std(x, k):
     from scipy.stats import gamma
     x = np.asarray(x, float)
-    return gamma.cdf(k + x * np.sqrt(k), k)
+    with np.errstate(under="ignore"):
+        return gamma.cdf(k + x * np.sqrt(k), k)
 
 
 def _volumes(cells, what="cells"):
