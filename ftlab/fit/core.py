@@ -612,8 +612,4 @@ def compare_laws(x, y, sigma=None, laws=None, absolute_sigma=False, label=None, 
         )
     inf = float("inf")
     reps.sort(key=lambda r: (inf if r.aic is None else r.aic, inf if r.bic is None else r.bic))
-    best = reps[0].aic
-    for r in reps:
-        r.constant_test = dict(r.constant_test)
-        r.delta_aic_best = None if (r.aic is None or best is None) else r.aic - best
     return reps

@@ -26,6 +26,7 @@ from ftlab.fit.core import (
     FIT_KWS,
     MAX_NFEV,
     P_IDENTIFIABLE,
+    POLISH_KWS,
     _aic_bic,
     _apply_constraints,
     f_test,
@@ -290,6 +291,18 @@ def fit_global(
             res = mini.minimize(method="leastsq", **FIT_KWS)
     except ValueError as exc:
         raise FitError(f"global fit of law '{law}': the model produced NaN/inf ({exc})") from None
+    if res.success:
+        # the same polishing pass as single fits (central differences)
+        try:
+            with np.errstate(all="ignore"), _warnings.catch_warnings():
+                _warnings.simplefilter("ignore", RuntimeWarning)
+                pol = lmfit.Minimizer(residual, res.params, scale_covar=not absolute_sigma,
+                                      max_nfev=MAX_NFEV).minimize(method="least_squares", **POLISH_KWS)
+            if pol.success and np.isfinite(pol.chisqr) and pol.chisqr <= res.chisqr:
+                pol.nfev += res.nfev
+                res = pol
+        except ValueError:
+            pass  # the polish wandered into NaN; keep the LM optimum
     if not res.success:
         warns.append(f"the global fit did not converge: {res.message}")
     if not res.errorbars:
