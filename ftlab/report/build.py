@@ -367,7 +367,16 @@ def _cycle_section(R: _Report, exps, cycle) -> str:
                        "water height and grain height against time."))
     R.computed_from.append(("figures/one_cycle", f"{s.label}: heights.csv columns time_s, h_water_mm, "
                             "h_grain_mm, T_pile_C"))
-    # one frame with its interfaces
+    try:
+        parts.append(_overlay(R, s, c, plots))
+    except MissingStage as exc:
+        parts.append(R.note(f"Frame figure left out: {exc}."))
+    return "".join(parts)
+
+
+def _overlay(R: _Report, s, c, plots) -> str:
+    """One frame of the chosen cycle with its detected interfaces."""
+    parts = []
     if s.frames is None:
         parts.append(R.note(f"{s.label}: no frames folder given: the frame figure left out."))
         return "".join(parts)
@@ -377,24 +386,31 @@ def _cycle_section(R: _Report, exps, cycle) -> str:
     if "file" not in rows.columns or len(rows) == 0:
         parts.append(R.note(f"{s.label}: heights table names no frame file: the frame figure left out."))
         return "".join(parts)
-    row = rows.iloc[0]
-    path = Path(s.frames) / str(row["file"])
-    if not path.is_file():
-        path = Path(str(row["file"]))
-    if not path.is_file():
-        parts.append(R.note(f"{s.label}: frame {row['file']} not found in {s.frames}: the frame figure left out."))
-        return "".join(parts)
-    import cv2
-
-    frame = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if frame is None:
-        raise InputError(f"{path}: not a readable image")
+    picks = [0]
+    if "h_grain_mm" in rows.columns and len(rows) > 1:
+        picks.append(int(np.argmax(rows["h_grain_mm"].to_numpy(float))))
+    io = need("ftlab.imaging.io", "the frame figure", ("read_frame",))
     from ftlab.report.inputs import InputFile
 
-    s.files.append(InputFile.of("frame shown", path))
-    parts.append(R.fig(F.frame_overlay(plots, frame, row), "frame_interfaces",
-                       f"{s.label}: frame {path.name} (t = {float(row['time_s']):.0f} s) with its detected "
-                       "grain and water interfaces."))
+    frames, shown, titles = [], [], []
+    for i in dict.fromkeys(picks):
+        row = rows.iloc[i]
+        path = Path(s.frames) / str(row["file"])
+        if not path.is_file():
+            parts.append(R.note(f"{s.label}: frame {row['file']} not found in {s.frames}: left out of the frame figure."))
+            continue
+        frame, why = io.read_frame(path)
+        if frame is None:
+            raise InputError(f"{path}: not a readable frame ({why})")
+        s.files.append(InputFile.of("frame shown", path))
+        frames.append(frame)
+        shown.append(row)
+        what = "start of the cycle" if i == 0 else "highest grain level"
+        titles.append(f"{path.name}, t = {float(row['time_s']):.0f} s ({what})")
+    if frames:
+        parts.append(R.fig(F.frame_overlay(plots, frames, shown, titles), "frame_interfaces",
+                           f"{s.label}, cycle {c}: frames with their detected grain and water interfaces "
+                           "(heights.csv rows), at the start of the cycle and at the highest grain level."))
     return "".join(parts)
 
 
@@ -533,11 +549,17 @@ def build_report(experiments=(), simulations=(), out=".", *, paper_reference: bo
     for s in [*exps, *sims]:
         R.notes.extend(s.notes)
     fit_notes = _fit_all(R, exps, sims)
+    def safe(fn, *a):
+        try:
+            return fn(*a)
+        except MissingStage as exc:  # a module of another stage is not in this build
+            return R.note(f"Left out: {exc}.")
+
     sections = [
-        ("eta", "Packing fraction against cycle (Fig. 3)", fit_notes + _eta_section(R, exps, sims)),
-        ("params", "Fitted parameters", _params_section(R, exps, sims)),
-        ("cycle", "One freeze–thaw cycle (Fig. 2)", _cycle_section(R, exps, cycle)),
-        ("structure", "Voronoi structure (Figs. 5 and 6)", _structure_section(R, sims)),
+        ("eta", "Packing fraction against cycle (Fig. 3)", fit_notes + safe(_eta_section, R, exps, sims)),
+        ("params", "Fitted parameters", safe(_params_section, R, exps, sims)),
+        ("cycle", "One freeze–thaw cycle (Fig. 2)", safe(_cycle_section, R, exps, cycle)),
+        ("structure", "Voronoi structure (Figs. 5 and 6)", safe(_structure_section, R, sims)),
     ]
     record = _inputs_record(exps, sims, options)  # now with the frames and cells read
     sections.append(("provenance", "Provenance", _provenance_section(R, exps, sims, record)))

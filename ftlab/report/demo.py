@@ -192,6 +192,23 @@ def _read_calibration(folder: Path) -> dict:
     return json.loads(p.read_text()) if p.is_file() else {}
 
 
+def _voronoi_from_snapshots(run: Path) -> None:
+    """Voronoi cells of the first and last snapshot of a run, where the
+    simulation did not write them (``ftlab voronoi`` on each)."""
+    import re
+
+    st = need("ftlab.structure", "demo stage 'sim' (Voronoi cells of the snapshots)", ("read_packing", "analyze"))
+    snaps = {int(m.group(1)): p for p in sorted((run / "snapshots").glob("cycle_*.npz"))
+             if (m := re.match(r"cycle_(\d+)\.npz$", p.name))}
+    if not snaps:
+        raise FtlabError(f"{run}: neither voronoi/cells_NNN.csv nor snapshots/cycle_NNN.npz; "
+                         "the demo needs the packing of the first and last cycle")
+    for c in sorted({min(snaps), max(snaps)}):
+        pk = st.read_packing(snaps[c])
+        cells, _ = st.analyze(pk.positions, pk.radii, pk.container, ids=pk.ids)
+        atomic_write_text(run / "voronoi" / f"cells_{c:03d}.csv", cells.to_csv(index=False))
+
+
 def run_demo(out, *, quick: bool = False, quiet: bool = False, reduced: bool = False,
              config: DemoConfig | None = None) -> dict:
     """Run the demo chain into ``out``; see the module docstring.
@@ -290,8 +307,7 @@ def run_demo(out, *, quick: bool = False, quiet: bool = False, reduced: bool = F
             ft = need("ftlab.sim.freeze_thaw", "demo stage 'sim' (DEM freeze-thaw)", ("run_protocol",))
             ft.run_protocol(scene, run, resume=run.exists(), quiet=quiet)
             if not any((run / "voronoi").glob("cells_*.csv")):
-                raise MissingStage(f"{run}: the simulation wrote no voronoi/cells_NNN.csv; "
-                                   "the demo needs the Voronoi cells of each cycle (ftlab.structure)")
+                _voronoi_from_snapshots(run)
 
         D.stage(f"sim-{start}", {"scene": sha256(scene)},
                 [run / "cycles.csv", run / "manifest.json", run / "scene.toml", run / "voronoi"], simulate)

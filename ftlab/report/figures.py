@@ -78,11 +78,17 @@ def one_cycle(plots, heights_df, cycle):
     return fig
 
 
-def frame_overlay(plots, frame, row):
-    """One frame with its detected interfaces."""
-    h, w = frame.shape[:2]
-    fig, ax = new_figure(4.5, 4.5 * h / max(w, 1) + 0.4)
-    plots.plot_overlay(frame, row, ax=ax)
+def frame_overlay(plots, frames: list, rows: list, titles: list[str]):
+    """Frames with their detected interfaces, side by side (Fig. 2, top)."""
+    import matplotlib.pyplot as plt
+
+    h, w = frames[0].shape[:2]
+    k = len(frames)
+    fig, axes = plt.subplots(1, k, figsize=(3.6 * k, 3.6 * h / max(w, 1) + 0.6), constrained_layout=True,
+                             squeeze=False)
+    for ax, fr, row, t in zip(axes[0], frames, rows, titles):
+        plots.plot_overlay(fr, row, ax=ax)
+        ax.set_title(t, fontsize=9)
     return fig
 
 
