@@ -1,0 +1,335 @@
+"""Locating the bed top and the meniscus in one frame, with quality flags.
+
+Both interfaces are edges crossed by each image column, found as the peak
+of the vertical intensity derivative (a Gaussian-blurred step has its
+steepest slope exactly on the edge, whatever its contrast, the local
+illumination or a slow gradient of it):
+
+* bed top (``grain_row_px``): in each column strictly inside the inner wall
+  edges (minus ``wall_margin_px``), the *first* darkening edge met coming
+  down from the clear water, i.e. the outer rim of the topmost bead; the
+  mean over the columns, after rejecting columns whose edge was not found
+  or lies implausibly far from the others; ``grain_roughness_px`` is the
+  standard deviation over the columns;
+* meniscus (``water_row_px``): in the columns within
+  ``axis_halfwidth_frac`` of the inner radius around the axis, the first
+  brightening edge met coming *up* from the water, i.e. the lower edge of
+  the dark meniscus band, which is the water surface; a robust quadratic fit
+  of that curve against the column, evaluated on the axis, gives the apex;
+  ``water_contact_*_px`` are the upper edge of the band next to each wall.
+
+Coarse positions come from two row profiles over the central columns: the
+mean intensity (the meniscus is a dark band) and the mean absolute
+horizontal difference (the bead bed is the only textured region). Every
+threshold is relative to contrasts and noise measured in the same frame.
+Rows count from the top edge, pixel centres at integers.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftlab.imaging.tube import TubeGeometry
+
+SUBPIXEL = {"parabola": 0, "gauss": 1, "centroid": 2}
+
+
+@dataclass(frozen=True)
+class DetectOptions:
+    """Settings of the interface detector (px unless stated)."""
+
+    smooth_px: float = 1.0  #: Gaussian sigma applied before differentiating
+    col_step: int = 1  #: use every n-th column (speed against noise averaging)
+    subpixel: str = "gauss"  #: 'gauss', 'parabola' or 'centroid'
+    wall_margin_px: float = 3.0  #: columns excluded next to each inner wall edge
+    axis_halfwidth_frac: float = 0.3  #: meniscus columns: |x - axis| < frac * inner radius
+    edge_frac: float = 0.04  #: edge threshold as a fraction of the interface contrast
+    noise_k: float = 5.0  #: ... and at least this many noise sigmas
+    err_max_px: float = 0.15  #: flag an interface whose standard error exceeds this
+    min_cols_frac: float = 0.6  #: flag when fewer columns than this found the edge
+    min_contrast: float = 0.12  #: flag when contrast / water level is below this
+    cloudy_ratio: float = 0.75  #: flag ice when water level / air level is below this
+    max_edge_sigma_px: float = 4.0  #: flag an edge blurred wider than this
+    roi_rows: tuple[int, int] | None = None  #: restrict the search to these rows
+
+    def __post_init__(self):
+        from ftlab.errors import InputError
+
+        if self.subpixel not in SUBPIXEL:
+            raise InputError(f"subpixel={self.subpixel!r}: expected one of {', '.join(SUBPIXEL)}")
+        if self.col_step < 1:
+            raise InputError(f"col_step={self.col_step}: expected >= 1")
+
+
+NAN = float("nan")
+
+
+def _smooth1(v, n=5):
+    k = np.ones(n) / n
+    pad = np.pad(v, n // 2, mode="edge")
+    return np.convolve(pad, k, mode="valid")
+
+
+def _deriv(img, r0, r1, c0, c1, smooth, sign):
+    """Vertical derivative (sign=+1: brighter downwards) of a median-filtered,
+    smoothed ROI img[r0:r1, c0:c1] (with a 4-px apron that is cut off)."""
+    import cv2
+
+    H, W = img.shape
+    a0, a1 = max(r0 - 4, 0), min(r1 + 4, H)
+    b0, b1 = max(c0 - 4, 0), min(c1 + 4, W)
+    roi = np.ascontiguousarray(img[a0:a1, b0:b1])
+    roi = cv2.medianBlur(roi, 3)  # hot pixels
+    if smooth > 0:
+        roi = cv2.GaussianBlur(roi, (0, 0), smooth)
+    d = np.zeros_like(roi)
+    d[1:-1] = 0.5 * (roi[2:] - roi[:-2]) * sign
+    return d[r0 - a0:r1 - a0, c0 - b0:c1 - b0], roi[r0 - a0:r1 - a0, c0 - b0:c1 - b0]
+
+
+def _run(resp, start, stop, step, tau, method):
+    from ftlab.imaging import _kernels as K
+
+    m = resp.shape[1]
+    rows, curv, width, peak = (np.empty(m) for _ in range(4))
+    K.first_edges(np.ascontiguousarray(resp, dtype=np.float64), int(start), int(stop), int(step), float(tau),
+                  int(method), rows, curv, width, peak)
+    # a peak cut by the window (no curvature) is not an edge we can locate
+    bad = ~(curv < 0)
+    rows[bad] = np.nan
+    return rows, curv, width, peak
+
+
+def _robust(v, floor, upper_only=False):
+    """Columns to keep: finite and within 4 MAD-sigmas (+ floor px) of the
+    median; with ``upper_only`` only rows *above* (smaller than) the bulk are
+    rejected (a deep valley of the bed surface is real, an edge far above it
+    is a false detection)."""
+    ok = np.isfinite(v)
+    if ok.sum() < 3:
+        return ok
+    med = np.median(v[ok])
+    mad = 1.4826 * np.median(np.abs(v[ok] - med))
+    dev = (med - v) if upper_only else np.abs(v - med)
+    with np.errstate(invalid="ignore"):
+        return ok & (dev <= 4.0 * mad + floor)
+
+
+def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions = DetectOptions()) -> dict:
+    """Measure ``grain_row_px`` and ``water_row_px`` in one grey frame.
+
+    Parameters
+    ----------
+    img : ndarray (H, W), float32
+        Grey frame (any scale; rows grow downwards).
+    geom : TubeGeometry
+        From :func:`ftlab.imaging.tube.detect_tube` or ``manual_tube``.
+    opts : DetectOptions
+
+    Returns
+    -------
+    dict
+        ``grain_row_px``, ``grain_roughness_px``, ``grain_err_px``,
+        ``grain_cols_frac``, ``grain_contrast``, ``grain_ok``, ``grain_flag``,
+        ``water_row_px``, ``water_err_px``, ``water_curvature``,
+        ``water_contact_left_px``, ``water_contact_right_px``, ``water_contrast``,
+        ``water_ok``, ``water_flag``, ``axis_col_px``. A flagged interface keeps
+        its estimate where one exists (NaN where none) with ``*_ok`` False and
+        the reasons, ';'-separated, in ``*_flag``.
+    """
+    img = np.asarray(img, dtype=np.float32)
+    H, W = img.shape
+    method = SUBPIXEL[opts.subpixel]
+    out = dict(grain_row_px=NAN, grain_roughness_px=NAN, grain_err_px=NAN, grain_cols_frac=0.0,
+               grain_contrast=NAN, water_row_px=NAN, water_err_px=NAN, water_curvature=NAN,
+               water_contact_left_px=NAN, water_contact_right_px=NAN, water_contrast=NAN, axis_col_px=NAN)
+    gflags, wflags = [], []
+    ytop, ybot = (0, H) if opts.roi_rows is None else (max(0, int(opts.roi_rows[0])), min(H, int(opts.roi_rows[1])))
+    ym = 0.5 * (ytop + ybot)
+    il, ir = float(geom.col("inner_left", ym)), float(geom.col("inner_right", ym))
+    win = ir - il
+    c0, c1 = int(math.ceil(il + 0.1 * win)), int(math.floor(ir - 0.1 * win))
+    import cv2
+
+    cols = np.arange(c0, c1, 2)
+    sub = img[ytop:ybot]
+    P = sub[:, cols].mean(axis=1)
+    # texture: horizontal differences of a 3x3-box-smoothed copy (noise / 3)
+    blk = cv2.blur(np.ascontiguousarray(sub[:, c0:c1]), (3, 3))
+    S = np.abs(blk[:, 4::2] - blk[:, :-4:2]).mean(axis=1)
+    Ps, Ss = _smooth1(P), _smooth1(S)
+    n = Ps.size
+    nb = max(4, n // 20)
+    s_bed = float(np.median(Ss[-nb:]))
+    s_clear = float(np.percentile(Ss, 10))
+    # ---------------- bed: coarse --------------------------------------------
+    g_c = y_clean = None
+    if s_bed > 1.5 * s_clear + 0.002 * float(np.max(Ps)):
+        th = s_clear + 0.5 * (s_bed - s_clear)
+        low = Ss < th
+        for y in range(n - 1, 3, -1):
+            if low[y] and low[y - 1] and low[y - 2] and low[y - 3]:
+                g_c = y + 1
+                break
+        if g_c is not None and g_c < n - 2:
+            th15 = s_clear + 0.15 * (s_bed - s_clear)
+            y_clean = g_c
+            while y_clean > 0 and Ss[y_clean] >= th15:
+                y_clean -= 1
+        else:
+            g_c = None
+    # ---------------- meniscus: coarse ---------------------------------------
+    ax_mid = float(geom.axis(ym))
+    acols = np.arange(int(ax_mid - 0.1 * win), int(ax_mid + 0.1 * win) + 1)
+    lim = (y_clean - 6) if y_clean is not None else n
+    a_c = None
+    air = NAN
+    if lim > 12:
+        Pa = _smooth1(sub[:lim, acols].mean(axis=1))
+        w_lvl = float(np.median(Pa[int(0.8 * lim):])) if y_clean is not None else float(np.percentile(Pa, 80))
+        y_min = int(np.argmin(Pa))
+        p_min = float(Pa[y_min])
+        c_w = w_lvl - p_min
+        out["water_contrast"] = c_w / max(w_lvl, 1e-9)
+        if c_w > 0.08 * w_lvl:
+            y = y_min
+            while y < lim - 1 and Pa[y] < p_min + 0.5 * c_w:
+                y += 1
+            if y < lim - 3:
+                a_c = y
+            if y_min > 5:
+                air = float(np.percentile(Pa[:y_min], 90))
+    # ---------------- bed: fine ------------------------------------------------
+    if g_c is None:
+        gflags.append("no_bed_interface")
+    else:
+        g_abs = g_c + ytop
+        yc_abs = y_clean + ytop
+        r0 = max(yc_abs - max(8, g_abs - yc_abs), ytop + 2)
+        if a_c is not None:
+            r0 = max(r0, a_c + ytop + 4)
+        r1 = min(g_abs + max(4 * (g_abs - yc_abs), int(0.06 * H)) + 12, ybot - 1)
+        xl = float(geom.col("inner_left", g_abs)) + opts.wall_margin_px
+        xr = float(geom.col("inner_right", g_abs)) - opts.wall_margin_px
+        x0, x1 = int(math.floor(xl)) + 1, int(math.ceil(xr))
+        w_lvl = float(np.median(P[max(y_clean - 12, 0):max(y_clean - 2, 1)]))
+        b_lvl = float(np.median(P[-nb:]))
+        contrast = (w_lvl - b_lvl) / max(w_lvl, 1e-9)
+        out["grain_contrast"] = contrast
+        napr = min(6, r0 - max(r0 - 6, 0))
+        resp, _ = _deriv(img, r0 - napr, r1, x0, x1, opts.smooth_px, -1.0)
+        resp = resp[:, ::opts.col_step]
+        sd = 1.4826 * float(np.median(np.abs(resp[:napr]))) + 1e-12 if napr > 1 else 1e-12
+        tau = max(opts.edge_frac * (w_lvl - b_lvl), opts.noise_k * sd)
+        rows, curv, width, peak = _run(resp, napr, resp.shape[0], 1, tau, method)
+        ok = _robust(rows, floor=2.0, upper_only=True)
+        frac = float(ok.mean()) if ok.size else 0.0
+        out["grain_cols_frac"] = frac
+        if ok.sum() >= 3:
+            r = rows[ok] + (r0 - napr)
+            out["grain_row_px"] = float(r.mean())
+            out["grain_roughness_px"] = float(r.std())
+            sig_loc = 0.71 * sd / np.maximum(np.abs(curv[ok]), 1e-12)
+            corr = max(1.0, 2.5 * max(opts.smooth_px, 0.5) / opts.col_step)
+            out["grain_err_px"] = float(np.sqrt(np.mean(sig_loc ** 2)) / math.sqrt(ok.sum() / corr))
+            wmed = float(np.nanmedian(width[ok])) if np.isfinite(width[ok]).any() else NAN
+            if wmed > opts.max_edge_sigma_px:
+                gflags.append("blurred")
+        else:
+            gflags.append("no_bed_interface")
+        if frac < opts.min_cols_frac and "no_bed_interface" not in gflags:
+            gflags.append("few_columns")
+        if contrast < opts.min_contrast:
+            gflags.append("low_contrast")
+        if np.isfinite(out["grain_err_px"]) and out["grain_err_px"] > opts.err_max_px:
+            gflags.append("noisy")
+    # ---------------- meniscus: fine -------------------------------------------
+    if a_c is None:
+        wflags.append("no_meniscus")
+    else:
+        a_abs = a_c + ytop
+        ax = float(geom.axis(a_abs))
+        out["axis_col_px"] = ax
+        rin = 0.5 * (float(geom.col("inner_right", a_abs)) - float(geom.col("inner_left", a_abs)))
+        half = opts.axis_halfwidth_frac * rin
+        x0, x1 = int(math.ceil(ax - half)), int(math.floor(ax + half)) + 1
+        dwin = int(0.06 * 2 * rin + 8)
+        r_lo = max(a_abs - dwin, ytop + 1)
+        r_hi = min(a_abs + 12, (y_clean + ytop - 3) if y_clean is not None else ybot - 1)
+        resp, _ = _deriv(img, r_lo, r_hi, x0, x1, opts.smooth_px, +1.0)
+        resp = resp[:, ::opts.col_step]
+        xs = np.arange(x0, x1)[::opts.col_step] - ax
+        nbot = min(5, resp.shape[0] // 4)
+        sd = 1.4826 * float(np.median(np.abs(resp[-nbot:]))) + 1e-12 if nbot >= 2 else 1e-12
+        cw = float(out["water_contrast"]) * w_lvl_guess(P, y_clean)
+        tau = max(opts.edge_frac * cw, opts.noise_k * sd)
+        rows, curv, width, peak = _run(resp, resp.shape[0] - 1, -1, -1, tau, method)
+        ok = np.isfinite(rows)
+        frac = float(ok.mean())
+        if ok.sum() >= 5:
+            y = rows + r_lo
+            keep = ok.copy()
+            coef = None
+            for _ in range(4):
+                X = np.stack([np.ones(keep.sum()), xs[keep], xs[keep] ** 2], axis=1)
+                coef, *_ = np.linalg.lstsq(X, y[keep], rcond=None)
+                res = y - (coef[0] + coef[1] * xs + coef[2] * xs ** 2)
+                s = 1.4826 * np.median(np.abs(res[keep])) + 0.02
+                new = ok & (np.abs(res) < 4 * s + 0.5)
+                if new.sum() < 5 or np.array_equal(new, keep):
+                    break
+                keep = new
+            X = np.stack([np.ones(keep.sum()), xs[keep], xs[keep] ** 2], axis=1)
+            res = y[keep] - X @ coef
+            dof = max(keep.sum() - 3, 1)
+            s2 = float(res @ res) / dof
+            cov = s2 * np.linalg.inv(X.T @ X)
+            corr = max(1.0, 2.5 * max(opts.smooth_px, 0.5) / opts.col_step)
+            out["water_row_px"] = float(coef[0])
+            out["water_err_px"] = float(math.sqrt(cov[0, 0] * corr))
+            out["water_curvature"] = float(coef[2])
+            frac = float(keep.mean())
+            if coef[2] > 3 * math.sqrt(cov[2, 2] * corr) and coef[2] * half ** 2 > 1.0:
+                wflags.append("not_concave")
+        else:
+            wflags.append("no_meniscus")
+        if frac < opts.min_cols_frac and "no_meniscus" not in wflags:
+            wflags.append("few_columns")
+        if np.isfinite(out["water_err_px"]) and out["water_err_px"] > opts.err_max_px:
+            wflags.append("noisy")
+        if out["water_contrast"] < opts.min_contrast:
+            wflags.append("low_contrast")
+        # contact lines: upper edge of the band next to each wall
+        top = max(int(a_abs - 1.2 * rin), ytop + 1)
+        if a_abs - top > 6:
+            for side, sgn in (("left", +1), ("right", -1)):
+                e = float(geom.col("inner_" + side, a_abs)) + sgn * (opts.wall_margin_px + 1)
+                e2 = e + sgn * 0.08 * 2 * rin
+                c_a, c_b = int(min(e, e2)), int(max(e, e2)) + 1
+                resp, _ = _deriv(img, top, a_abs, c_a, c_b, opts.smooth_px, -1.0)
+                rows, *_ = _run(resp, 0, resp.shape[0], 1, tau, method)
+                if np.isfinite(rows).mean() >= 0.3:
+                    out[f"water_contact_{side}_px"] = float(np.nanmedian(rows) + top)
+    # ---------------- ice / clarity checks ---------------------------------------
+    if a_c is not None and y_clean is not None and y_clean - a_c > 16:
+        wr = slice(a_c + 6, y_clean - 6)
+        if np.isfinite(air) and air > 0:
+            ratio = float(np.median(P[wr])) / air
+            if ratio < opts.cloudy_ratio:
+                gflags.append("cloudy_ice")
+        if float(np.max(Ss[wr])) > s_clear + 0.3 * (s_bed - s_clear):
+            gflags.append("textured_water")
+    out["grain_ok"] = not gflags
+    out["grain_flag"] = ";".join(gflags)
+    out["water_ok"] = not wflags
+    out["water_flag"] = ";".join(wflags)
+    return out
+
+
+def w_lvl_guess(P, y_clean):
+    """Water level from the central-columns row profile, just above the bed."""
+    if y_clean is None:
+        return float(np.percentile(P, 80))
+    return float(np.median(P[max(y_clean - 12, 0):max(y_clean - 2, 1)]))

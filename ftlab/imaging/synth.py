@@ -1,0 +1,571 @@
+"""Synthetic back-lit tube frames with exact ground truth.
+
+The scene is the paper's experiment seen from the side: a bright panel, the
+two walls of a borosilicate tube as darker vertical bands, a bed of glass
+beads (each a small ball lens: dark rim, bright centre) whose top is rough at
+the bead scale, clear water above it, the concave water/air meniscus seen as
+a dark curved band whose lowest point lies on the tube axis, and air above.
+The renderer draws everything in the tube's axial plane (refraction by the
+tube is *not* modelled: the horizontal and vertical scales are both
+``mm_per_px``; see ``docs/imaging.md`` for what a real tube does).
+
+Ground truth comes from the geometry that is drawn, not from any detector:
+
+* ``grain_row_px``: mean over the integer columns strictly between the inner
+  wall edges of the topmost bead row in each column,
+  ``min_i (cy_i - sqrt(r_i**2 - (x - cx_i)**2))`` over the beads covering
+  column x (the half-coverage edge of the anti-aliased discs lies exactly
+  there); ``grain_roughness_px`` is the standard deviation of that profile.
+* ``water_row_px``: the image row of the meniscus apex, the lowest point of
+  the drawn surface curve, on the tube axis; ``contact_left_px`` /
+  ``contact_right_px``: rows where the surface curve meets the inner walls.
+
+Pixel centres are at integer coordinates; rows grow downwards. Degradations
+(blur, noise, vignetting, illumination gradient, tilt, hot pixels, JPEG
+artefacts, cloudy or cracked ice) are applied after the geometry.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ftlab.errors import InputError
+
+#: Density of the glass beads, kg/m^3 (soda-lime glass, as in the paper).
+GLASS_DENSITY = 2500.0
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Static geometry and optics of the synthetic scene.
+
+    Lengths in mm unless the name says px; ``mm_per_px`` defaults to
+    ``0.025 * 1280 / width`` so that the field of view (32 mm wide) does not
+    depend on the frame size.
+    """
+
+    image_size: tuple[int, int] = (1280, 1024)  #: (width, height) px
+    mm_per_px: float | None = None
+    tube_inner_mm: float = 18.4
+    tube_outer_mm: float = 22.0
+    bead_mm: float = 0.5
+    bead_polydispersity: float = 0.03  #: relative std of bead diameters
+    axis_offset_px: float = 0.0  #: tube axis minus image centre column
+    tilt_deg: float = 0.0  #: rotation of the whole scene in the image plane
+    grain_row_frac: float = 0.62  #: initial bed top, as a fraction of the height
+    water_row_frac: float = 0.25  #: meniscus apex at rest, fraction of the height
+    meniscus_rise_mm: float = 1.5  #: contact line above the apex
+    capillary_length_mm: float = 2.7
+    blur_px: float = 0.8  #: Gaussian sigma of the optical blur (defocus)
+    noise: float = 0.01  #: noise std relative to the panel level
+    vignetting: float = 0.15  #: relative fall-off of the light at the corners
+    gradient: tuple[float, float] = (0.08, -0.05)  #: relative light slope across (x, y)
+    hot_pixels: float = 2e-5  #: fraction of saturated pixels
+    jpeg_quality: int | None = None  #: JPEG round trip (8-bit artefacts)
+    bit_depth: int = 8  #: 8 or 16
+    colour: bool = False  #: write 3-channel frames (warm panel)
+    panel_level: float = 0.8  #: panel brightness as a fraction of full scale
+    ice_cloudiness: float = 0.0  #: 0 clear ice .. 1 milky
+    ice_cracks: int = 0  #: number of cracks drawn in the ice
+
+    def resolved_mm_per_px(self) -> float:
+        return float(self.mm_per_px) if self.mm_per_px else 0.025 * 1280.0 / self.image_size[0]
+
+
+@dataclass
+class Scene:
+    """A rendered-once bead bed and the geometry in pixels (see make_scene)."""
+
+    cfg: SceneConfig
+    mpp: float
+    xa0: float  # axis column before tilt
+    r_in: float  # inner radius, px
+    r_out: float
+    bead_x: np.ndarray  # scene coordinates (before tilt), at zero bed shift
+    bead_y: np.ndarray
+    bead_r: np.ndarray
+    grain_row0: float  # nominal bed top row at zero shift (scene coords)
+    water_row0: float
+    mottle: np.ndarray = field(repr=False)
+
+
+def _rot(cfg: SceneConfig):
+    W, H = cfg.image_size
+    th = math.radians(cfg.tilt_deg)
+    return ((W - 1) / 2.0, (H - 1) / 2.0, math.cos(th), math.sin(th))
+
+
+def _to_image(cfg, xs, ys):
+    xc, yc, c, s = _rot(cfg)
+    xs = np.asarray(xs, float) - xc
+    ys = np.asarray(ys, float) - yc
+    return xc + c * xs - s * ys, yc + s * xs + c * ys
+
+
+def _to_scene(cfg, x, y):
+    xc, yc, c, s = _rot(cfg)
+    x = np.asarray(x) - xc
+    y = np.asarray(y) - yc
+    return xc + c * x + s * y, yc - s * x + c * y
+
+
+def make_scene(cfg: SceneConfig = SceneConfig(), seed: int = 0, max_rise_px: float = 0.0) -> Scene:
+    """Draw the bead bed once (random, from ``seed``).
+
+    ``max_rise_px`` is the largest upward shift of the bed the series will
+    need; the bed is generated that far below the frame so that it never
+    shows a bottom edge.
+    """
+    W, H = cfg.image_size
+    if W < 64 or H < 64:
+        raise InputError(f"image_size={cfg.image_size}: frames must be at least 64x64 px")
+    if cfg.bit_depth not in (8, 16):
+        raise InputError(f"bit_depth={cfg.bit_depth}: expected 8 or 16")
+    mpp = cfg.resolved_mm_per_px()
+    rng = np.random.default_rng(seed)
+    xa0 = (W - 1) / 2.0 + cfg.axis_offset_px
+    r_in = 0.5 * cfg.tube_inner_mm / mpp
+    r_out = 0.5 * cfg.tube_outer_mm / mpp
+    if xa0 - r_out < 2 or xa0 + r_out > W - 3:
+        raise InputError(
+            f"the tube ({cfg.tube_outer_mm} mm at {mpp:.4g} mm/px) does not fit in {W} px; "
+            "raise mm_per_px or the width"
+        )
+    rb = 0.5 * cfg.bead_mm / mpp
+    g0 = cfg.grain_row_frac * (H - 1)
+    # Surface layer: beads whose centres scatter over one radius below the
+    # nominal top, dense enough that every column is covered.
+    x_lo, x_hi = xa0 - r_in - rb, xa0 + r_in + rb
+    n_top = int(2.5 * (x_hi - x_lo) / (2 * rb)) + 1
+    tx = rng.uniform(x_lo, x_hi, n_top)
+    ty = g0 + rb + rng.uniform(0.0, 1.0, n_top) * rb
+    # Body: about 3.5 projected layers, down past the frame's bottom.
+    y_bot = H + max_rise_px + 3 * rb + 8
+    area = (x_hi - x_lo) * max(y_bot - (g0 + 1.5 * rb), 1.0)
+    n_body = int(3.5 * area / (math.pi * rb * rb)) + 1
+    bx = rng.uniform(x_lo, x_hi, n_body)
+    by = rng.uniform(g0 + 1.5 * rb, y_bot, n_body)
+    xs = np.concatenate([tx, bx])
+    ys = np.concatenate([ty, by])
+    rs = rb * (1.0 + cfg.bead_polydispersity * rng.standard_normal(xs.size))
+    rs = np.clip(rs, 0.6 * rb, 1.4 * rb)
+    # Smooth random field for cloudy-ice mottling (low resolution, upsampled later).
+    mottle = rng.standard_normal((max(H // 32, 4), max(W // 32, 4))).astype(np.float32)
+    return Scene(cfg, mpp, xa0, r_in, r_out, xs, ys, rs, g0, cfg.water_row_frac * (H - 1), mottle)
+
+
+def _meniscus_drop(scene: Scene, u):
+    """Height of the drawn surface above the apex (px) at offset u from the axis."""
+    cfg = scene.cfg
+    lc = cfg.capillary_length_mm / scene.mpp
+    rise = cfg.meniscus_rise_mm / scene.mpp
+    a = np.minimum(np.abs(u), scene.r_in) / lc
+    return rise * (np.cosh(a) - 1.0) / (math.cosh(scene.r_in / lc) - 1.0)
+
+
+def _cov(d):
+    """Anti-aliasing coverage of a half-plane at signed distance d px (inside > 0)."""
+    return np.clip(d + 0.5, 0.0, 1.0)
+
+
+def render_frame(scene: Scene, grain_shift_px: float = 0.0, water_shift_px: float = 0.0,
+                 *, frozen: bool = False, rng: np.random.Generator | None = None,
+                 cfg: SceneConfig | None = None) -> tuple[np.ndarray, dict]:
+    """Render one frame.
+
+    Parameters
+    ----------
+    scene : Scene
+        From :func:`make_scene`.
+    grain_shift_px, water_shift_px : float
+        Upward displacement (px, along the tube axis) of the bed and of the
+        water surface from their initial positions.
+    frozen : bool
+        Draw ice (the scene's ``ice_cloudiness`` and ``ice_cracks``) below the
+        water surface.
+    rng : numpy Generator
+        Noise source.
+    cfg : SceneConfig, optional
+        Overrides the degradation settings of ``scene.cfg`` (blur, noise,
+        bit depth, ...); the geometry keeps the scene's.
+
+    Returns
+    -------
+    image : ndarray, uint8 or uint16, (H, W) or (H, W, 3)
+    truth : dict
+        ``grain_row_px``, ``grain_roughness_px``, ``water_row_px``,
+        ``contact_left_px``, ``contact_right_px``, ``axis_col_px`` (axis at
+        the apex row), ``inner_left_px``/``inner_right_px`` (inner wall edges
+        at the bed row), ``outer_left_px``/``outer_right_px``.
+    """
+    from ftlab.imaging import _synth_kernels as K
+    import cv2
+
+    cfg = cfg or scene.cfg
+    geo = scene.cfg
+    rng = rng or np.random.default_rng(0)
+    W, H = geo.image_size
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    xs, ys = _to_scene(geo, xx, yy)
+    u = xs - np.float32(scene.xa0)
+    a = np.abs(u)
+    w = scene.r_out - scene.r_in
+    # --- walls and panel: transmission as a function of |u| --------------------
+    inside = _cov(scene.r_in - a)  # 1 inside the bore
+    in_wall = _cov(scene.r_out - a) - inside
+    wall_t = 0.6 - 0.4 * _cov(a - (scene.r_out - 0.3 * w)) - 0.25 * _cov((scene.r_in + 0.2 * w) - a)
+    trans = (1.0 - inside - in_wall) + in_wall * wall_t + inside
+    # --- inside the bore: air / meniscus band / water --------------------------
+    v_apex = scene.water_row0 - water_shift_px
+    rise = geo.meniscus_rise_mm / scene.mpp
+    drop = _meniscus_drop(scene, u)
+    v_surf = v_apex - drop  # lower edge of the band (the surface curve)
+    v_top = v_apex - rise  # contact-line row: the band's flat upper edge
+    lc = geo.capillary_length_mm / scene.mpp
+    slope = rise * np.sinh(np.minimum(a, scene.r_in) / lc) / lc / (math.cosh(scene.r_in / lc) - 1.0)
+    below = _cov((ys - v_surf) / np.sqrt(1.0 + slope * slope))  # 1 in water
+    above_top = _cov(v_top - ys)  # 1 in air
+    band = np.clip(1.0 - below - above_top, 0.0, 1.0)
+    depth = np.clip((v_surf - ys) / max(rise, 1.0), 0.0, 1.0)
+    band_t = 0.22 + 0.35 * depth  # darkest at the surface curve
+    medium = above_top * 1.0 + band * band_t + below * 0.93
+    trans = trans * (1.0 - inside) + inside * medium
+    trans = trans.astype(np.float64)
+    # --- beads -----------------------------------------------------------------
+    bx, by = _to_image(geo, scene.bead_x, scene.bead_y - grain_shift_px)
+    th = math.radians(geo.tilt_deg)
+    rows = np.arange(H, dtype=float)
+    xc, yc = (W - 1) / 2.0, (H - 1) / 2.0
+    x_lo = xc + (scene.xa0 - scene.r_in - xc) / math.cos(th) - math.tan(th) * (rows - yc)
+    x_hi = xc + (scene.xa0 + scene.r_in - xc) / math.cos(th) - math.tan(th) * (rows - yc)
+    keep = (by - scene.bead_r < H + 1) & (by + scene.bead_r > -1)
+    K.draw_beads(trans, bx[keep], by[keep], scene.bead_r[keep], x_lo, x_hi, 0.92, 0.05, 3.0)
+    prof = K.bead_top_profile(bx, by, scene.bead_r, W)
+    # truth: columns strictly inside the inner edges at the bed row (iterate once)
+    g = float(np.nanmedian(prof[np.isfinite(prof)]))
+    for _ in range(2):
+        iy = min(max(g, 0.0), H - 1.0)
+        xl = xc + (scene.xa0 - scene.r_in - xc) / math.cos(th) - math.tan(th) * (iy - yc)
+        xr = xc + (scene.xa0 + scene.r_in - xc) / math.cos(th) - math.tan(th) * (iy - yc)
+        cols = np.arange(int(math.floor(xl)) + 1, int(math.ceil(xr)))
+        cols = cols[(cols > xl) & (cols < xr)]
+        p = prof[cols]
+        g = float(p.mean())
+    if not np.all(np.isfinite(p)):  # pragma: no cover - the bed always covers
+        raise RuntimeError("bead bed does not cover the inner width")
+    # --- ice ---------------------------------------------------------------------
+    if frozen and (cfg.ice_cloudiness > 0 or cfg.ice_cracks > 0):
+        ice = below * inside
+        if cfg.ice_cracks > 0:
+            cr = np.ones((H, W), np.float32)
+            for _ in range(cfg.ice_cracks):
+                x0 = rng.uniform(scene.xa0 - 0.8 * scene.r_in, scene.xa0 + 0.8 * scene.r_in)
+                y0 = rng.uniform(v_apex + 5, max(g - 2, v_apex + 6))
+                ang = rng.uniform(0, math.pi)
+                L = rng.uniform(0.2, 0.6) * scene.r_in
+                p0 = (int(x0 - L * math.cos(ang)), int(y0 - L * math.sin(ang)))
+                p1 = (int(x0 + L * math.cos(ang)), int(y0 + L * math.sin(ang)))
+                cv2.line(cr, p0, p1, 0.35, max(1, int(round(0.3 * geo.bead_mm / scene.mpp))), cv2.LINE_AA)
+            trans = trans * (1.0 - ice + ice * cr)
+        c = float(cfg.ice_cloudiness)
+        if c > 0:
+            m = cv2.resize(scene.mottle, (W, H), interpolation=cv2.INTER_CUBIC)
+            scat = cv2.GaussianBlur(trans, (0, 0), 3.0 + 6.0 * c)
+            milky = (1.0 - 0.55 * c) * ((1.0 - c) * trans + c * scat) * (1.0 + 0.15 * c * m)
+            trans = trans * (1.0 - ice) + ice * milky
+    # --- light, optics, sensor -----------------------------------------------------
+    gx, gy = cfg.gradient
+    rr = ((xx - xc) ** 2 + (yy - yc) ** 2) / (xc * xc + yc * yc)
+    light = (1.0 + gx * (xx - xc) / W + gy * (yy - yc) / H) * (1.0 - cfg.vignetting * rr)
+    img = cfg.panel_level * light * trans
+    if cfg.blur_px > 0:
+        img = cv2.GaussianBlur(img, (0, 0), cfg.blur_px)
+    if cfg.noise > 0:
+        level = cfg.panel_level
+        sd = cfg.noise * np.sqrt(level * np.clip(img, 0, None) * 0.8 + 0.2 * level * level)
+        img = img + sd * rng.standard_normal(img.shape)
+    if cfg.hot_pixels > 0:
+        n = rng.binomial(H * W, cfg.hot_pixels)
+        img.flat[rng.integers(0, H * W, n)] = 1.0
+    full = 255.0 if cfg.bit_depth == 8 else 65535.0
+    out = np.clip(np.rint(img * full), 0, full).astype(np.uint8 if cfg.bit_depth == 8 else np.uint16)
+    if cfg.jpeg_quality:
+        q = int(cfg.jpeg_quality)
+        if cfg.bit_depth == 8:
+            out = cv2.imdecode(cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, q])[1], cv2.IMREAD_GRAYSCALE)
+        else:
+            o8 = (out >> 8).astype(np.uint8)
+            j = cv2.imdecode(cv2.imencode(".jpg", o8, [cv2.IMWRITE_JPEG_QUALITY, q])[1], cv2.IMREAD_GRAYSCALE)
+            out = (j.astype(np.uint16) << 8) | (out & 0xFF)
+    if cfg.colour:
+        gains = np.array([0.82, 0.97, 1.0])  # BGR: a warm panel
+        out = np.clip(out[..., None] * gains, 0, full).astype(out.dtype)
+    # --- truth -----------------------------------------------------------------------
+    ax_x, ax_y = _to_image(geo, scene.xa0, v_apex)
+    _, cl = _to_image(geo, scene.xa0 - scene.r_in, v_top)
+    _, crr = _to_image(geo, scene.xa0 + scene.r_in, v_top)
+    ol = xc + (scene.xa0 - scene.r_out - xc) / math.cos(th) - math.tan(th) * (g - yc)
+    orr = xc + (scene.xa0 + scene.r_out - xc) / math.cos(th) - math.tan(th) * (g - yc)
+    truth = {
+        "grain_row_px": g,
+        "grain_roughness_px": float(p.std()),
+        "water_row_px": float(ax_y),
+        "contact_left_px": float(cl),
+        "contact_right_px": float(crr),
+        "axis_col_px": float(ax_x),
+        "inner_left_px": float(xl),
+        "inner_right_px": float(xr),
+        "outer_left_px": float(ol),
+        "outer_right_px": float(orr),
+    }
+    return out, truth
+
+
+# ----------------------------------------------------------------------------------
+# freeze-thaw history
+# ----------------------------------------------------------------------------------
+
+#: Phase boundaries within a cycle (fractions of its period).
+PHASES = (
+    ("cooling", 0.00, 0.28),  # 24 C down to the supercooled minimum
+    ("freezing", 0.28, 0.38),  # ice forms at 0 C, interfaces still
+    ("cold", 0.38, 0.50),  # 0 -> -4 C, both interfaces rise
+    ("heating", 0.50, 0.55),  # -4 -> 0 C
+    ("melting", 0.55, 0.65),  # 0 C plateau, interfaces come down
+    ("warming", 0.65, 0.72),  # 0 -> 24 C
+    ("warm", 0.72, 1.00),  # end-of-thaw plateau at 24 C
+)
+T_WARM, T_COLD = 24.0, -4.0
+
+
+def _phase(s: float) -> str:
+    for name, a, b in PHASES:
+        if a <= s < b:
+            return name
+    return "warm"
+
+
+def _temperature(s, t_super):
+    """Pile and air temperature (C) at phase s of a cycle (vectorised)."""
+    s = np.asarray(s, float)
+    T = np.full(s.shape, T_WARM)
+    air = np.full(s.shape, T_WARM)
+    m = s < 0.28
+    f = s[m] / 0.28
+    T[m] = t_super + (T_WARM - t_super) * (1.0 - f) ** 1.5
+    air[m] = -6.0 + 30.0 * np.exp(-6 * f)
+    m = (s >= 0.28) & (s < 0.38)
+    T[m] = -0.05 * (s[m] - 0.28) / 0.10
+    air[m] = -6.0
+    m = (s >= 0.38) & (s < 0.50)
+    T[m] = -0.05 + (T_COLD + 0.05) * (s[m] - 0.38) / 0.12
+    air[m] = -6.0
+    m = (s >= 0.50) & (s < 0.55)
+    T[m] = T_COLD * (1.0 - (s[m] - 0.50) / 0.05)
+    air[m] = 30.0
+    m = (s >= 0.55) & (s < 0.65)
+    T[m] = 0.0
+    air[m] = 30.0
+    m = (s >= 0.65) & (s < 0.72)
+    f = (s[m] - 0.65) / 0.07
+    T[m] = T_WARM * (1.0 - np.exp(-4.0 * f)) / (1.0 - math.exp(-4.0))
+    air[m] = 30.0 - 6.0 * f
+    return T, air
+
+
+def history(eta_per_cycle: Sequence[float], *, frames_per_cycle: int = 10, period_s: float = 10800.0,
+            h0_mm: float = 60.0, water_rise_mm: float = 0.6, grain_heave_mm: float = 0.25,
+            log_dt_s: float = 60.0, seed: int = 0):
+    """Frame times, states and the temperature log of a freeze-thaw series.
+
+    Cycle 0 is the initial warm state (``max(3, frames_per_cycle // 3)``
+    frames); cycles 1..N follow :data:`PHASES`. With the grain mass fixed the
+    end-of-thaw bed height of cycle n is ``h0_mm * eta[0] / eta[n]``; during
+    the cold phase the bed heaves by ``grain_heave_mm`` and the water rises by
+    ``water_rise_mm``, both undone while melting. Supercooling minima are
+    drawn uniformly in [-3.5, -2] C.
+
+    Returns
+    -------
+    frames : pandas.DataFrame
+        ``time_s, cycle, phase, s, T_pile_C, T_air_C, h_grain_mm, h_water_rel_mm, frozen``
+        (``h_grain_mm`` is the absolute bed height, ``h_water_rel_mm`` the
+        water surface displacement).
+    log : pandas.DataFrame
+        ``time_s, T_pile_C, T_air_C`` every ``log_dt_s`` seconds.
+    """
+    import pandas as pd
+
+    eta = np.asarray(eta_per_cycle, float)
+    if eta.ndim != 1 or eta.size < 1 or not np.all((eta > 0.3) & (eta < 0.75)):
+        raise InputError(f"eta_per_cycle: expected packing fractions in (0.3, 0.75), got {eta_per_cycle!r}")
+    if frames_per_cycle < 6:
+        raise InputError(f"frames_per_cycle={frames_per_cycle}: need at least 6 to see a cycle")
+    rng = np.random.default_rng(seed + 7919)
+    n_cyc = eta.size - 1
+    h = h0_mm * eta[0] / eta
+    t_super = rng.uniform(-3.5, -2.0, max(n_cyc, 1))
+    dt = period_s / frames_per_cycle
+    n0 = max(3, frames_per_cycle // 3)
+    t0 = n0 * dt
+    rows = []
+    for k in range(n0):
+        rows.append(dict(time_s=(k + 0.5) * dt, cycle=0, phase="warm", s=np.nan, T_pile_C=T_WARM,
+                         T_air_C=T_WARM, h_grain_mm=h[0], h_water_rel_mm=0.0, frozen=False))
+    for n in range(1, n_cyc + 1):
+        for k in range(frames_per_cycle):
+            s = (k + 0.5) / frames_per_cycle
+            T, air = _temperature(np.array([s]), t_super[n - 1])
+            g, wr = h[n - 1], 0.0
+            if 0.38 <= s < 0.50:
+                f = (s - 0.38) / 0.12
+                g, wr = h[n - 1] + f * grain_heave_mm, f * water_rise_mm
+            elif 0.50 <= s < 0.55:
+                g, wr = h[n - 1] + grain_heave_mm, water_rise_mm
+            elif 0.55 <= s < 0.65:
+                f = (s - 0.55) / 0.10
+                g = (1 - f) * (h[n - 1] + grain_heave_mm) + f * h[n]
+                wr = (1 - f) * water_rise_mm
+            elif s >= 0.65:
+                g = h[n]
+            rows.append(dict(time_s=t0 + (n - 1) * period_s + s * period_s, cycle=n, phase=_phase(s), s=s,
+                             T_pile_C=float(T[0]), T_air_C=float(air[0]), h_grain_mm=g, h_water_rel_mm=wr,
+                             frozen=bool(0.28 <= s < 0.62)))
+    frames = pd.DataFrame(rows)
+    t_end = t0 + n_cyc * period_s
+    tl = np.arange(0.0, t_end + log_dt_s, log_dt_s)
+    T = np.full(tl.shape, T_WARM)
+    air = np.full(tl.shape, T_WARM)
+    for n in range(1, n_cyc + 1):
+        m = (tl >= t0 + (n - 1) * period_s) & (tl < t0 + n * period_s)
+        T[m], air[m] = _temperature((tl[m] - t0 - (n - 1) * period_s) / period_s, t_super[n - 1])
+    T = T + 0.03 * rng.standard_normal(T.shape)
+    air = air + 0.1 * rng.standard_normal(air.shape)
+    log = pd.DataFrame({"time_s": tl, "T_pile_C": np.round(T, 3), "T_air_C": np.round(air, 3)})
+    return frames, log
+
+
+def render_series(out_dir, eta_per_cycle: Sequence[float], *, frames_per_cycle: int = 10,
+                  tube_inner_mm: float = 18.4, tube_outer_mm: float = 22.0, bead_mm: float = 0.5,
+                  image_size: tuple[int, int] = (1280, 1024), noise: float = 0.01, blur_px: float = 0.8,
+                  tilt_deg: float = 0.0, bit_depth: int = 8, colour: bool = False,
+                  jpeg_quality: int | None = None, ice_cloudiness: float = 0.0, ice_cracks: int = 0,
+                  h0_mm: float = 60.0, water_rise_mm: float = 0.6, grain_heave_mm: float = 0.25,
+                  period_s: float = 10800.0, fmt: str = "png", seed: int = 0, overwrite: bool = False,
+                  progress: bool = False, **scene_kw) -> dict:
+    """Render a freeze-thaw series of frames with its logs and exact truth.
+
+    Parameters
+    ----------
+    out_dir : path
+        Created if needed; must not already hold a different series unless
+        ``overwrite``.
+    eta_per_cycle : sequence of float
+        Packing fraction at the end of each cycle, cycle 0 (initial) first.
+        The grain mass is fixed, so end-of-thaw bed heights are
+        ``h0_mm * eta[0] / eta[n]``.
+    frames_per_cycle : int
+        Frames per freeze-thaw cycle (cycle 0 gets ``max(3, F // 3)``).
+    image_size : (W, H)
+        Frame size in px; the field of view is fixed (32 mm wide), so
+        ``mm_per_px = 0.025 * 1280 / W`` unless ``mm_per_px`` is given.
+    noise, blur_px, tilt_deg, bit_depth, colour, jpeg_quality, ice_cloudiness, ice_cracks
+        Degradations (see :class:`SceneConfig`); ice is drawn on frozen frames.
+    h0_mm : float
+        Absolute initial bed height (mm above the tube bottom).
+    seed : int
+        Same seed, same frames and truth.
+
+    Returns
+    -------
+    dict
+        ``frames`` (list of paths), ``times_csv``, ``temperature_csv``,
+        ``truth_csv``, ``calibration_json``, ``truth`` (DataFrame, one row
+        per frame), ``calibration`` (dict).
+
+    Files
+    -----
+    ``frame_NNNNN.png|tif``, ``times.csv`` (``file,time_s``),
+    ``temperature.csv`` (``time_s,T_pile_C,T_air_C``), ``truth.csv`` and
+    ``calibration.json`` (``mm_per_px``, tube, bead, grain mass, h0, seed,
+    the resolved scene configuration).
+    """
+    import cv2
+    import pandas as pd
+
+    from ftlab.provenance import versions, write_json
+
+    if fmt not in ("png", "tif"):
+        raise InputError(f"fmt={fmt!r}: expected 'png' or 'tif'")
+    cfg = SceneConfig(image_size=tuple(image_size), tube_inner_mm=tube_inner_mm, tube_outer_mm=tube_outer_mm,
+                      bead_mm=bead_mm, noise=noise, blur_px=blur_px, tilt_deg=tilt_deg, bit_depth=bit_depth,
+                      colour=colour, jpeg_quality=jpeg_quality, ice_cloudiness=ice_cloudiness,
+                      ice_cracks=ice_cracks, **scene_kw)
+    frames, log = history(eta_per_cycle, frames_per_cycle=frames_per_cycle, period_s=period_s, h0_mm=h0_mm,
+                          water_rise_mm=water_rise_mm, grain_heave_mm=grain_heave_mm, seed=seed)
+    mpp = cfg.resolved_mm_per_px()
+    dh = frames["h_grain_mm"].to_numpy() - frames["h_grain_mm"].iloc[0]
+    max_rise = max(float(dh.max()) / mpp, 0.0) + 2.0
+    scene = make_scene(cfg, seed=seed, max_rise_px=max_rise)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    calib_path = out / "calibration.json"
+    calib = {
+        "mm_per_px": mpp,
+        "tube_inner_mm": tube_inner_mm,
+        "tube_outer_mm": tube_outer_mm,
+        "bead_mm": bead_mm,
+        "grain_density_kg_m3": GLASS_DENSITY,
+        "h0_mm": h0_mm,
+        "eta0": float(eta_per_cycle[0]),
+        "grain_mass_g": GLASS_DENSITY * float(eta_per_cycle[0]) * math.pi * (tube_inner_mm / 2) ** 2 * h0_mm * 1e-6,
+        "eta_per_cycle": [float(e) for e in eta_per_cycle],
+        "frames_per_cycle": frames_per_cycle,
+        "seed": seed,
+        "scene": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
+        "refraction": "not modelled: horizontal and vertical scales are both mm_per_px",
+        "versions": versions(),
+    }
+    if calib_path.exists() and not overwrite:
+        old = json.loads(calib_path.read_text())
+        same = {k: old.get(k) for k in ("seed", "eta_per_cycle", "scene", "frames_per_cycle")} == \
+               {k: calib[k] for k in ("seed", "eta_per_cycle", "scene", "frames_per_cycle")}
+        if not same:
+            raise InputError(f"{out}: holds a different synthetic series; choose another folder or overwrite=True")
+    rng = np.random.default_rng(seed + 1)
+    truth_rows, paths = [], []
+    it = range(len(frames))
+    if progress:
+        from tqdm import tqdm
+        it = tqdm(it, desc="render", file=__import__("sys").stderr)
+    for i in it:
+        fr = frames.iloc[i]
+        img, tr = render_frame(scene, float(dh[i]) / mpp, float(fr.h_water_rel_mm) / mpp,
+                               frozen=bool(fr.frozen), rng=rng)
+        name = f"frame_{i:05d}.{fmt}"
+        if not cv2.imwrite(str(out / name), img):  # pragma: no cover
+            raise InputError(f"{out / name}: could not write the frame")
+        paths.append(out / name)
+        degraded = bool(fr.frozen) and (ice_cloudiness >= 0.3 or ice_cracks > 0)
+        truth_rows.append(dict(frame=i, file=name, time_s=float(fr.time_s), cycle=int(fr.cycle), phase=fr.phase,
+                               T_pile_C=float(fr.T_pile_C), h_grain_mm=float(fr.h_grain_mm),
+                               h_water_rel_mm=float(fr.h_water_rel_mm), frozen=bool(fr.frozen),
+                               degraded=degraded,
+                               eta=float(calib["grain_mass_g"]) * 1e-3 / (GLASS_DENSITY * math.pi *
+                                                                          (tube_inner_mm * 5e-4) ** 2 *
+                                                                          fr.h_grain_mm * 1e-3),
+                               **tr))
+    truth = pd.DataFrame(truth_rows)
+    pd.DataFrame({"file": truth.file, "time_s": truth.time_s}).to_csv(out / "times.csv", index=False)
+    log.to_csv(out / "temperature.csv", index=False)
+    truth.to_csv(out / "truth.csv", index=False, float_format="%.6f")
+    write_json(calib_path, calib)
+    return {"frames": paths, "times_csv": out / "times.csv", "temperature_csv": out / "temperature.csv",
+            "truth_csv": out / "truth.csv", "calibration_json": calib_path, "truth": truth, "calibration": calib,
+            "scene": scene}
+

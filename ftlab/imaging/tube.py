@@ -1,0 +1,186 @@
+"""Finding the tube in a frame: outer and inner wall edges, axis, tilt, scale.
+
+Each wall edge is located in horizontal bands of rows as the extremum of the
+row-median of the horizontal intensity gradient (the median rejects the bead
+texture, whose gradients have random sign, and keeps the walls, whose edges
+run through every row), refined to sub-pixel by a parabola, and fitted with
+a straight line x = x0 + slope * (y - yc) across the bands. The axis is the
+mid-line of the two outer edges (outer edges are seen undistorted, inner
+edges are magnified by the tube's refraction); the tilt is the mean slope.
+
+Calibration: ``mm_per_px`` directly, or ``tube_outer_mm / outer width`` (the
+width measured perpendicular to the axis). See ``docs/imaging.md`` for why
+the vertical scale on the axis differs slightly from this horizontal one.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ftlab.errors import InputError
+
+
+@dataclass(frozen=True)
+class TubeGeometry:
+    """Tube edges as lines x = x0 + slope * (y - yc), in image px.
+
+    ``slope`` is shared by all edges (the tube is straight); ``yc`` is the
+    image's middle row.
+    """
+
+    outer_left: float
+    outer_right: float
+    inner_left: float
+    inner_right: float
+    slope: float
+    yc: float
+    edge_strength: float = float("nan")  # outer-edge contrast / noise
+
+    def col(self, which: str, y) -> np.ndarray:
+        return getattr(self, which) + self.slope * (np.asarray(y, float) - self.yc)
+
+    def axis(self, y) -> np.ndarray:
+        return 0.5 * (self.col("outer_left", y) + self.col("outer_right", y))
+
+    @property
+    def tilt_deg(self) -> float:
+        return math.degrees(math.atan(self.slope))
+
+    @property
+    def outer_width_px(self) -> float:
+        return (self.outer_right - self.outer_left) * math.cos(math.atan(self.slope))
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _band_profiles(img: np.ndarray, n_bands: int):
+    import cv2
+
+    H, W = img.shape
+    sm = cv2.GaussianBlur(img, (0, 0), 1.2)
+    gx = np.zeros_like(sm)
+    gx[:, 1:-1] = 0.5 * (sm[:, 2:] - sm[:, :-2])
+    edges = np.linspace(0, H, n_bands + 1).astype(int)
+    prof = np.stack([np.median(gx[a:b:2], axis=0) for a, b in zip(edges[:-1], edges[1:])])
+    centres = 0.5 * (edges[:-1] + edges[1:] - 1)
+    return prof, centres, gx
+
+
+def _subpix_peak(p: np.ndarray, i: int) -> float:
+    if 0 < i < p.size - 1:
+        a, b, c = p[i - 1], p[i], p[i + 1]
+        den = a - 2 * b + c
+        if den != 0:
+            return i + float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+    return float(i)
+
+
+def detect_tube(img: np.ndarray, *, n_bands: int = 16, name: str = "frame") -> TubeGeometry:
+    """Find the tube walls in one grey frame (float, any scale).
+
+    Parameters
+    ----------
+    img : ndarray (H, W)
+        Grey frame; rows grow downwards.
+    n_bands : int
+        Horizontal bands of rows in which each edge is located.
+    name : str
+        Used in error messages.
+
+    Returns
+    -------
+    TubeGeometry
+
+    Raises
+    ------
+    InputError
+        No pair of consistent vertical wall edges ("no tube in view").
+    """
+    H, W = img.shape
+    prof, yb, gx = _band_profiles(img.astype(np.float32), n_bands)
+    # noise of the gradient, from the median absolute deviation over the frame
+    noise = 1.4826 * float(np.median(np.abs(gx[::4, ::4]))) + 1e-9
+    level = float(np.percentile(img, 95)) + 1e-9
+    half = W // 2
+    ol, orr, il, ir, strength = [], [], [], [], []
+    for k in range(n_bands):
+        p = prof[k]
+        i_l = int(np.argmin(p[:half]))
+        i_r = half + int(np.argmax(p[half:]))
+        s = min(-p[i_l], p[i_r])
+        ol.append(_subpix_peak(-p, i_l))
+        orr.append(_subpix_peak(p, i_r))
+        width = i_r - i_l
+        # inner edges: strongest opposite-sign edge inside each wall zone
+        a0, a1 = i_l + 2, i_l + max(int(0.3 * width), 4)
+        b0, b1 = i_r - max(int(0.3 * width), 4), i_r - 1
+        j_l = a0 + int(np.argmax(p[a0:a1])) if a1 > a0 else i_l
+        j_r = b0 + int(np.argmin(p[b0:b1])) if b1 > b0 else i_r
+        il.append(_subpix_peak(p, j_l))
+        ir.append(_subpix_peak(-p, j_r))
+        strength.append(s)
+    ol, orr, il, ir, strength = map(np.asarray, (ol, orr, il, ir, strength))
+    good = strength > max(8.0 * noise / math.sqrt(max(H / n_bands / 2, 1)), 0.03 * level)
+    if good.sum() < max(3, n_bands // 3):
+        raise InputError(f"{name}: no tube in view (no pair of dark vertical wall edges found; "
+                         "give --inner-cols/--axis-col to set the tube by hand)")
+    yc = (H - 1) / 2.0
+    # common slope from all four edges, robust to a few bad bands
+    ys = yb[good] - yc
+    cols = [ol[good], orr[good], il[good], ir[good]]
+    slope = 0.0
+    keep = np.ones(ys.size, bool)
+    for _ in range(3):
+        num = sum(np.sum((ys[keep] - ys[keep].mean()) * (c[keep] - c[keep].mean())) for c in cols[:2])
+        den = 2 * np.sum((ys[keep] - ys[keep].mean()) ** 2) + 1e-12
+        slope = num / den
+        res = np.concatenate([c - slope * ys - np.median(c[keep] - slope * ys[keep]) for c in cols[:2]])
+        res = np.abs(res).reshape(2, -1).max(axis=0)
+        keep = res < max(1.5, 3 * 1.4826 * np.median(res))
+        if keep.sum() < 3:
+            keep[:] = True
+            break
+    x0 = [float(np.median(c[keep] - slope * ys[keep])) for c in cols]
+    width = x0[1] - x0[0]
+    if width < 0.15 * W or not (x0[0] < x0[2] < x0[3] < x0[1]):
+        raise InputError(f"{name}: no tube in view (edges found at columns {x0[0]:.0f} and {x0[1]:.0f} "
+                         "do not bound a tube; give --inner-cols/--axis-col to set it by hand)")
+    if abs(math.degrees(math.atan(slope))) > 3.0:
+        raise InputError(f"{name}: the tube looks tilted by {math.degrees(math.atan(slope)):.1f} deg; "
+                         "straighten the camera (tilts under 1 deg are handled)")
+    return TubeGeometry(x0[0], x0[1], x0[2], x0[3], float(slope), yc, float(np.median(strength[good]) / noise))
+
+
+def manual_tube(width: int, height: int, inner_cols: tuple[float, float], axis_col: float | None = None,
+                outer_cols: tuple[float, float] | None = None) -> TubeGeometry:
+    """Tube geometry from options (no tilt): inner columns, optional axis and outer edges."""
+    a, b = map(float, inner_cols)
+    if not (0 <= a < b <= width - 1):
+        raise InputError(f"--inner-cols {a:g} {b:g}: expected 0 <= left < right <= {width - 1}")
+    ax = 0.5 * (a + b) if axis_col is None else float(axis_col)
+    if not a < ax < b:
+        raise InputError(f"--axis-col {ax:g}: expected between the inner columns {a:g} and {b:g}")
+    if outer_cols is None:
+        ol, orr = 2 * ax - b - 0.0, 2 * ax - a
+        ol, orr = min(a, ol), max(b, orr)
+    else:
+        ol, orr = map(float, outer_cols)
+    # keep the axis where it was asked for: outer edges symmetric about it
+    half = max(ax - ol, orr - ax)
+    return TubeGeometry(ax - half, ax + half, a, b, 0.0, (height - 1) / 2.0)
+
+
+def calibration(geom: TubeGeometry, mm_per_px: float | None, tube_outer_mm: float | None) -> tuple[float, str]:
+    """Resolve the horizontal scale (mm/px) and say where it came from."""
+    if mm_per_px is not None:
+        if not mm_per_px > 0:
+            raise InputError(f"--mm-per-px {mm_per_px}: expected a positive scale")
+        return float(mm_per_px), "given"
+    if tube_outer_mm is not None:
+        if not tube_outer_mm > 0:
+            raise InputError(f"--tube-outer-mm {tube_outer_mm}: expected a positive diameter")
+        return float(tube_outer_mm) / geom.outer_width_px, f"tube outer diameter {tube_outer_mm:g} mm"
+    raise InputError("calibration missing: give --mm-per-px V or --tube-outer-mm D (the tube's outer diameter)")
