@@ -69,6 +69,19 @@ def _guard_out(out: Path, record: dict, force: bool) -> None:
                          "choose another --out, or pass --force to write into it")
 
 
+def _pcell(pd_: dict | None) -> str:
+    """A parameter of a fit JSON as 'value ± stderr', '0 (fixed)' or '—'."""
+    pd_ = pd_ or {}
+    v, e = pd_.get("value"), pd_.get("stderr")
+    if v is None:
+        return "—"
+    if pd_.get("fixed"):
+        return f"{H.fmt_num(v)} (fixed)"
+    if e is None:
+        return f"{H.fmt_num(v)} (no stderr)"
+    return H.fmt_pm(v, e)
+
+
 def _param_cells(d: dict | None, names=MEHTA_PARAMS):
     out = {}
     for p in names:
@@ -217,7 +230,7 @@ def _params_section(R: _Report, exps, sims) -> str:
             rows.append(row)
             hr = [kind, s.label]
             for p in MEHTA_PARAMS:
-                cell = H.fmt_pm(*cells[p])
+                cell = _pcell((d.get("params") or {}).get(p))
                 for src in ("rendered", "paper"):
                     if src in refs:
                         v, e = refs[src][p]
@@ -225,7 +238,10 @@ def _params_section(R: _Report, exps, sims) -> str:
                 hr.append(H.Raw(escape(cell).replace("\n", "<br>")))
             hr.append(H.fmt_num(d.get("redchi")))
             ok = bool(d.get("identifiable"))
-            hr.append(H.Raw('yes' if ok else '<span class="flag-bad">no</span>'))
+            flag = "yes" if ok else '<span class="flag-bad">no</span>'
+            if d.get("model") == "constant":
+                flag += " (constant η reported)"
+            hr.append(H.Raw(flag))
             hr.append(row["warnings"] or "—")
             html_rows.append(hr)
     df = pd.DataFrame(rows)
@@ -301,7 +317,7 @@ def _global_block(R: _Report, kind: str, g: dict) -> str:
     c = d.get("comparison", {})
     for srs in d.get("series", []):
         pr = srs.get("params", {})
-        cells = [H.fmt_pm((pr.get(p) or {}).get("value"), (pr.get(p) or {}).get("stderr")) for p in MEHTA_PARAMS]
+        cells = [_pcell(pr.get(p)) for p in MEHTA_PARAMS]
         rows.append([srs.get("label", "")] + cells)
         row = {"kind": kind, "series": srs.get("label")}
         for p in MEHTA_PARAMS:
