@@ -32,7 +32,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "fit",
         help="fit compaction laws (Mehta, KWW, Nowak) to eta(n) tables",
-        description="Fit compaction laws to one or more eta(n) tables (CSV with a header row). "
+        description="Fit compaction laws to one or more eta(n) tables (CSV with a header row).\n"
         "Several tables with --share P: one global fit sharing P, tested against separate fits.",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -177,6 +177,7 @@ def fit_model(
     if params is None:
         params = model.make_params()
     weights = None if sigma is None else 1.0 / np.asarray(sigma, float)
+    starts = {k: p.value for k, p in params.items()}
     try:
         with np.errstate(all="ignore"), _warnings.catch_warnings():
             _warnings.simplefilter("ignore", RuntimeWarning)
@@ -202,7 +203,11 @@ def fit_model(
         if pol is not None and pol.success and np.isfinite(pol.chisqr) and pol.chisqr <= res.chisqr:
             pol.nfev += res.nfev
             res = pol
-    return _report_from_result(res, model, x, y, sigma, absolute_sigma, scales, law_name, formula)
+    rep = _report_from_result(res, model, x, y, sigma, absolute_sigma, scales, law_name, formula)
+    for k, pr in rep.params.items():
+        if pr.init is not None:
+            pr.init = finite_or_none(starts.get(k))
+    return rep
 
 
 def _report_from_result(res, model, x, y, sigma, absolute_sigma, scales, law_name, formula):
