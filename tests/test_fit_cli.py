@@ -12,6 +12,13 @@ from ftlab.errors import InputError
 from ftlab.fit import mehta, read_series
 
 
+@pytest.fixture(autouse=True)
+def _raise_on_fp_errors():
+    old = np.seterr(all="raise")
+    yield
+    np.seterr(**old)
+
+
 def _write(path, text):
     path.write_text(text)
     return str(path)

@@ -124,8 +124,9 @@ def test_one_sigma_coverage_is_68_percent():
     [
         {"eta_inf": 0.592, "delta_eta": 0.019, "tau": 3.5},   # loose start: compaction
         {"eta_inf": 0.596, "delta_eta": -0.021, "tau": 3.4},  # dense start: decompaction
+        {"eta_inf": 0.600, "delta_eta": -0.005, "tau": 5.0},  # simulation, dense: small change
     ],
-    ids=["loose", "dense"],
+    ids=["loose", "dense", "sim-dense"],
 )
 def test_paper_loose_and_dense(truth):
     x, y, s = _series(truth, seed=11)
@@ -195,6 +196,8 @@ def test_bad_arrays():
         fit_law(np.arange(3.0), np.array([0.1, 0.2, 0.25]))
     with pytest.raises(InputError, match="must be > 0"):
         fit_law(N21, mehta(N21, 0.6, 0.02, 3), np.zeros(21))
+    with pytest.raises(InputError, match="needs n >= 0"):
+        fit_law(N21 - 5, mehta(N21, 0.6, 0.02, 3), law="kww")
     with pytest.raises(InputError, match="unknown law"):
         fit_law(N21, mehta(N21, 0.6, 0.02, 3), law="power")
     with pytest.raises(InputError, match="no parameter 'beta'"):

@@ -11,6 +11,13 @@ from ftlab.cli import main
 from ftlab.fit import fit_global, fit_law, read_series
 
 
+@pytest.fixture(autouse=True)
+def _raise_on_fp_errors():
+    old = np.seterr(all="raise")
+    yield
+    np.seterr(**old)
+
+
 @pytest.fixture(scope="module")
 def gen(repo_dir):
     spec = importlib.util.spec_from_file_location("make_eta_tables", repo_dir / "sample_data" / "make_eta_tables.py")
