@@ -257,3 +257,14 @@ def test_conf_interval_matches_linear_theory():
         assert ci["best"] == pytest.approx(p.value, rel=1e-9)
         assert ci["+1s"] - p.value == pytest.approx(p.stderr * t, rel=2e-3)
         assert p.value - ci["-1s"] == pytest.approx(p.stderr * t, rel=2e-3)
+
+
+def test_far_origin_warns_but_keeps_tau():
+    # Cycles 1000..1020: tau and eta_inf are determined by the data; the
+    # amplitude at n = 0 is a huge extrapolation and must be flagged.
+    n = np.arange(1000.0, 1021.0)
+    rng = np.random.default_rng(0)
+    y = 0.592 - 0.019 * np.exp(-(n - 1000) / 3.5) + rng.normal(0, 0.001, n.size)
+    r = fit_law(n, y, np.full(n.size, 0.001))
+    assert abs(r.params["tau"].value - 3.5) < 3 * r.params["tau"].stderr
+    assert any("n = 0 lies" in w for w in r.warnings)

@@ -468,6 +468,13 @@ def fit_law(
     if (fix or tie) and not init and "tau" in params and params["tau"].vary:
         rep = _restart_tau(rep, model, x, y, sigma, params, absolute_sigma, scales, law)
     rep.label = label
+    tau = rep.params.get("tau")
+    if tau is not None and tau.value and x.min() > 20 * tau.value and "delta_eta" in rep.params:
+        rep.warnings.append(
+            f"delta_eta is eta_inf - eta(n = 0), and n = 0 lies {x.min() / tau.value:.0f} tau before "
+            "the first point, so it is extrapolated far; subtract the first n from the x column "
+            "for a meaningful amplitude"
+        )
     rep = _judge_identifiability(rep, model, y, sigma, absolute_sigma)
     if conf_interval:
         _add_ci(rep)
