@@ -1,0 +1,201 @@
+"""A series of frames -> the ``heights.csv`` table (DESIGN.md, "Frames -> heights").
+
+Columns: ``frame`` (0-based, sorted order), ``file``, ``time_s``,
+``grain_row_px``, ``water_row_px``, ``h_grain_mm``, ``h_water_mm`` (up
+positive, relative to the first frame whose interface is good, or absolute
+when ``h_grain0_mm`` / ``h_water0_mm`` are given), the quality columns
+``frame_ok, frame_flag, grain_ok, grain_flag, water_ok, water_flag`` and
+diagnostics (``grain_roughness_px``, ``grain_err_px``, ``grain_cols_frac``,
+``grain_contrast``, ``water_err_px``, ``water_curvature``,
+``water_contact_left_px``, ``water_contact_right_px``, ``water_contrast``,
+``axis_col_px``); with a temperature log also ``T_pile_C`` (``T_air_C``),
+and ``cycle``, ``phase`` when cycles can be segmented. The table's
+``attrs`` hold the tube geometry and calibration (also written to
+``heights.json`` by the CLI).
+
+A frame that cannot be read, or whose size differs from the first, is a
+flagged row; the series goes on.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+from ftlab.errors import InputError
+from ftlab.imaging.interfaces import DetectOptions, measure_interfaces
+from ftlab.imaging.io import decode, frame_times, open_frames, read_temperature, temperature_at
+from ftlab.imaging.tube import TubeGeometry, calibration, detect_tube, manual_tube
+
+COLUMNS = ["frame", "file", "time_s", "grain_row_px", "water_row_px", "h_grain_mm", "h_water_mm",
+           "frame_ok", "frame_flag", "grain_ok", "grain_flag", "water_ok", "water_flag",
+           "grain_roughness_px", "grain_err_px", "grain_cols_frac", "grain_contrast",
+           "water_err_px", "water_curvature", "water_contact_left_px", "water_contact_right_px",
+           "water_contrast", "axis_col_px"]
+
+
+def _worker(args):
+    raw, reason, geom, opts, shape = args
+    img, why = (None, reason) if reason else decode(raw)
+    if img is None:
+        return None, why
+    if shape is not None and img.shape != shape:
+        return None, f"size {img.shape[1]}x{img.shape[0]} differs from the series' {shape[1]}x{shape[0]}"
+    return measure_interfaces(img, geom, opts), ""
+
+
+def process_frames(frames, *, times=None, fps: float | None = None, temperature=None,
+                   mm_per_px: float | None = None, tube_outer_mm: float | None = None,
+                   inner_cols: tuple[float, float] | None = None, axis_col: float | None = None,
+                   vertical_scale: float = 1.0, h_grain0_mm: float | None = None,
+                   h_water0_mm: float | None = None, options: DetectOptions | None = None,
+                   segment: bool = True, workers: int = 1, progress: bool = False, **detect_kw):
+    """Measure both interfaces in every frame of a series.
+
+    Parameters
+    ----------
+    frames : path, list of paths, or list of arrays
+        A folder of PNG/TIFF frames (sorted by name), a video file, an explicit
+        list of files, or in-memory uint8/uint16 arrays.
+    times : path or sequence, optional
+        CSV ``file,time_s`` or one time (s) per frame; else ``fps``; else file
+        modification times.
+    fps : float, optional
+    temperature : path or DataFrame, optional
+        Log ``time_s, T_pile_C[, T_air_C]``, interpolated at the frame times.
+    mm_per_px : float, optional
+        Scale (mm/px). Or ``tube_outer_mm``: the tube's outer diameter, whose
+        image width then gives the scale. One of the two is required.
+    inner_cols, axis_col : optional
+        Set the tube by hand (no tilt) instead of detecting it.
+    vertical_scale : float
+        Ratio of the vertical to the horizontal scale on the tube axis (1 for
+        a telecentric lens; see docs/imaging.md for refraction and perspective).
+    h_grain0_mm, h_water0_mm : float, optional
+        Absolute heights of the reference frame's interfaces; heights are
+        relative to the reference frame otherwise.
+    options : DetectOptions, optional
+        Detector settings; keyword arguments (``col_step=2``, ...) override them.
+    segment : bool
+        Add ``cycle`` and ``phase`` where cycles can be segmented.
+    workers : int
+        Processes decoding and measuring frames in parallel.
+    progress : bool
+        tqdm bar on stderr.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The heights table (columns above); ``df.attrs`` holds ``tube``,
+        ``mm_per_px``, ``calibration``, ``reference_frame``.
+    """
+    import pandas as pd
+
+    opts = options or DetectOptions()
+    if detect_kw:
+        from dataclasses import replace
+
+        bad = [k for k in detect_kw if k not in DetectOptions.__dataclass_fields__]
+        if bad:
+            raise InputError(f"process_frames: unknown option {bad[0]!r}")
+        opts = replace(opts, **detect_kw)
+    if not vertical_scale > 0:
+        raise InputError(f"vertical_scale={vertical_scale}: expected a positive ratio")
+    src = open_frames(frames)
+    t = frame_times(src, times, fps)
+    log = None
+    if temperature is not None:
+        log = temperature if isinstance(temperature, pd.DataFrame) else read_temperature(temperature)
+    n = len(src)
+    raws = list(src.iter_raw())
+    # --- reference: the first readable frame(s) give the tube -----------------
+    geom = None
+    shape = None
+    first_reason = ""
+    ref_imgs = []
+    for raw, reason in raws:
+        img, why = (None, reason) if reason else decode(raw)
+        if img is None:
+            first_reason = first_reason or why
+            continue
+        if shape is None:
+            shape = img.shape
+        if img.shape == shape:
+            ref_imgs.append(img)
+        if len(ref_imgs) >= 3:
+            break
+    if not ref_imgs:
+        raise InputError(f"{src.names[0]}: no frame of the series could be read ({first_reason})")
+    ref = np.median(np.stack(ref_imgs), axis=0) if len(ref_imgs) > 1 else ref_imgs[0]
+    if inner_cols is not None:
+        geom = manual_tube(shape[1], shape[0], inner_cols, axis_col)
+    else:
+        geom = detect_tube(ref, name=src.names[0])
+    mpp, how = calibration(geom, mm_per_px, tube_outer_mm)
+    # --- every frame ----------------------------------------------------------------
+    jobs = [(raw, reason, geom, opts, shape) for raw, reason in raws]
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers) as ex:
+            it = ex.map(_worker, jobs, chunksize=4)
+            results = list(_progress(it, n, progress))
+    else:
+        results = [_worker(j) for j in _progress(jobs, n, progress)]
+    rows = []
+    for i, (res, why) in enumerate(results):
+        row = dict(frame=i, file=src.names[i], time_s=float(t[i]))
+        if res is None:
+            row.update(frame_ok=False, frame_flag=why, grain_ok=False, grain_flag="unreadable_frame",
+                       water_ok=False, water_flag="unreadable_frame")
+        else:
+            row.update(frame_ok=True, frame_flag="", **res)
+        rows.append(row)
+    df = pd.DataFrame(rows)
+    for c in COLUMNS:
+        if c not in df:
+            df[c] = np.nan
+    # --- heights --------------------------------------------------------------------
+    cos = math.cos(math.atan(geom.slope))
+    scale_v = mpp * vertical_scale / cos  # mm per image row along the tube axis
+    ref_frame = {}
+    for name, h0 in (("grain", h_grain0_mm), ("water", h_water0_mm)):
+        good = df[f"{name}_ok"].astype(bool) & df[f"{name}_row_px"].notna()
+        if good.any():
+            k = int(np.flatnonzero(good.to_numpy())[0])
+            r0 = float(df[f"{name}_row_px"].iloc[k])
+            ref_frame[name] = k
+            df[f"h_{name}_mm"] = (r0 - df[f"{name}_row_px"]) * scale_v + (h0 or 0.0)
+        else:
+            warnings.warn(f"no frame has a good {name} interface; h_{name}_mm left empty", stacklevel=2)
+            df[f"h_{name}_mm"] = np.nan
+    if log is not None:
+        for c, v in temperature_at(log, df["time_s"].to_numpy()).items():
+            df[c] = v
+    df = df[COLUMNS + [c for c in df.columns if c not in COLUMNS]]
+    df.attrs.update(tube=geom.as_dict(), tilt_deg=geom.tilt_deg, mm_per_px=mpp, calibration=how,
+                    vertical_scale=vertical_scale, reference_frame=ref_frame,
+                    h_grain0_mm=h_grain0_mm, h_water0_mm=h_water0_mm,
+                    options={k: getattr(opts, k) for k in DetectOptions.__dataclass_fields__})
+    if segment:
+        from ftlab.imaging.cycles import segment_cycles
+
+        try:
+            cyc, phase, how_seg = segment_cycles(df)
+            df["cycle"] = cyc
+            df["phase"] = phase
+            df.attrs["segmentation"] = how_seg
+        except InputError as exc:
+            df.attrs["segmentation"] = f"none ({exc})"
+    return df
+
+
+def _progress(it, n, on):
+    if not on:
+        return it
+    import sys
+
+    from tqdm import tqdm
+
+    return tqdm(it, total=n, desc="frames", file=sys.stderr)
