@@ -54,3 +54,30 @@ def test_quickstart_command(repo_dir, tmp_path, capsys):
                  "--plot", str(png)]) == 0
     out = capsys.readouterr().out
     assert "laws ranked by AIC" in out and png.stat().st_size > 10_000
+
+
+def test_plot_fit_draws_the_reported_curve(repo_dir):
+    from matplotlib.figure import Figure
+
+    from ftlab.fit import plot_fit
+
+    x, y, s = read_series(repo_dir / "sample_data" / "eta_dense.csv")
+    r = fit_law(x, y, s)
+    ax = plot_fit(r, x, y, s)
+    assert len(ax.figure.axes) == 2  # data + residual panel
+    curve = ax.get_lines()[-1]
+    assert np.allclose(curve.get_ydata(), r.eval(curve.get_xdata()))
+    resid = ax.figure.axes[1].get_lines()[-1]
+    assert np.allclose(resid.get_ydata(), (y - r.eval(x)) / s)
+    own = Figure().add_subplot()
+    assert plot_fit(r, x, y, s, ax=own) is own and len(own.figure.axes) == 1
+
+
+def test_global_fit_of_shipped_tables(repo_dir):
+    # The three tables keep the paper's eta_inf (0.592, 0.596, 0.600): at
+    # their noise a common value is rejected; the brlp table enters as a constant.
+    data = [read_series(repo_dir / "sample_data" / f"eta_{k}.csv") for k in ("loose", "dense", "brlp")]
+    g = fit_global(data, labels=["loose", "dense", "brlp"])
+    assert g.comparison["shared_rejected"] is True
+    assert any("brlp" in w for w in g.warnings)
+    assert 0.592 < g.shared["eta_inf"].value < 0.600

@@ -213,7 +213,6 @@ def fit_model(
 def _report_from_result(res, model, x, y, sigma, absolute_sigma, scales, law_name, formula):
     scales = scales or {}
     warns = []
-    yscale = max(float(np.abs(y).max()), 1e-300)
     pars = {}
     for name, par in res.params.items():
         scale = scales.get(name, max(abs(par.value), 1.0))
@@ -267,7 +266,6 @@ def _report_from_result(res, model, x, y, sigma, absolute_sigma, scales, law_nam
     chisqr = float(res.chisqr)
     if not math.isfinite(chisqr):
         raise FitError(f"{law_name or model.name}: chi-square is not finite after the fit")
-    del yscale
     rep = FitReport(
         law=law_name or model.name,
         model=law_name or model.name,

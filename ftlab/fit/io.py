@@ -100,7 +100,7 @@ def _numeric(col, path, name):
     """Column of strings -> float64, naming the first bad cell's row."""
     vals = np.empty(len(col), dtype=float)
     for i, cell in enumerate(col.tolist()):
-        text = str(cell).strip()
+        text = "" if cell is None or (isinstance(cell, float) and cell != cell) else str(cell).strip()
         row = i + 2  # line number in the file: header is line 1
         if text == "":
             raise InputError(f"{path}: column '{name}' row {row}: empty cell, expected a number")

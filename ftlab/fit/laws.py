@@ -27,6 +27,8 @@ import lmfit
 # or underflows (exp(-700) ~ 1e-304 is still a normal float64).
 _EXP_CLIP = 700.0
 _TINY = 1e-300
+#: the start-value grid scan uses at most this many points of a long series
+_GUESS_MAX_POINTS = 2000
 
 
 def _safe_exp(z):
@@ -213,6 +215,14 @@ class _Law(lmfit.Model):
         """
         if n is None:
             raise TypeError("guess() needs the independent variable n")
+        data = np.asarray(data, float)
+        n = np.asarray(n, float)
+        if data.size > _GUESS_MAX_POINTS:
+            # the grid scan costs (grid size x N): guess from an evenly spread subset
+            order = np.argsort(n, kind="stable")
+            idx = order[np.linspace(0, data.size - 1, _GUESS_MAX_POINTS).astype(int)]
+            data, n = data[idx], n[idx]
+            sigma = None if sigma is None else np.asarray(sigma, float)[idx]
         with np.errstate(under="ignore"):  # underflow to 0 is harmless here
             start = type(self)._guess(data, n, sigma)
         params = self.make_params()
