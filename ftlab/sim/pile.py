@@ -1,0 +1,248 @@
+"""Pile preparation: grains rained in from a loose column until static.
+
+Protocol (the LAMMPS reference's ``pour.in``): N grains are placed at random
+without overlap (gap >= 2 % of d) in the column r < R - 0.55 d,
+0.55 d < z < column_height, at rest; they fall under gravity with the
+*preparation* friction (``[prep] friction``), in chunks of
+``prep.check_every`` steps, until the kinetic energy per grain is below
+``prep.ke_threshold`` m g d (static). If the preparation friction differs
+from the scene's, the friction is then set to the scene's value and the pile
+settles again to the same criterion. The preparation friction steers the
+packing: high friction -> loose, zero friction -> dense (see docs/sim.md for
+the measured eta per setting).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time as _time
+from pathlib import Path
+
+import numpy as np
+
+from ftlab.errors import InputError
+from ftlab.provenance import atomic_write_text, host, versions, write_json
+from ftlab.sim.scene import Scene, load_scene
+from ftlab.sim.state import State
+
+
+def insertion_column_height(scene: Scene) -> float:
+    """Top of the insertion column (m): prep.column_height, or (auto) the
+    height at which the grains fill ``prep.column_fraction`` of the column
+    r < R - 0.55 d above 0.55 d."""
+    p, g = scene.prep, scene.grains
+    if p.column_height > 0:
+        return p.column_height
+    d = g.diameter
+    rc = scene.tube_radius - 0.55 * d if scene.container.kind == "cylinder" else None
+    area = math.pi * rc**2 if rc is not None else scene.container.size[0] * scene.container.size[1]
+    vol = g.count * math.pi / 6 * d**3 * (1 + 3 * g.size_spread**2 / 3)
+    return 0.55 * d + vol / (p.column_fraction * area)
+
+
+def random_column(scene: Scene, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Random non-overlapping positions (N,3) and radii (N,) in the insertion
+    column (gap >= 2 % of the pair's mean diameter), by rejection with a cell grid."""
+    g, c = scene.grains, scene.container
+    n = g.count
+    d = g.diameter
+    diam = d * (1 + g.size_spread * (2 * rng.random(n) - 1)) if g.size_spread > 0 else np.full(n, d)
+    rad = diam / 2
+    ztop = insertion_column_height(scene)
+    dmax = float(diam.max()) * 1.02
+    grid: dict = {}
+    pos = np.zeros((n, 3))
+    tries = 0
+    for i in range(n):
+        ri = rad[i]
+        while True:
+            tries += 1
+            if tries > 2000 * max(n, 1):
+                raise InputError(
+                    f"{scene.source}: table [prep]: could not place {n} grains without overlap in the "
+                    f"insertion column (top {ztop:.4g} m); raise prep.column_height or lower grains.count")
+            if c.kind == "cylinder":
+                rr = (scene.tube_radius - 1.1 * ri) * math.sqrt(rng.random())
+                a = 2 * math.pi * rng.random()
+                q = np.array([rr * math.cos(a), rr * math.sin(a), 1.1 * ri + (ztop - 1.1 * ri) * rng.random()])
+            else:
+                L = np.asarray(c.size, float)
+                q = rng.random(3) * L
+                q[2] = 1.1 * ri + (ztop - 1.1 * ri) * rng.random()
+                for ax in range(2):
+                    if not c.periodic[ax]:
+                        q[ax] = 1.1 * ri + (L[ax] - 2.2 * ri) * rng.random()
+            key = tuple(np.floor(q / dmax).astype(int))
+            ok = True
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for dz in (-1, 0, 1):
+                        for j in grid.get((key[0] + dx, key[1] + dy, key[2] + dz), ()):
+                            if np.sum((pos[j] - q) ** 2) < (1.02 * (ri + rad[j])) ** 2:
+                                ok = False
+                                break
+                        if not ok:
+                            break
+                    if not ok:
+                        break
+                if not ok:
+                    break
+            if ok:
+                pos[i] = q
+                grid.setdefault(key, []).append(i)
+                break
+    return pos, rad
+
+
+def ke_per_grain(engine, scene: Scene) -> float:
+    """Kinetic energy per grain in units of m g d."""
+    s = engine.state
+    g = scene.gravity.g if scene.gravity.g > 0 else 1.0
+    return engine.kinetic_energy() / (max(s.n, 1) * scene.grain_mass * g * scene.grains.diameter)
+
+
+def settle(engine, scene: Scene, *, max_time: float, chunk: int, threshold: float,
+           on_chunk=None, quiet: bool = True, desc: str = "settle") -> tuple[bool, float]:
+    """Run in chunks of ``chunk`` steps until KE per grain < threshold m g d
+    or ``max_time`` s of simulated time pass. Returns (static, ke)."""
+    t_end = engine.state.time + max_time
+    ke = ke_per_grain(engine, scene)
+    bar = None
+    if not quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=int(math.ceil(max_time / engine.params.dt)), desc=desc, unit="step",
+                   unit_scale=True, file=sys.stderr, mininterval=1.0)
+    try:
+        t0 = _time.perf_counter()
+        while engine.state.time < t_end - 0.5 * engine.params.dt:
+            engine.run(chunk)
+            ke = ke_per_grain(engine, scene)
+            if bar is not None:
+                bar.update(chunk)
+                el = _time.perf_counter() - t0
+                bar.set_postfix_str(f"t={engine.state.time:.4f}s KE/mgd={ke:.2e} "
+                                    f"{engine.stats['steps'] / max(el, 1e-9):.0f} steps/s", refresh=False)
+            if on_chunk is not None:
+                on_chunk()
+            if ke < threshold:
+                return True, ke
+    finally:
+        if bar is not None:
+            bar.close()
+    return False, ke
+
+
+def initial_state(scene: Scene) -> State:
+    """Grains at rest in the insertion column (seeded by scene.seed)."""
+    rng = np.random.default_rng(scene.seed)
+    pos, rad = random_column(scene, rng)
+    st = State.spheres(pos, rad, scene.grains.density, seed=scene.seed)
+    import json
+
+    st.rng_state = json.dumps(rng.bit_generator.state)
+    return st
+
+
+def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) -> State:
+    """Prepare a static pile for ``scene`` (a Scene or a path to one).
+
+    Writes, when ``out_dir`` is given: ``scene.toml`` (resolved),
+    ``snapshots/pile_checkpoint.npz`` (every ``output.snapshot_every``
+    steps, atomic), ``pile.npz`` (final snapshot), ``pile.dump`` (LAMMPS text
+    dump), ``manifest.json`` (versions, seed, resolved scene, ``steps``,
+    ``wall_s``, host, ``static``, ``ke_per_grain``, packing fractions).
+    ``resume``: continue from the checkpoint of a killed run in ``out_dir``.
+    Returns the final State.
+    """
+    from ftlab.sim.engine import Engine
+    from ftlab.sim.io import load_snapshot, save_snapshot, write_xyz
+    from ftlab.sim.measure import pile_summary
+
+    if not isinstance(scene, Scene):
+        scene = load_scene(scene)
+    out = Path(out_dir) if out_dir is not None else None
+    ckpt = out / "snapshots" / "pile_checkpoint.npz" if out else None
+    toml = scene.to_toml()
+    if out is not None:
+        if (out / "manifest.json").exists() and not resume:
+            raise InputError(f"{out}: already holds a run (manifest.json); choose another --out or use --resume")
+        if (out / "scene.toml").exists():
+            if (out / "scene.toml").read_text() != toml:
+                raise InputError(f"{out}: holds a run of a different scene (scene.toml differs); "
+                                 "choose another --out")
+            if (out / "manifest.json").exists() and resume:
+                st, _ = load_snapshot(out / "pile.npz")
+                return st
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / "scene.toml", toml)
+    p = scene.prep
+    mu_prep = p.friction if p.friction >= 0 else scene.contact.friction
+    muw_prep = p.wall_friction if p.wall_friction >= 0 else mu_prep
+    mur_prep = p.rolling_friction if p.rolling_friction >= 0 else scene.contact.rolling_friction
+    phase = "deposit"
+    wall_before = 0.0
+    if resume and ckpt is not None and ckpt.exists():
+        st, extra = load_snapshot(ckpt)
+        phase = extra.get("phase", "deposit")
+        wall_before = float(extra.get("wall_s", 0.0))
+    else:
+        st = initial_state(scene)
+    params = scene.engine_params(friction=mu_prep, wall_friction=muw_prep, rolling_friction=mur_prep)
+    final_params = scene.engine_params()
+    same = (mu_prep == scene.contact.friction and muw_prep == final_params.wall_mu[0]
+            and mur_prep == scene.contact.rolling_friction)
+    eng = Engine(st, params if phase == "deposit" else final_params)
+    t0 = _time.perf_counter()
+    last_ck = [st.step]
+
+    def on_chunk():
+        every = scene.output.snapshot_every
+        if ckpt is not None and every > 0 and eng.state.step - last_ck[0] >= every:
+            save_snapshot(ckpt, eng.state, extra={"phase": phase,
+                                                  "wall_s": wall_before + _time.perf_counter() - t0})
+            last_ck[0] = eng.state.step
+
+    static = True
+    ke = math.nan
+    if phase == "deposit":
+        remaining = p.max_time - st.time
+        static, ke = settle(eng, scene, max_time=max(remaining, 0.0), chunk=p.check_every,
+                            threshold=p.ke_threshold, on_chunk=on_chunk, quiet=quiet,
+                            desc=f"pour mu={mu_prep:g}")
+        phase = "resettle"
+        if ckpt is not None:
+            save_snapshot(ckpt, eng.state, extra={"phase": phase,
+                                                  "wall_s": wall_before + _time.perf_counter() - t0})
+    t_dep = eng.state.time
+    static2 = True
+    if not same:
+        eng.set_params(final_params)
+        static2, ke = settle(eng, scene, max_time=max(p.max_time, p.settle_time_after),
+                             chunk=p.check_every, threshold=p.ke_threshold, on_chunk=on_chunk,
+                             quiet=quiet, desc=f"settle mu={scene.contact.friction:g}")
+    st = eng.state
+    wall = wall_before + _time.perf_counter() - t0
+    if not (static and static2) and not quiet:
+        print(f"ftlab: warning: pile not static after {p.max_time:g} s of simulated time "
+              f"(KE per grain {ke:.3g} m g d > prep.ke_threshold {p.ke_threshold:g}); "
+              "raise prep.max_time", file=sys.stderr)
+    summary = pile_summary(st, scene.tube_radius) if scene.container.kind == "cylinder" else {}
+    if out is not None:
+        save_snapshot(out / "pile.npz", st, extra={"phase": "done"})
+        write_xyz(out / "pile.dump", st)
+        write_json(out / "manifest.json", {
+            "kind": "pile", "versions": versions(), "seed": scene.seed,
+            "scene": scene.source, "scene_resolved": toml, "dt_s": eng.params.dt,
+            "t_collision_s": eng.t_collision, "steps": int(st.step), "wall_s": wall,
+            "sim_time_s": st.time, "deposit_time_s": t_dep,
+            "us_per_particle_step": 1e6 * eng.stats["wall_s"] / max(1, eng.stats["steps"] * st.n),
+            "threads": eng._T, "list_builds": eng.stats["list_builds"],
+            "static": bool(static and static2), "ke_per_grain_mgd": ke,
+            "prep_friction": mu_prep, "prep_wall_friction": muw_prep,
+            "prep_rolling_friction": mur_prep, "pile": summary, "host": host()})
+        if ckpt is not None and ckpt.exists():
+            ckpt.unlink()
+    st.extra_pile = {"static": bool(static and static2), "ke_per_grain_mgd": ke, "wall_s": wall,
+                     **summary}
+    return st

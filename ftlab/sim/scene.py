@@ -1,0 +1,342 @@
+"""Scenes: a TOML file describing one simulation, loaded into frozen dataclasses.
+
+Every key, its unit, default and effect are documented in ``docs/scenes.md``.
+`load_scene` rejects unknown keys in known tables (naming file, table and
+key); the ``[freeze_thaw]`` table is kept raw (``Scene.freeze_thaw``) for
+`ftlab.sim.freeze_thaw` to validate. `Scene.to_toml` writes every resolved
+default out; runs record it as ``RUN/scene.toml``.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+
+from ftlab.errors import InputError
+
+
+@dataclass(frozen=True)
+class ContainerCfg:
+    """``[container]``. kind: "cylinder" (diameter, bottom, lid) or "box"
+    (size, periodic; walls on non-periodic faces)."""
+
+    kind: str = "cylinder"
+    diameter: float = 0.010          # m, inner diameter of the tube
+    bottom: bool = True              # flat bottom at z = 0
+    lid_height: float = 0.0          # m; 0 = no lid
+    size: tuple = (0.010, 0.010, 0.010)   # m, box [0, size)
+    periodic: tuple = (True, True, False)
+
+
+@dataclass(frozen=True)
+class GrainsCfg:
+    """``[grains]``."""
+
+    count: int = 1850
+    diameter: float = 0.001          # m, mean diameter
+    size_spread: float = 0.0         # diameters uniform in d (1 +- size_spread)
+    density: float = 2500.0          # kg/m^3
+
+
+@dataclass(frozen=True)
+class ContactCfg:
+    """``[contact]``: the grain-grain and grain-wall law."""
+
+    model: str = "linear"            # "linear" | "hertz"
+    kn: float = 5000.0               # N/m (linear); Pa, K_h = 4/3 E* (hertz)
+    restitution: float = 0.5
+    kt_ratio: float = 2.0 / 7.0
+    damping_t_ratio: float = 0.5
+    friction: float = 0.5
+    rolling_friction: float = 0.0
+    wall_kn: float = -1.0            # < 0: same as kn
+    wall_restitution: float = -1.0   # < 0: same as restitution
+    wall_friction: float = -1.0      # < 0: same as friction
+    wall_rolling_friction: float = -1.0
+
+
+@dataclass(frozen=True)
+class GravityCfg:
+    """``[gravity]``: acceleration along -z."""
+
+    g: float = 9.81                  # m/s^2
+
+
+@dataclass(frozen=True)
+class TimeCfg:
+    """``[time]``."""
+
+    dt: object = "auto"              # s, or "auto" = dt_fraction x t_c
+    dt_fraction: float = 0.02        # dt = t_c / 50 (the LAMMPS scene)
+    skin: float = 0.15               # Verlet skin, in grain diameters
+
+
+@dataclass(frozen=True)
+class StabilityCfg:
+    """``[stability]``."""
+
+    max_overlap: float = 0.1         # fraction of the smaller diameter
+    check_energy: bool = True
+    check_every: int = 200           # steps
+    energy_tol: float = 0.05
+
+
+@dataclass(frozen=True)
+class OutputCfg:
+    """``[output]``."""
+
+    snapshot_every: int = 200_000    # steps between checkpoints (0 = only at the end)
+    dump: bool = True                # write a LAMMPS text dump of the final state
+
+
+@dataclass(frozen=True)
+class PrepCfg:
+    """``[prep]``: pile preparation by raining grains from a loose column."""
+
+    method: str = "rain"             # only "rain" for now
+    friction: float = -1.0           # mu during deposition (< 0: contact.friction)
+    wall_friction: float = -1.0      # mu_wall during deposition (< 0: prep.friction)
+    rolling_friction: float = -1.0   # mu_r during deposition (< 0: contact.rolling_friction)
+    column_height: float = 0.0       # m, insertion column top; 0 = auto (loose column)
+    column_fraction: float = 0.30    # auto column: grains fill this volume fraction of it
+    ke_threshold: float = 1e-6       # static when KE per grain < ke_threshold m g d
+    check_every: int = 10_000        # steps between static checks (LAMMPS chunk)
+    max_time: float = 0.6            # s of simulated time before giving up
+    settle_time_after: float = 0.02  # s with the final friction after deposition (if it differs)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A resolved scene. ``source``: the file it came from (not written out)."""
+
+    name: str = "scene"
+    seed: int = 1
+    container: ContainerCfg = field(default_factory=ContainerCfg)
+    grains: GrainsCfg = field(default_factory=GrainsCfg)
+    contact: ContactCfg = field(default_factory=ContactCfg)
+    gravity: GravityCfg = field(default_factory=GravityCfg)
+    time: TimeCfg = field(default_factory=TimeCfg)
+    stability: StabilityCfg = field(default_factory=StabilityCfg)
+    output: OutputCfg = field(default_factory=OutputCfg)
+    prep: PrepCfg = field(default_factory=PrepCfg)
+    freeze_thaw: dict | None = None
+    source: str = ""
+
+    def to_toml(self) -> str:
+        """TOML with every resolved value written out (tomli_w)."""
+        import tomli_w
+
+        d = {"name": self.name, "seed": self.seed}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in TABLES:
+                d[f.name] = {k: (list(x) if isinstance(x, tuple) else x) for k, x in asdict(v).items()}
+        if self.freeze_thaw is not None:
+            d["freeze_thaw"] = self.freeze_thaw
+        return tomli_w.dumps(d)
+
+    # -------- derived quantities (SI) --------
+    @property
+    def grain_mass(self) -> float:
+        g = self.grains
+        return g.density * math.pi / 6.0 * g.diameter**3
+
+    @property
+    def tube_radius(self) -> float:
+        return self.container.diameter / 2.0
+
+    def collision_time(self) -> float:
+        """t_c of a grain-grain collision of two mean grains (s)."""
+        from ftlab.sim.engine import collision_time
+
+        c = self.contact
+        kn = c.kn
+        if c.model == "hertz":
+            # stiffness at an overlap of 1 % of d (see docs/scenes.md)
+            reff = self.grains.diameter / 4.0
+            kn = 1.5 * c.kn * math.sqrt(reff * 0.01 * self.grains.diameter)
+        return float(collision_time(kn, self.grain_mass / 2.0, c.restitution))
+
+    def resolved_dt(self) -> float:
+        dt = self.time.dt
+        if isinstance(dt, str):
+            return self.time.dt_fraction * self.collision_time()
+        return float(dt)
+
+    def engine_params(self, *, friction=None, wall_friction=None, rolling_friction=None,
+                      n_kinds: int = 1):
+        """`ftlab.sim.engine.Params` for grains (kind 0) in this scene's container."""
+        from ftlab.sim.engine import Params
+
+        c = self.contact
+        mu = c.friction if friction is None else friction
+        muw = (c.wall_friction if c.wall_friction >= 0 else mu) if wall_friction is None else wall_friction
+        mur = c.rolling_friction if rolling_friction is None else rolling_friction
+        murw = c.wall_rolling_friction if c.wall_rolling_friction >= 0 else mur
+        st = self.stability
+        return Params.make(
+            container=self.engine_container(), dt=self.resolved_dt(),
+            skin=self.time.skin * self.grains.diameter, n_kinds=n_kinds, kn=c.kn,
+            restitution=c.restitution, kt_ratio=c.kt_ratio, damping_t_ratio=c.damping_t_ratio,
+            mu=mu, mu_roll=mur, overlap_limit=st.max_overlap,
+            wall_kn=c.wall_kn if c.wall_kn > 0 else c.kn,
+            wall_restitution=c.wall_restitution if c.wall_restitution >= 0 else c.restitution,
+            wall_mu=muw, wall_mu_roll=murw, gravity=(0.0, 0.0, -self.gravity.g), model=c.model,
+            check_energy=st.check_energy, check_every=st.check_every, energy_tol=st.energy_tol)
+
+    def engine_container(self):
+        from ftlab.sim.engine import Container
+
+        k = self.container
+        if k.kind == "cylinder":
+            return Container(kind="cylinder", radius=k.diameter / 2.0,
+                             bottom=0.0 if k.bottom else None,
+                             lid=k.lid_height if k.lid_height > 0 else None)
+        return Container(kind="box", size=tuple(float(x) for x in k.size),
+                         periodic=tuple(bool(x) for x in k.periodic),
+                         bottom=0.0 if k.bottom else None,
+                         lid=k.lid_height if k.lid_height > 0 else None)
+
+
+TABLES = {"container": ContainerCfg, "grains": GrainsCfg, "contact": ContactCfg,
+          "gravity": GravityCfg, "time": TimeCfg, "stability": StabilityCfg,
+          "output": OutputCfg, "prep": PrepCfg}
+TOP_KEYS = {"name": str, "seed": int}
+
+
+def _coerce(where, key, default, value):
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise InputError(f"{where}: key '{key}' must be true or false, got {value!r}")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InputError(f"{where}: key '{key}' must be an integer, got {value!r}")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(f"{where}: key '{key}' must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise InputError(f"{where}: key '{key}' must be finite, got {value!r}")
+        return float(value)
+    if isinstance(default, str) and key != "dt":
+        if not isinstance(value, str):
+            raise InputError(f"{where}: key '{key}' must be a string, got {value!r}")
+        return value
+    if isinstance(default, tuple):
+        if not isinstance(value, list) or len(value) != len(default):
+            raise InputError(f"{where}: key '{key}' must be a list of {len(default)} values, got {value!r}")
+        return tuple(_coerce(where, key, d, v) for d, v in zip(default, value))
+    return value
+
+
+def scene_from_dict(data: dict, source: str = "<dict>") -> Scene:
+    """Build and validate a Scene from a parsed TOML dict."""
+    kw = {}
+    for key, value in data.items():
+        if key in TOP_KEYS:
+            kw[key] = _coerce(f"{source}", key, TOP_KEYS[key](), value)
+        elif key == "freeze_thaw":
+            if not isinstance(value, dict):
+                raise InputError(f"{source}: [freeze_thaw] must be a table")
+            kw[key] = value
+        elif key in TABLES:
+            if not isinstance(value, dict):
+                raise InputError(f"{source}: '{key}' must be a table ([{key}])")
+            cls = TABLES[key]
+            defaults = cls()
+            names = {f.name for f in fields(cls)}
+            sub = {}
+            for k2, v2 in value.items():
+                if k2 not in names:
+                    raise InputError(f"{source}: table [{key}]: unknown key '{k2}'; known keys: "
+                                     + ", ".join(sorted(names)))
+                sub[k2] = _coerce(f"{source}: table [{key}]", k2, getattr(defaults, k2), v2)
+            kw[key] = cls(**sub)
+        else:
+            raise InputError(f"{source}: unknown table or key '{key}'; known: "
+                             + ", ".join(sorted([*TOP_KEYS, *TABLES, "freeze_thaw"])))
+    sc = Scene(**kw, source=source)
+    _validate(sc, source)
+    return sc
+
+
+def load_scene(path) -> Scene:
+    """Read and validate a scene TOML file. Raises InputError naming the
+    file, table and key of the first problem."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: scene file not found")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    return scene_from_dict(data, str(path))
+
+
+def _validate(sc: Scene, src: str):
+    def bad(table, key, msg):
+        raise InputError(f"{src}: table [{table}]: key '{key}' {msg}")
+
+    c = sc.container
+    if c.kind not in ("cylinder", "box"):
+        bad("container", "kind", f"is {c.kind!r}, expected 'cylinder' or 'box'")
+    if c.kind == "cylinder" and not c.diameter > 0:
+        bad("container", "diameter", "must be > 0 (m)")
+    if c.kind == "box" and not all(x > 0 for x in c.size):
+        bad("container", "size", "must be > 0 on each axis (m)")
+    if c.lid_height < 0:
+        bad("container", "lid_height", "must be >= 0 (0 = no lid)")
+    g = sc.grains
+    if g.count < 0:
+        bad("grains", "count", "must be >= 0")
+    if not g.diameter > 0:
+        bad("grains", "diameter", "must be > 0 (m)")
+    if not 0 <= g.size_spread < 1:
+        bad("grains", "size_spread", "must be in [0, 1)")
+    if not g.density > 0:
+        bad("grains", "density", "must be > 0 (kg/m^3)")
+    if c.kind == "cylinder" and g.diameter * (1 + g.size_spread) >= c.diameter:
+        bad("grains", "diameter", f"must be smaller than the tube diameter {c.diameter}")
+    k = sc.contact
+    if k.model not in ("linear", "hertz"):
+        bad("contact", "model", f"is {k.model!r}, expected 'linear' or 'hertz'")
+    if not k.kn > 0:
+        bad("contact", "kn", "must be > 0")
+    for key in ("restitution",):
+        if not 0 <= getattr(k, key) <= 1:
+            bad("contact", key, "must be in [0, 1]")
+    for key in ("kt_ratio", "damping_t_ratio", "friction", "rolling_friction"):
+        if getattr(k, key) < 0:
+            bad("contact", key, "must be >= 0")
+    if k.wall_restitution > 1:
+        bad("contact", "wall_restitution", "must be <= 1 (< 0: same as restitution)")
+    t = sc.time
+    if isinstance(t.dt, str):
+        if t.dt != "auto":
+            bad("time", "dt", f"is {t.dt!r}, expected a number (s) or \"auto\"")
+    elif isinstance(t.dt, bool) or not isinstance(t.dt, (int, float)) or not t.dt > 0:
+        bad("time", "dt", f"is {t.dt!r}, expected a positive number (s) or \"auto\"")
+    if not 0 < t.dt_fraction <= 0.2:
+        bad("time", "dt_fraction", "must be in (0, 0.2] (stability limit t_c/5)")
+    if not t.skin > 0:
+        bad("time", "skin", "must be > 0 (grain diameters)")
+    s = sc.stability
+    if not s.max_overlap > 0:
+        bad("stability", "max_overlap", "must be > 0")
+    if s.check_every < 1:
+        bad("stability", "check_every", "must be >= 1")
+    p = sc.prep
+    if p.method != "rain":
+        bad("prep", "method", f"is {p.method!r}, expected 'rain'")
+    if not p.ke_threshold > 0:
+        bad("prep", "ke_threshold", "must be > 0")
+    if not p.max_time > 0:
+        bad("prep", "max_time", "must be > 0 (s)")
+    if p.check_every < 1:
+        bad("prep", "check_every", "must be >= 1")
+    if not 0 < p.column_fraction < 0.5:
+        bad("prep", "column_fraction", "must be in (0, 0.5)")
+    if sc.output.snapshot_every < 0:
+        bad("output", "snapshot_every", "must be >= 0")
