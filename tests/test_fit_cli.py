@@ -179,3 +179,14 @@ def test_read_series_defaults(tmp_path):
     assert x.tolist() == [0, 1, 2] and s is None
     _, y, s = read_series(p, y_col="eta_err")
     assert s is None  # automatic sigma only for y = eta
+
+
+def test_cli_module_is_light():
+    # team rule: ftlab/<stage>/cli.py imports only argparse at import time
+    import subprocess
+    import sys
+
+    code = ("import sys, ftlab.fit.cli; "
+            "print(','.join(m for m in ('lmfit', 'scipy', 'numpy', 'pandas', 'matplotlib') if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == ""

@@ -206,7 +206,7 @@ class FitReport:
             lines.append("  confidence intervals (lmfit conf_interval):")
             for name, c in self.ci.items():
                 lines.append(
-                    f"    {name:<8} 1σ [{_g(c.get('-1s'))}, {_g(c.get('+1s'))}]  "
+                    f"    {name:<10} 1σ [{_g(c.get('-1s'))}, {_g(c.get('+1s'))}]  "
                     f"2σ [{_g(c.get('-2s'))}, {_g(c.get('+2s'))}]"
                 )
         lines.append(
