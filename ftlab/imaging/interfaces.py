@@ -227,6 +227,10 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
         ok = _robust(rows, floor=2.0, upper_only=True)
         frac = float(ok.mean()) if ok.size else 0.0
         out["grain_cols_frac"] = frac
+        early = float((np.isfinite(rows) & ~ok).mean()) if ok.size else 0.0
+        if early > 0.05:
+            # edges well above the bed in many columns: cracks, bubbles or debris in the water/ice
+            gflags.append("textured_water")
         if ok.sum() >= 3:
             r = rows[ok] + (r0 - napr)
             out["grain_row_px"] = float(r.mean())
@@ -319,7 +323,7 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
             ratio = float(np.median(P[wr])) / air
             if ratio < opts.cloudy_ratio:
                 gflags.append("cloudy_ice")
-        if float(np.max(Ss[wr])) > s_clear + 0.3 * (s_bed - s_clear):
+        if float(np.max(Ss[wr])) > s_clear + 0.3 * (s_bed - s_clear) and "textured_water" not in gflags:
             gflags.append("textured_water")
     out["grain_ok"] = not gflags
     out["grain_flag"] = ";".join(gflags)
