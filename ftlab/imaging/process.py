@@ -42,7 +42,20 @@ def _worker(args):
         return None, why
     if shape is not None and img.shape != shape:
         return None, f"size {img.shape[1]}x{img.shape[0]} differs from the series' {shape[1]}x{shape[0]}"
-    return measure_interfaces(img, geom, opts), ""
+    try:
+        return measure_interfaces(img, geom, opts), ""
+    except (ValueError, IndexError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        # one odd frame must not stop the series: it becomes a flagged row
+        return None, f"detector error: {type(exc).__name__}: {exc}"
+
+
+def _init_worker():
+    import cv2
+
+    cv2.setNumThreads(1)
+
+
+BATCH = 64  # frames held in memory at a time
 
 
 def process_frames(frames, *, times=None, fps: float | None = None, temperature=None,
@@ -108,13 +121,12 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     if temperature is not None:
         log = temperature if isinstance(temperature, pd.DataFrame) else read_temperature(temperature)
     n = len(src)
-    raws = list(src.iter_raw())
     # --- reference: the first readable frame(s) give the tube -----------------
     geom = None
     shape = None
     first_reason = ""
     ref_imgs = []
-    for raw, reason in raws:
+    for raw, reason in src.iter_raw():
         img, why = (None, reason) if reason else decode(raw)
         if img is None:
             first_reason = first_reason or why
@@ -134,15 +146,25 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
         geom = detect_tube(ref, name=src.names[0])
     mpp, how = calibration(geom, mm_per_px, tube_outer_mm)
     # --- every frame ----------------------------------------------------------------
-    jobs = [(raw, reason, geom, opts, shape) for raw, reason in raws]
+    jobs = ((raw, reason, geom, opts, shape) for raw, reason in src.iter_raw())
+    bar = _progress(n, progress)
+    results = []
     if workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(workers) as ex:
-            it = ex.map(_worker, jobs, chunksize=4)
-            results = list(_progress(it, n, progress))
+        with ProcessPoolExecutor(workers, initializer=_init_worker) as ex:
+            while True:
+                batch = [j for _, j in zip(range(BATCH), jobs)]
+                if not batch:
+                    break
+                for r in ex.map(_worker, batch, chunksize=max(1, len(batch) // (4 * workers))):
+                    results.append(r)
+                    bar.update(1)
     else:
-        results = [_worker(j) for j in _progress(jobs, n, progress)]
+        for j in jobs:
+            results.append(_worker(j))
+            bar.update(1)
+    bar.close()
     rows = []
     for i, (res, why) in enumerate(results):
         row = dict(frame=i, file=src.names[i], time_s=float(t[i]))
@@ -191,11 +213,9 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     return df
 
 
-def _progress(it, n, on):
-    if not on:
-        return it
+def _progress(n, on):
     import sys
 
     from tqdm import tqdm
 
-    return tqdm(it, total=n, desc="frames", file=sys.stderr)
+    return tqdm(total=n, desc="frames", file=sys.stderr, disable=not on)
