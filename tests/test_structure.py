@@ -386,3 +386,19 @@ def test_cli(tmp_path, pile, capsys):
     rc = main(["voronoi", str(tmp_path / "p.dump"), "--out", str(out), "--cylinder-radius", "5",
                "--bulk-margin", "1.0"])
     assert rc == 2 and "different run" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("lid", [10.0, None])
+def test_bulk_only_path_matches(pile, lid):
+    # cells="bulk" (the per-cycle fast path) skips wall cells but must give the same
+    # bulk set, the same bulk volumes and so the same summary as building every cell
+    P, r, _ = pile
+    cyl = Cylinder(5.0, 0.0, lid)
+    full = voronoi_cells(P, r, cyl, bulk_margin=1.0)
+    fast = voronoi_cells(P, r, cyl, bulk_margin=1.0, cells="bulk")
+    assert (full.bulk == fast.bulk).all() and full.bulk.sum() > 50
+    b = full.bulk == 1
+    np.testing.assert_array_equal(full.volume[b], fast.volume[b])
+    assert bulk_summary(full) == bulk_summary(fast)
+    skipped = fast.at_wall == -1
+    assert skipped.sum() > 50 and (fast.volume_ok[skipped] == 0).all() and (fast.volume[skipped] == 0).all()

@@ -55,66 +55,107 @@ def _init_box(fa, fn, fl, x0, x1, y0, y1, z0, z1):
 
 
 @njit(cache=True)
-def _cuts(fa, fn, nf, nx, ny, nz, d, eps):
-    """True when some vertex lies beyond the plane n.x = d (by more than eps)."""
-    for f in range(nf):
-        for k in range(fn[f]):
-            if fa[f, k, 0] * nx + fa[f, k, 1] * ny + fa[f, k, 2] * nz - d > eps:
-                return True
-    return False
+def _bbox(fa, fn, bb, f):
+    for c in range(3):
+        lo = fa[f, 0, c]
+        hi = lo
+        for k in range(1, fn[f]):
+            x = fa[f, k, c]
+            if x < lo:
+                lo = x
+            elif x > hi:
+                hi = x
+        bb[f, 2 * c] = lo
+        bb[f, 2 * c + 1] = hi
 
 
 @njit(cache=True)
-def _cut(fa, fn, fl, nf, nx, ny, nz, d, label, eps, fb, fbn, fbl, cap):
-    """Keep the part of the polyhedron (fa, fn, fl, nf) with n.x <= d; write it
-    to (fb, fbn, fbl). Returns the new face count, or -1 on buffer overflow."""
-    MF = fb.shape[0]
-    MV = fb.shape[1]
+def _cut(fa, fn, fl, bb, nf, nx, ny, nz, d, label, eps, tmp, cap, ang, order):
+    """Keep the part of the polyhedron (fa, fn, fl, nf) with n.x <= d, in place.
+
+    ``bb[f]`` is the bounding box of face f (x0, x1, y0, y1, z0, z1): faces
+    whose box lies inside the half-space are skipped without looking at their
+    vertices. Returns the new face count (unchanged when the plane cuts
+    nothing), or -1 on buffer overflow."""
+    MF = fa.shape[0]
+    MV = fa.shape[1]
     ncap = 0
-    nout = 0
+    w = 0
+    changed = False
     for f in range(nf):
-        m = fn[f]
-        k_out = 0
-        prev = m - 1
-        dprev = fa[f, prev, 0] * nx + fa[f, prev, 1] * ny + fa[f, prev, 2] * nz - d
-        for k in range(m):
-            dk = fa[f, k, 0] * nx + fa[f, k, 1] * ny + fa[f, k, 2] * nz - d
-            pin = dprev <= eps
-            kin = dk <= eps
-            if pin != kin:
-                # canonical intersection: from the inside vertex to the outside one
-                if pin:
-                    a = prev; da = dprev; b = k; db = dk
+        # farthest corner of the face's box along n
+        far = ((bb[f, 1] if nx > 0 else bb[f, 0]) * nx + (bb[f, 3] if ny > 0 else bb[f, 2]) * ny
+               + (bb[f, 5] if nz > 0 else bb[f, 4]) * nz - d)
+        keep = True
+        if far > eps:
+            m = fn[f]
+            n_out = 0
+            for k in range(m):
+                if fa[f, k, 0] * nx + fa[f, k, 1] * ny + fa[f, k, 2] * nz - d > eps:
+                    n_out += 1
+            if n_out == m:
+                keep = False
+                changed = True
+            elif n_out > 0:
+                changed = True
+                k_out = 0
+                prev = m - 1
+                dprev = fa[f, prev, 0] * nx + fa[f, prev, 1] * ny + fa[f, prev, 2] * nz - d
+                for k in range(m):
+                    dk = fa[f, k, 0] * nx + fa[f, k, 1] * ny + fa[f, k, 2] * nz - d
+                    pin = dprev <= eps
+                    kin = dk <= eps
+                    if pin != kin:
+                        # canonical intersection: from the inside vertex to the outside one
+                        if pin:
+                            a = prev; da = dprev; b = k; db = dk
+                        else:
+                            a = k; da = dk; b = prev; db = dprev
+                        t = da / (da - db)
+                        if t < 0.0:
+                            t = 0.0
+                        elif t > 1.0:
+                            t = 1.0
+                        if k_out >= MV or ncap >= cap.shape[0]:
+                            return -1
+                        for c in range(3):
+                            x = fa[f, a, c] + t * (fa[f, b, c] - fa[f, a, c])
+                            tmp[k_out, c] = x
+                            cap[ncap, c] = x
+                        k_out += 1
+                        ncap += 1
+                    if kin:
+                        if k_out >= MV:
+                            return -1
+                        for c in range(3):
+                            tmp[k_out, c] = fa[f, k, c]
+                        k_out += 1
+                    prev = k
+                    dprev = dk
+                if k_out < 3:
+                    keep = False
                 else:
-                    a = k; da = dk; b = prev; db = dprev
-                t = da / (da - db)
-                if t < 0.0:
-                    t = 0.0
-                elif t > 1.0:
-                    t = 1.0
-                if k_out >= MV or ncap >= cap.shape[0]:
-                    return -1
-                for c in range(3):
-                    x = fa[f, a, c] + t * (fa[f, b, c] - fa[f, a, c])
-                    fb[nout, k_out, c] = x
-                    cap[ncap, c] = x
-                k_out += 1
-                ncap += 1
-            if kin:
-                if k_out >= MV:
-                    return -1
-                for c in range(3):
-                    fb[nout, k_out, c] = fa[f, k, c]
-                k_out += 1
-            prev = k
-            dprev = dk
-        if k_out >= 3:
-            fbn[nout] = k_out
-            fbl[nout] = fl[f]
-            nout += 1
-            if nout >= MF:
-                return -1
+                    for k in range(k_out):
+                        for c in range(3):
+                            fa[f, k, c] = tmp[k, c]
+                    fn[f] = k_out
+                    _bbox(fa, fn, bb, f)
+        if keep:
+            if w != f:
+                for k in range(fn[f]):
+                    for c in range(3):
+                        fa[w, k, c] = fa[f, k, c]
+                fn[w] = fn[f]
+                fl[w] = fl[f]
+                for c in range(6):
+                    bb[w, c] = bb[f, c]
+            w += 1
+    if not changed:
+        return nf
+    nout = w
     if ncap >= 3:
+        if nout >= MF:
+            return -1
         # order the cap's points counter-clockwise about the outward normal n
         nn = np.sqrt(nx * nx + ny * ny + nz * nz)
         ux = nx / nn; uy = ny / nn; uz = nz / nn
@@ -134,11 +175,17 @@ def _cut(fa, fn, fl, nf, nx, ny, nz, d, label, eps, fb, fbn, fbl, cap):
         for i in range(ncap):
             cx += cap[i, 0]; cy += cap[i, 1]; cz += cap[i, 2]
         cx /= ncap; cy /= ncap; cz /= ncap
-        ang = np.empty(ncap)
+        # insertion sort by angle (caps are small), in the preallocated buffers
         for i in range(ncap):
             px = cap[i, 0] - cx; py = cap[i, 1] - cy; pz = cap[i, 2] - cz
-            ang[i] = np.arctan2(px * e2x + py * e2y + pz * e2z, px * e1x + py * e1y + pz * e1z)
-        order = np.argsort(ang)
+            a_i = np.arctan2(px * e2x + py * e2y + pz * e2z, px * e1x + py * e1y + pz * e1z)
+            j = i
+            while j > 0 and ang[j - 1] > a_i:
+                ang[j] = ang[j - 1]
+                order[j] = order[j - 1]
+                j -= 1
+            ang[j] = a_i
+            order[j] = i
         k_out = 0
         lx = 0.0; ly = 0.0; lz = 0.0
         for j in range(ncap):
@@ -148,16 +195,17 @@ def _cut(fa, fn, fl, nf, nx, ny, nz, d, label, eps, fb, fbn, fbl, cap):
                 continue  # the same point, reached from the two faces of one edge
             if k_out >= MV:
                 return -1
-            fb[nout, k_out, 0] = x; fb[nout, k_out, 1] = y; fb[nout, k_out, 2] = z
+            fa[nout, k_out, 0] = x; fa[nout, k_out, 1] = y; fa[nout, k_out, 2] = z
             lx = x; ly = y; lz = z
             k_out += 1
         if k_out > 1:
-            f0 = fb[nout, 0]
-            if abs(f0[0] - lx) <= eps and abs(f0[1] - ly) <= eps and abs(f0[2] - lz) <= eps:
+            if (abs(fa[nout, 0, 0] - lx) <= eps and abs(fa[nout, 0, 1] - ly) <= eps
+                    and abs(fa[nout, 0, 2] - lz) <= eps):
                 k_out -= 1
         if k_out >= 3:
-            fbn[nout] = k_out
-            fbl[nout] = label
+            fn[nout] = k_out
+            fl[nout] = label
+            _bbox(fa, fn, bb, nout)
             nout += 1
     return nout
 
@@ -220,8 +268,11 @@ def clip_cells(cells, P, nb_ptr, nb_idx, n_real, box, wall_kind, cx, cy, r_wall,
     MF = max_faces
     MV = max_face_verts
     fa = np.empty((MF, MV, 3)); fn = np.empty(MF, np.int64); fl = np.empty(MF, np.int64)
-    fb = np.empty((MF, MV, 3)); fbn = np.empty(MF, np.int64); fbl = np.empty(MF, np.int64)
+    bb = np.empty((MF, 6))
+    tmp = np.empty((MV, 3))
     cap = np.empty((2 * MF, 3))
+    cap_ang = np.empty(2 * MF)
+    cap_order = np.empty(2 * MF, np.int64)
     dphi = 2.0 * np.pi / n_facets if n_facets > 0 else 0.0
     r_in = r_wall * np.cos(np.pi / n_facets) if n_facets > 0 else r_wall
     mark = np.zeros(max(n_facets, 1), np.bool_)
@@ -229,6 +280,8 @@ def clip_cells(cells, P, nb_ptr, nb_idx, n_real, box, wall_kind, cx, cy, r_wall,
         i = cells[q]
         px = P[i, 0]; py = P[i, 1]; pz = P[i, 2]
         nf = _init_box(fa, fn, fl, box[0], box[1], box[2], box[3], box[4], box[5])
+        for f in range(nf):
+            _bbox(fa, fn, bb, f)
         flags = 0
         # neighbours, nearest first
         s = nb_ptr[i]; e = nb_ptr[i + 1]
@@ -237,32 +290,23 @@ def clip_cells(cells, P, nb_ptr, nb_idx, n_real, box, wall_kind, cx, cy, r_wall,
         for j in range(e - s):
             k = nbs[j]
             dist[j] = (P[k, 0] - px) ** 2 + (P[k, 1] - py) ** 2 + (P[k, 2] - pz) ** 2
-        order = np.argsort(dist)
+        nb_order = np.argsort(dist)
         for jj in range(e - s):
-            k = nbs[order[jj]]
+            k = nbs[nb_order[jj]]
             if k >= n_real or k == i:
                 continue
             nx = P[k, 0] - px; ny = P[k, 1] - py; nz = P[k, 2] - pz
             d = 0.5 * (nx * (P[k, 0] + px) + ny * (P[k, 1] + py) + nz * (P[k, 2] + pz))
-            if _cuts(fa, fn, nf, nx, ny, nz, d, eps * np.sqrt(dist[order[jj]])):
-                nf = _cut(fa, fn, fl, nf, nx, ny, nz, d, k, eps * np.sqrt(dist[order[jj]]), fb, fbn, fbl, cap)
-                if nf < 0:
-                    break
-                fa, fb = fb, fa
-                fn, fbn = fbn, fn
-                fl, fbl = fbl, fl
+            nf = _cut(fa, fn, fl, bb, nf, nx, ny, nz, d, k, eps * np.sqrt(dist[nb_order[jj]]), tmp, cap, cap_ang, cap_order)
+            if nf < 0:
+                break
         if nf >= 0 and wall_kind == WALL_TANGENT:
             rx = px - cx; ry = py - cy
             rr = np.sqrt(rx * rx + ry * ry)
             if rr > 0.0:
                 nx = rx / rr; ny = ry / rr
                 d = nx * cx + ny * cy + r_wall
-                if _cuts(fa, fn, nf, nx, ny, 0.0, d, eps):
-                    nf = _cut(fa, fn, fl, nf, nx, ny, 0.0, d, LABEL_WALL, eps, fb, fbn, fbl, cap)
-                    if nf >= 0:
-                        fa, fb = fb, fa
-                        fn, fbn = fbn, fn
-                        fl, fbl = fbl, fl
+                nf = _cut(fa, fn, fl, bb, nf, nx, ny, 0.0, d, LABEL_WALL, eps, tmp, cap, cap_ang, cap_order)
         elif nf >= 0 and wall_kind == WALL_PRISM:
             # facets that some vertex violates: |theta - phi_k| < arccos(r_in / r)
             any_mark = False
@@ -288,12 +332,7 @@ def clip_cells(cells, P, nb_ptr, nb_idx, n_real, box, wall_kind, cx, cy, r_wall,
                     phi = kk * dphi
                     nx = np.cos(phi); ny = np.sin(phi)
                     d = nx * cx + ny * cy + r_in
-                    if _cuts(fa, fn, nf, nx, ny, 0.0, d, eps):
-                        nf = _cut(fa, fn, fl, nf, nx, ny, 0.0, d, LABEL_WALL, eps, fb, fbn, fbl, cap)
-                        if nf >= 0:
-                            fa, fb = fb, fa
-                            fn, fbn = fbn, fn
-                            fl, fbl = fbl, fl
+                    nf = _cut(fa, fn, fl, bb, nf, nx, ny, 0.0, d, LABEL_WALL, eps, tmp, cap, cap_ang, cap_order)
         if nf < 0:
             out_vol[q] = 0.0
             out_nface[q] = 0

@@ -108,7 +108,8 @@ def _clip(cells, P, tri, n_real, box, wall_kind, cx, cy, r_wall, n_facets, scale
 
 
 def voronoi_cells(positions, radii, container, *, ids=None, bulk_margin: float = 2.0, top=None,
-                  engine: str = "qhull", wall: str = "prism", wall_facets: int = 2048) -> pd.DataFrame:
+                  engine: str = "qhull", wall: str = "prism", wall_facets: int = 2048,
+                  cells: str = "all") -> pd.DataFrame:
     """Voronoi cell of every grain, clipped by the container.
 
     Parameters
@@ -138,6 +139,13 @@ def voronoi_cells(positions, radii, container, *, ids=None, bulk_margin: float =
         How the curved wall clips cells (module docstring).
     wall_facets : int
         M, the number of facets of the prism standing in for the cylinder.
+    cells : "all" or "bulk"
+        ``"bulk"`` builds only the cells that can be bulk (and the top layer of
+        an open pile, which fixes the free surface): the fast path for per-cycle
+        bulk statistics. Cells not built there have ``volume = 0``, ``faces = 0``,
+        ``volume_ok = 0`` and ``at_wall = at_bottom = at_top = -1`` (not
+        computed). Bulk cells, bulk flags and ``bulk_summary`` are identical to
+        ``"all"``.
 
     Returns
     -------
@@ -148,13 +156,17 @@ def voronoi_cells(positions, radii, container, *, ids=None, bulk_margin: float =
         that of a physical cell: the cell is closed only by the artificial top
         plane of an open pile; the volume is still a finite number there, never
         NaN), ``at_wall``, ``at_bottom``, ``at_top`` (0/1: the cell touches it).
-        ``df.attrs`` holds the container, ``z_surface``, the engine and wall model.
+        ``df.attrs`` holds the container, ``z_surface`` (for an open top: the 10th
+        percentile of the centre heights of the open cells within R - margin of
+        the axis), the engine and wall model.
     """
     P, r, ids = _as_arrays(positions, radii, ids)
     if engine not in ENGINES:
         raise InputError(f"engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
     if wall not in WALLS:
         raise InputError(f"wall: expected one of {', '.join(WALLS)}, got {wall!r}")
+    if cells not in ("all", "bulk"):
+        raise InputError(f"cells: expected 'all' or 'bulk', got {cells!r}")
     if not (np.isfinite(bulk_margin) and bulk_margin >= 0):
         raise InputError(f"bulk_margin: expected a length >= 0 in grain diameters, got {bulk_margin!r}")
     d = 2.0 * float(np.median(r))
@@ -165,10 +177,10 @@ def voronoi_cells(positions, radii, container, *, ids=None, bulk_margin: float =
         return df
     if not isinstance(container, Cylinder):
         raise InputError(f"container: expected ftlab.structure.Cylinder or PeriodicBox, got {type(container).__name__}")
-    return _cylinder(P, r, ids, container, d, bulk_margin, top, engine, wall, int(wall_facets))
+    return _cylinder(P, r, ids, container, d, bulk_margin, top, engine, wall, int(wall_facets), cells)
 
 
-def _cylinder(P, r, ids, cyl: Cylinder, d, bulk_margin, top, engine, wall, M):
+def _cylinder(P, r, ids, cyl: Cylinder, d, bulk_margin, top, engine, wall, M, which="all"):
     from ftlab.structure import _clip as K
     from ftlab.structure._delaunay import circumcenters, delaunay_volumes
 
@@ -247,35 +259,53 @@ def _cylinder(P, r, ids, cyl: Cylinder, d, bulk_margin, top, engine, wall, M):
             # voro++ cells: exact where qhull says the cell lies inside the tube
             vol[ok] = v[ok]
             nface[ok] = f[ok]
+    m = bulk_margin * d
+    inner = rho <= R - m
+    skipped = np.zeros(n, bool)
+    if which == "bulk" and todo.size:
+        never = ~inner[todo] | (P[todo, 2] < z0 + m)
+        if not open_top:
+            never |= P[todo, 2] > z1 - m
+        skipped[todo[never]] = True
+        todo = todo[~never]
     if todo.size:
         v, f, fl = _clip(todo, PG, tri, n, box, wall_kind, cx, cy, r_wall, n_fac, scale, area_tol)
         vol[todo] = v
         nface[todo] = f
         flags[todo] = fl
-    if np.any(flags & K.FLAG_BOXSIDE) and wall_kind == K.WALL_TANGENT:
-        pass  # with a tangent plane, a cell may still reach the bounding box's side: voro++ does the same
-    if not np.all(np.isfinite(vol)) or np.any(vol <= 0):
-        bad = int(np.nonzero(~(np.isfinite(vol) & (vol > 0)))[0][0])
+    vol[skipped] = 0.0
+    nface[skipped] = 0
+    good = ~skipped
+    if not np.all(np.isfinite(vol[good])) or np.any(vol[good] <= 0):
+        bad = int(np.nonzero(good & ~(np.isfinite(vol) & (vol > 0)))[0][0])
         raise NumericalError(f"Voronoi: cell of grain {ids[bad]} came out with volume {vol[bad]!r}; "
                              f"this needs a look (engine={engine!r}, wall={wall!r})")
     at_wall = (flags & K.FLAG_WALL) > 0
     at_bottom = (flags & K.FLAG_BOTTOM) > 0
     at_top = (flags & K.FLAG_TOP) > 0
-    volume_ok = ~(at_top & open_top)
+    volume_ok = ~(at_top & open_top) & good
     if open_top:
-        zs = P[at_top, 2]
+        zs = P[at_top & inner, 2]
+        if zs.size == 0:
+            zs = P[at_top, 2]
         z_surface = float(np.percentile(zs, 10)) if zs.size else z1
     else:
         z_surface = z1
-    m = bulk_margin * d
-    bulk = (rho <= R - m) & (P[:, 2] >= z0 + m) & (P[:, 2] <= z_surface - m) & volume_ok
+    bulk = inner & (P[:, 2] >= z0 + m) & (P[:, 2] <= z_surface - m) & volume_ok
+
+    def flag(a):
+        a = a.astype(np.int8)
+        a[skipped] = -1
+        return a
+
     df = pd.DataFrame({
         "id": ids, "x": P[:, 0], "y": P[:, 1], "z": P[:, 2], "radius": r, "volume": vol,
         "bulk": bulk.astype(np.int8), "faces": nface,
-        "volume_ok": volume_ok.astype(np.int8), "at_wall": at_wall.astype(np.int8),
-        "at_bottom": at_bottom.astype(np.int8), "at_top": at_top.astype(np.int8),
+        "volume_ok": volume_ok.astype(np.int8), "at_wall": flag(at_wall),
+        "at_bottom": flag(at_bottom), "at_top": flag(at_top),
     })
     df.attrs.update(container=repr(cyl), engine=engine, wall=wall, wall_facets=M if wall == "prism" else None,
+                    cells=which,
                     z_top_plane=z1, open_top=open_top, z_surface=z_surface,
                     bulk_margin=float(bulk_margin), grain_diameter=d)
     return df
@@ -316,6 +346,8 @@ def _periodic(P, r, ids, box: PeriodicBox, engine):
     w = 3.0 * spacing
     shifts = np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij")).reshape(3, -1).T
     shifts = shifts[np.any(shifts != 0, axis=1)]
+    # distance of each point to the nearest face of the box
+    dface = np.min(np.minimum(P - lo, lo + L - P), axis=1)
     for attempt in range(6):
         w = min(w, float(L.min()))
         imgs = (P[None, :, :] + (shifts * L)[:, None, :]).reshape(-1, 3)
@@ -324,17 +356,21 @@ def _periodic(P, r, ids, box: PeriodicBox, engine):
         tri = _delaunay(PG, "positions")
         C = circumcenters(PG, tri)
         S = tri.simplices
-        # a cell is exact when every point within 2 rho_i (rho_i: its farthest vertex) is present
-        dist = np.linalg.norm(C[:, None, :] - PG[S], axis=2)  # (T, 4): circumradius per vertex slot
-        rho = np.zeros(PG.shape[0])
-        np.maximum.at(rho, S.ravel(), dist.ravel())
-        need = 2.0 * float(rho[:n].max())
-        if need <= w:
+        # cell i is exact when every point within 2 rho_i of p_i is present (rho_i: its
+        # farthest vertex), i.e. when 2 rho_i <= w + (distance of p_i to the box's faces)
+        rad = np.linalg.norm(C - PG[S[:, 0]], axis=1)
+        flat = S.ravel()
+        o = np.argsort(flat, kind="stable")
+        fs = flat[o]
+        starts = np.searchsorted(fs, np.arange(n + 1))  # point n..: the images, never empty
+        rho = np.maximum.reduceat(np.repeat(rad, 4)[o], starts)[:n]
+        short = 2.0 * rho - dface - w
+        if short.max() <= 0:
             break
         if w >= L.min():
             raise InputError(f"positions: {n} points are too few for a periodic tessellation of this box "
-                             f"(a cell reaches {need / 2:.3g}, box side {L.min():.3g})")
-        w = 1.05 * need
+                             f"(a cell reaches {rho.max():.3g}, box side {L.min():.3g})")
+        w = 1.05 * (w + short.max())
     if engine == "clip":
         from ftlab.structure import _clip as K
         bx = (lo[0] - w, lo[0] + L[0] + w, lo[1] - w, lo[1] + L[1] + w, lo[2] - w, lo[2] + L[2] + w)

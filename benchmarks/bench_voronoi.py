@@ -1,0 +1,101 @@
+"""Voronoi cells: speed (cells/s) for 2 000, 10 000, 100 000 grains, and route agreement.
+
+Packings: random sequential addition (RSA) of spheres of diameter d = 1 in the
+paper's tube (radius 5 d), the height growing with N (so the wall share is
+the same and the cost should grow linearly); and N Poisson points in a
+periodic box. Engines are timed side by side, medians over repeats (the
+machine is shared: compare ratios within one run).
+
+    .venv/bin/python benchmarks/bench_voronoi.py            # 2k, 10k, 100k
+    .venv/bin/python benchmarks/bench_voronoi.py --n 2000 10000 --repeat 5
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ftlab.structure import Cylinder, PeriodicBox, voronoi_cells
+
+
+def rsa_tube(n, R=5.0, d=1.0, phi=0.30, seed=0):
+    """About n non-overlapping spheres in a tube of radius R, by batched RSA."""
+    rng = np.random.default_rng(seed)
+    H = n * (np.pi / 6 * d**3) / (phi * np.pi * R**2)
+    acc = np.empty((0, 3))
+    for _ in range(200):
+        m = max(1000, 2 * (n - len(acc)))
+        r = np.sqrt(rng.random(m)) * (R - d / 2)
+        a = rng.random(m) * 2 * np.pi
+        c = np.column_stack([r * np.cos(a), r * np.sin(a), d / 2 + rng.random(m) * (H - d)])
+        if len(acc):
+            dist, _ = cKDTree(acc).query(c, distance_upper_bound=d)
+            c = c[~np.isfinite(dist)]
+        # greedy within the batch: drop the later point of each close pair
+        pairs = cKDTree(c).query_pairs(d, output_type="ndarray")
+        drop = np.zeros(len(c), bool)
+        for i, j in pairs[np.argsort(pairs[:, 1])]:
+            if not drop[i]:
+                drop[j] = True
+        acc = np.vstack([acc, c[~drop]])
+        if len(acc) >= n:
+            break
+    acc = acc[:n]
+    return acc, Cylinder(R, 0.0, H)
+
+
+def timed(fn, repeat):
+    ts = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts)), out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, nargs="+", default=[2000, 10000, 100000])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", help="write the results here")
+    a = ap.parse_args(argv)
+    # warm the numba cache and imports
+    P, cyl = rsa_tube(500)
+    voronoi_cells(P, 0.5, cyl)
+    rows = []
+    for n in a.n:
+        P, cyl = rsa_tube(n)
+        rep = a.repeat if n <= 20000 else 1
+        res = {}
+        for eng, wall in (("qhull", "prism"), ("qhull", "tangent"), ("clip", "prism"), ("voro++", "prism")):
+            t, df = timed(lambda: voronoi_cells(P, 0.5, cyl, engine=eng, wall=wall), rep)
+            res[(eng, wall)] = df
+            rows.append({"case": "tube", "n": n, "engine": eng, "wall": wall, "s": t, "cells_per_s": n / t,
+                         "sum_over_tube_minus_1": float(df.volume.sum() / cyl.volume() - 1),
+                         "wall_cells": int(df.at_wall.sum()), "bulk": int(df.bulk.sum())})
+            print(f"tube  N={n:>6} {eng:>6}/{wall:<7} {t:7.3f} s  {n / t:9.0f} cells/s  "
+                  f"sum/(pi R^2 H) - 1 = {rows[-1]['sum_over_tube_minus_1']:+.2e}", flush=True)
+        ref = res[("qhull", "prism")]
+        inner = (ref.at_wall + ref.at_bottom + ref.at_top).to_numpy() == 0
+        for key, df in res.items():
+            rel = np.abs(df.volume.to_numpy() - ref.volume.to_numpy()) / ref.volume.to_numpy()
+            print(f"      vs qhull/prism: {key[0]:>6}/{key[1]:<7} interior max rel {rel[inner].max():.1e}, "
+                  f"all cells max rel {rel.max():.1e}")
+            rows.append({"case": "agreement", "n": n, "engine": key[0], "wall": key[1],
+                         "interior_max_rel": float(rel[inner].max()), "all_max_rel": float(rel.max())})
+        L = n ** (1 / 3)
+        pts = np.random.default_rng(1).random((n, 3)) * L
+        for eng in ("qhull", "voro++"):
+            t, df = timed(lambda: voronoi_cells(pts, 0.01, PeriodicBox((0, 0, 0), (L, L, L)), engine=eng), rep)
+            rows.append({"case": "periodic", "n": n, "engine": eng, "s": t, "cells_per_s": n / t})
+            print(f"box   N={n:>6} {eng:>6}         {t:7.3f} s  {n / t:9.0f} cells/s", flush=True)
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(rows, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
