@@ -53,7 +53,8 @@ def write_heights(path: Path, cycles: int = 3, frames_per_cycle: int = 10, with_
             hw = -0.05 * c + 1.1 * dh
             rows.append({"frame": len(rows), "file": f"frame_{len(rows):04d}.png", "time_s": t,
                          "grain_row_px": 300.0 - 20 * hg, "water_row_px": 100.0 - 20 * hw,
-                         "h_grain_mm": hg, "h_water_mm": hw, "grain_quality": 1.0, "water_quality": 1.0,
+                         "h_grain_mm": hg, "h_water_mm": hw, "frame_ok": True, "frame_flag": "",
+                         "grain_ok": True, "grain_flag": "", "water_ok": True, "water_flag": "",
                          **({"T_pile_C": T, "cycle": c} if with_temperature else {})})
     pd.DataFrame(rows).to_csv(path, index=False)
     return path

@@ -424,7 +424,7 @@ def _overlay(R: _Report, s, c, plots) -> str:
         what = "start of the cycle" if i == 0 else "highest grain level"
         titles.append(f"{path.name}, t = {float(row['time_s']):.0f} s ({what})")
     if frames:
-        parts.append(R.fig(F.frame_overlay(plots, frames, shown, titles), "frame_interfaces",
+        parts.append(R.fig(F.frame_overlay(plots, frames, shown, titles, tube=s.tube), "frame_interfaces",
                            f"{s.label}, cycle {c}: frames with their detected grain and water interfaces "
                            "(heights.csv rows), at the start of the cycle and at the highest grain level."))
     return "".join(parts)
@@ -510,7 +510,8 @@ def _provenance_section(R: _Report, exps, sims, record) -> str:
     for s in sims:
         parts.append(f"<h3>Simulation {escape(s.label)}: {escape(str(s.run_dir))}</h3>")
         if s.manifest:
-            keep = {k: v for k, v in s.manifest.items() if not isinstance(v, (dict, list))}
+            keep = {k: v for k, v in s.manifest.items()
+                    if not isinstance(v, (dict, list)) and not (isinstance(v, str) and "\n" in v)}
             parts.append(H.table(["manifest key", "value"], [[k, v] for k, v in keep.items()]))
         if s.scene:
             parts.append("<details open><summary>scene parameters (resolved scene.toml)</summary>"

@@ -177,6 +177,9 @@ def _scene_with(src: Path, overrides: dict, dst: Path) -> Path:
     import tomli_w
 
     scene = tomllib.loads(src.read_text())
+    ft = scene.get("freeze_thaw") or {}
+    if ft.get("pile") and not Path(ft["pile"]).is_absolute():
+        ft["pile"] = str((src.parent / ft["pile"]).resolve())  # relative to the scene file it came from
     for dotted, value in overrides.items():
         *tables, key = dotted.split(".")
         d = scene
@@ -259,7 +262,7 @@ def run_demo(out, *, quick: bool = False, quiet: bool = False, reduced: bool = F
             if frames.exists():
                 shutil.rmtree(frames)  # our own half-finished stage (no marker)
             synth.render_series(frames, eta_true, frames_per_cycle=cfg.frames_per_cycle, seed=seed,
-                                **cfg.render)
+                                progress=not quiet, **cfg.render)
 
         r_out = D.stage(f"render-{start}", r_in, [frames], render)
 
@@ -274,21 +277,27 @@ def run_demo(out, *, quick: bool = False, quiet: bool = False, reduced: bool = F
                 frames, times=times if times.is_file() else None,
                 temperature=temp if temp.is_file() else None,
                 mm_per_px=cal.get("mm_per_px"),
-                tube_outer_mm=None if cal.get("mm_per_px") else cal.get("tube_outer_mm"))
+                tube_outer_mm=None if cal.get("mm_per_px") else cal.get("tube_outer_mm"),
+                progress=not quiet)
             atomic_write_text(heights, df.to_csv(index=False))
+            # the tube geometry and calibration, as `ftlab images process` writes them
+            write_json(heights.with_suffix(".json"), json.loads(json.dumps(dict(df.attrs), default=str)))
 
         h_out = D.stage(f"heights-{start}", {"frames": _digest(r_out)}, [heights], process)
 
         eta_csv = folder / "eta.csv"
 
-        def cycles(heights=heights, eta_csv=eta_csv, eta0=float(eta_true[0])):
+        def cycles(heights=heights, eta_csv=eta_csv, frames=frames):
             import pandas as pd
 
             imaging = need("ftlab.imaging", "demo stage 'eta' (heights -> eta(n))", ("cycles_from_heights",))
-            df = imaging.cycles_from_heights(pd.read_csv(heights), eta0=eta0)
+            cal = _read_calibration(frames)
+            # as in the lab: eta from the weighed grain mass and the initial bed height
+            df = imaging.cycles_from_heights(pd.read_csv(heights), grain_mass_g=cal["grain_mass_g"],
+                                             h0_mm=cal["h0_mm"], tube_inner_mm=cal["tube_inner_mm"])
             atomic_write_text(eta_csv, df.to_csv(index=False))
 
-        D.stage(f"eta-{start}", {"heights": _digest(h_out), "eta0": float(eta_true[0])}, [eta_csv], cycles)
+        D.stage(f"eta-{start}", {"heights": _digest(h_out)}, [eta_csv], cycles)
         exp_inputs.append({"start": start, "eta": eta_csv, "heights": heights, "frames": frames,
                            "temperature": frames / "temperature.csv", "rendered": params})
 
@@ -305,7 +314,10 @@ def run_demo(out, *, quick: bool = False, quiet: bool = False, reduced: bool = F
 
         def simulate(scene=scene, run=run):
             ft = need("ftlab.sim.freeze_thaw", "demo stage 'sim' (DEM freeze-thaw)", ("run_protocol",))
-            ft.run_protocol(scene, run, resume=run.exists(), quiet=quiet)
+            rc = ft.run_protocol(scene, run, resume=run.exists(), quiet=quiet)
+            if rc:
+                D.say(f"  note: {run.name}: some cycles stopped settling at settle_max_steps "
+                      "(flagged in cycles.csv, column static)")
             if not any((run / "voronoi").glob("cells_*.csv")):
                 _voronoi_from_snapshots(run)
 

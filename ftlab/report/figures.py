@@ -78,7 +78,7 @@ def one_cycle(plots, heights_df, cycle):
     return fig
 
 
-def frame_overlay(plots, frames: list, rows: list, titles: list[str]):
+def frame_overlay(plots, frames: list, rows: list, titles: list[str], tube=None):
     """Frames with their detected interfaces, side by side (Fig. 2, top)."""
     import matplotlib.pyplot as plt
 
@@ -87,7 +87,7 @@ def frame_overlay(plots, frames: list, rows: list, titles: list[str]):
     fig, axes = plt.subplots(1, k, figsize=(3.6 * k, 3.6 * h / max(w, 1) + 0.6), constrained_layout=True,
                              squeeze=False)
     for ax, fr, row, t in zip(axes[0], frames, rows, titles):
-        plots.plot_overlay(fr, row, ax=ax)
+        plots.plot_overlay(fr, row, ax=ax, tube=tube)
         ax.set_title(t, fontsize=9)
     return fig
 

@@ -157,6 +157,7 @@ class ExperimentSeries:
     files: list[InputFile] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     eta_source: str = ""
+    tube: dict | None = None  # tube geometry from heights.json, for the overlay
 
 
 def _attach_temperature(heights: pd.DataFrame, log_path: Path, files: list) -> pd.DataFrame:
@@ -213,7 +214,15 @@ def load_experiment(inp: ExperimentInput) -> ExperimentSeries:
     start = classify_start(eta0)
     label = inp.label or start_label(start, eta0)
     frames = Path(inp.frames) if inp.frames is not None else None
-    return ExperimentSeries(label, start, eta, heights, frames, inp.rendered, files, notes, source)
+    tube = None
+    hpath = path if kind == "heights" else (Path(inp.heights) if inp.heights is not None else None)
+    if hpath is not None and hpath.with_suffix(".json").is_file():  # written beside it by `images process`
+        try:
+            tube = json.loads(hpath.with_suffix(".json").read_text()).get("tube")
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{hpath.with_suffix('.json')}: not valid JSON ({exc})") from None
+        files.append(InputFile.of("heights metadata (tube, calibration)", hpath.with_suffix(".json")))
+    return ExperimentSeries(label, start, eta, heights, frames, inp.rendered, files, notes, source, tube)
 
 
 # --------------------------------------------------------------------------- simulation
