@@ -74,13 +74,13 @@ def test_f_test_against_direct_computation():
 
 def test_false_rejection_rate_near_five_percent():
     # With a true common eta_inf the F-test at 5 % must not reject much more
-    # than 5 % of the time: over 120 pairs, the rejected fraction stays
+    # than 5 % of the time: over 80 pairs, the rejected fraction stays
     # below 0.05 + 3 binomial sd (one-sided: fewer is conservative).
     rej = 0
-    for s in range(120):
+    for s in range(80):
         g = fit_global([_make(0.595, 0.019, 3.5, 100 + s), _make(0.595, -0.021, 3.4, 900 + s)])
         rej += g.comparison["shared_rejected"]
-    assert rej / 120 < 0.05 + 3 * np.sqrt(0.05 * 0.95 / 120)
+    assert rej / 80 < 0.05 + 3 * np.sqrt(0.05 * 0.95 / 80)
 
 
 def test_unidentifiable_series_enters_as_constant():

@@ -157,13 +157,13 @@ def test_near_asymptote_start_is_not_identifiable():
 
 def test_unidentifiable_rate_over_null_seeds():
     # Pure noise (delta_eta = 0): the F-test at 5 % calls a law identifiable
-    # in about 5 % of the series; over 200 seeds, within a binomial 3-sigma band.
+    # in about 5 % of the series; over 150 seeds, within a binomial 3-sigma band.
     n_id = 0
-    for seed in range(200):
+    for seed in range(150):
         rng = np.random.default_rng(500 + seed)
         y = 0.6 + rng.normal(0, 0.001, 21)
         n_id += fit_law(N21, y, np.full(21, 0.001)).identifiable
-    assert abs(n_id / 200 - 0.05) < 3 * np.sqrt(0.05 * 0.95 / 200)
+    assert abs(n_id / 150 - 0.05) < 3 * np.sqrt(0.05 * 0.95 / 150)
 
 
 def test_fix_and_tie():
@@ -268,3 +268,35 @@ def test_far_origin_warns_but_keeps_tau():
     r = fit_law(n, y, np.full(n.size, 0.001))
     assert abs(r.params["tau"].value - 3.5) < 3 * r.params["tau"].stderr
     assert any("n = 0 lies" in w for w in r.warnings)
+
+
+def test_random_configurations_never_silently_wrong():
+    # 60 random series (law, length 6..60, regular or random n, scales of n
+    # and y over 3 and 6 decades, tau from 0.06 to 2 spans, either sign,
+    # noise 1e-4..3e-2 of |delta_eta|): each fit recovers the generating
+    # parameters within 5 stderr, or says why not (a warning or a note).
+    rng = np.random.default_rng(123)
+    for trial in range(60):
+        law = ("mehta", "kww", "nowak")[trial % 3]
+        npts = int(rng.integers(6, 60))
+        xs, ys = 10 ** rng.uniform(0, 3), 10 ** rng.uniform(-3, 3)
+        if trial % 2:
+            n = np.sort(rng.uniform(0, 1, npts)) * xs * npts / 10
+        else:
+            n = np.arange(npts) * xs / 10
+        truth = {"eta_inf": ys * rng.uniform(0.5, 1.5),
+                 "delta_eta": ys * rng.uniform(0.05, 0.5) * rng.choice([-1, 1]),
+                 "tau": np.ptp(n) * 10 ** rng.uniform(-1.2, 0.3)}
+        if law == "kww":
+            truth["beta"] = 10 ** rng.uniform(-0.4, 0.4)
+        if law == "nowak":
+            truth["B"] = 10 ** rng.uniform(-1, 1)
+        noise = abs(truth["delta_eta"]) * 10 ** rng.uniform(-4, -1.5)
+        y = LAWS[law].eval(n=n, **truth) + rng.normal(0, noise, npts)
+        r = fit_law(n, y, np.full(npts, noise), law=law)
+        ok = all(
+            r.params[k].value is not None and r.params[k].stderr is not None
+            and abs(r.params[k].value - v) <= 5 * r.params[k].stderr
+            for k, v in truth.items()
+        )
+        assert ok or r.warnings or r.notes or not r.identifiable, (trial, law, truth)

@@ -39,6 +39,8 @@ P_IDENTIFIABLE = 0.05
 #: least-squares tolerances (tight: NIST certified values to >= 6 digits)
 FIT_KWS = {"xtol": 1e-12, "ftol": 1e-12, "gtol": 1e-12}
 MAX_NFEV = 20000
+#: |correlation| at or above which a note is added
+CORREL_NOTE = 0.99
 #: polishing pass (scipy least_squares, central-difference Jacobian)
 POLISH_KWS = {"xtol": 1e-15, "ftol": 1e-15, "gtol": 1e-15, "jac": "3-point"}
 
@@ -263,6 +265,17 @@ def _report_from_result(res, model, x, y, sigma, absolute_sigma, scales, law_nam
         row = {k: float(v) for k, v in c.items() if math.isfinite(v) and abs(v) >= 0.1}
         if row:
             correl[n] = row
+    notes = []
+    pairs = []
+    for a, row in correl.items():
+        for b, r in row.items():
+            if abs(r) >= CORREL_NOTE and varied.index(a) < varied.index(b):
+                pairs.append(f"{a}-{b} {r:+.3f}")
+    if pairs:
+        notes.append(
+            f"strongly correlated (|r| >= {CORREL_NOTE}): {', '.join(pairs)}; the linear stderr can "
+            "understate the uncertainty, profile intervals (--conf) are safer"
+        )
     chisqr = float(res.chisqr)
     if not math.isfinite(chisqr):
         raise FitError(f"{law_name or model.name}: chi-square is not finite after the fit")
@@ -279,6 +292,7 @@ def _report_from_result(res, model, x, y, sigma, absolute_sigma, scales, law_nam
         ndata=int(res.ndata),
         nvarys=int(res.nvarys),
         warnings=warns,
+        notes=notes,
         success=bool(res.success),
         message=str(res.message),
         nfev=int(res.nfev),
@@ -472,6 +486,11 @@ def fit_law(
             f"delta_eta is eta_inf - eta(n = 0), and n = 0 lies {x.min() / tau.value:.0f} tau before "
             "the first point, so it is extrapolated far; subtract the first n from the x column "
             "for a meaningful amplitude"
+        )
+    if law in ("mehta", "kww") and tau.value and not tau.fixed and np.ptp(x) < tau.value:
+        rep.notes.append(
+            f"the series spans {np.ptp(x) / tau.value:.2g} tau only: eta_inf is an extrapolation "
+            "beyond the data"
         )
     rep = _judge_identifiability(rep, model, y, sigma, absolute_sigma)
     if conf_interval:

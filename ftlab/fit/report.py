@@ -112,6 +112,11 @@ class FitReport:
     ndata, nvarys : int
     identifiable : bool
     warnings : list[str]
+        Trouble: not identifiable, at a bound, no covariance, no convergence.
+    notes : list[str]
+        Cautions that do not invalidate the fit: parameters correlated
+        beyond |r| = 0.99 (linear stderr may understate the uncertainty),
+        a series shorter than tau (eta_inf extrapolated).
     ci : dict | None
         lmfit conf_interval: {name: {"-2s": v, "-1s": v, "best": v, "+1s": v, "+2s": v}}.
     free_fit : FitReport | None
@@ -132,6 +137,7 @@ class FitReport:
     nvarys: int = 0
     identifiable: bool = True
     warnings: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
     ci: dict | None = None
     success: bool = True
     message: str = ""
@@ -169,6 +175,7 @@ class FitReport:
             "nvarys": self.nvarys,
             "identifiable": self.identifiable,
             "warnings": list(self.warnings),
+            "notes": list(self.notes),
             "success": self.success,
             "message": self.message,
             "nfev": self.nfev,
@@ -216,6 +223,8 @@ class FitReport:
         lines.append(f"  identifiable: {'yes' if self.identifiable else 'NO'}")
         for w in self.warnings:
             lines.append(f"  warning: {w}")
+        for w in self.notes:
+            lines.append(f"  note: {w}")
         return "\n".join(lines)
 
 
