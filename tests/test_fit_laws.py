@@ -300,3 +300,14 @@ def test_random_configurations_never_silently_wrong():
             for k, v in truth.items()
         )
         assert ok or r.warnings or r.notes or not r.identifiable, (trial, law, truth)
+
+
+def test_dominant_sigma_is_noted():
+    # One point with sigma 1e4 times smaller than the rest pins the curve
+    # (its weight is 1e8 times larger): said in the notes.
+    x, y, s = _series({"eta_inf": 0.592, "delta_eta": 0.019, "tau": 3.5}, seed=1)
+    s = s.copy()
+    s[0] = 1e-7
+    r = fit_law(x, y, s)
+    assert any("sigma spans a factor 1e+04" in m and "index 0" in m for m in r.notes)
+    assert r.eval(x[:1])[0] == pytest.approx(y[0], abs=1e-6)  # pinned through point 0

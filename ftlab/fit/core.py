@@ -487,6 +487,12 @@ def fit_law(
             "the first point, so it is extrapolated far; subtract the first n from the x column "
             "for a meaningful amplitude"
         )
+    if sigma is not None and sigma.max() > 100 * sigma.min():
+        i = int(np.argmin(sigma))
+        rep.notes.append(
+            f"sigma spans a factor {sigma.max() / sigma.min():.3g} (smallest {sigma[i]:.3g} at index {i}, "
+            f"n = {x[i]:g}): the fit is pinned to the few points with the smallest sigma"
+        )
     if law in ("mehta", "kww") and tau.value and not tau.fixed and np.ptp(x) < tau.value:
         rep.notes.append(
             f"the series spans {np.ptp(x) / tau.value:.2g} tau only: eta_inf is an extrapolation "
