@@ -51,6 +51,8 @@ def validate(x, y, sigma=None, source="data", x_name="x", y_name="y", sigma_name
     Returns float64 arrays (x, y, sigma or None).
     """
     arrays = {}
+    if sigma is not None and np.ndim(sigma) == 0 and np.ndim(y) == 1:
+        sigma = np.full(np.shape(y), sigma, dtype=float)  # one sigma for every point
     for name, v in ((x_name, x), (y_name, y), (sigma_name, sigma)):
         if v is None:
             arrays[name] = None
@@ -432,7 +434,7 @@ def fit_law(
         Cycle numbers n (any unit; tau comes out in the same unit).
     y : array_like, shape (N,)
         eta(n) (or any response).
-    sigma : array_like, shape (N,), optional
+    sigma : array_like, shape (N,), or float, optional
         One-sigma errors of y (> 0); weights 1/sigma.
     law : {"mehta", "kww", "nowak"}
         See :mod:`ftlab.fit.laws` for the formulas.
