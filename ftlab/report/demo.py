@@ -78,14 +78,25 @@ def config_for(quick: bool = False, reduced: bool = False) -> DemoConfig:
         return DemoConfig(cycles=6, frames_per_cycle=6, render=dict(REDUCED_RENDER),
                           scene_overrides=dict(REDUCED_SCENE))
     if quick:
-        return DemoConfig(frames_per_cycle=10, scene_overrides=dict(QUICK_SCENE))
-    return DemoConfig()
+        return DemoConfig(frames_per_cycle=8, render=dict(QUICK_RENDER), scene_overrides=dict(QUICK_SCENE))
+    return DemoConfig(frames_per_cycle=12, render=dict(RENDER))
 
 
-# Settings of the quick and reduced runs (keys of render_series and of the scene TOML).
-REDUCED_RENDER: dict = {}
-QUICK_SCENE: dict = {}
-REDUCED_SCENE: dict = {}
+# Settings of the default, quick and reduced runs (keys of render_series and of the scene TOML).
+# Frames: 640x512 px (0.05 mm/px, a bead is 10 px): a quarter of the shipped
+# real-size frames' pixels, so that 2 x 20 cycles render and process in minutes.
+RENDER = {"image_size": (640, 512)}
+QUICK_RENDER = {"image_size": (480, 384)}
+REDUCED_RENDER = {"image_size": (320, 256)}
+QUICK_SCENE: dict = {"freeze_thaw.cycles": 10}
+#: the reduced setting's tiny scene: 120 grains in a 5 mm tube, a short pour, one short cycle
+REDUCED_SCENE: dict = {
+    "grains.count": 120, "container.diameter": 0.005, "freeze_thaw.pile": "",
+    "prep.column_fraction": 0.45, "prep.ke_threshold": 1e-3, "prep.check_every": 2000, "prep.max_time": 0.05,
+    "freeze_thaw.cycles": 1, "freeze_thaw.freeze_steps": 1000, "freeze_thaw.hold_steps": 100,
+    "freeze_thaw.thaw_steps": 800, "freeze_thaw.settle_chunk": 1000, "freeze_thaw.settle_ke": 1e-3,
+    "freeze_thaw.settle_max_steps": 2000, "freeze_thaw.bulk_margin": 0.5,
+}
 
 
 # --------------------------------------------------------------------------- stage machinery
@@ -178,7 +189,7 @@ def _scene_with(src: Path, overrides: dict, dst: Path) -> Path:
 
     scene = tomllib.loads(src.read_text())
     ft = scene.get("freeze_thaw") or {}
-    if ft.get("pile") and not Path(ft["pile"]).is_absolute():
+    if ft.get("pile") and not Path(ft["pile"]).is_absolute() and overrides.get("freeze_thaw.pile") is None:
         ft["pile"] = str((src.parent / ft["pile"]).resolve())  # relative to the scene file it came from
     for dotted, value in overrides.items():
         *tables, key = dotted.split(".")
