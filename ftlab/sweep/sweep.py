@@ -349,9 +349,11 @@ def gather(out: str | os.PathLike, *, parquet: bool = False) -> pd.DataFrame:
         mpath = run_dir / "out" / "manifest.json"
         if st.get("state") == "done" and mpath.exists():
             man = json.loads(mpath.read_text())
-            for key in ("steps", "eta_height", "eta_region", "eta"):
-                if isinstance(man.get(key), (int, float)):
-                    row[key] = man[key]
+            flat = {**man, **(man.get("pile") if isinstance(man.get("pile"), dict) else {})}
+            for key in ("steps", "static", "eta_height", "eta_region", "contacts_per_grain",
+                        "overlap_max_over_d"):
+                if isinstance(flat.get(key), (int, float, bool)):
+                    row[key] = flat[key]
         rows.append(row)
     table = pd.DataFrame(rows)
     atomic_write_text(out / "results.csv", table.to_csv(index=False))

@@ -1,0 +1,127 @@
+"""Sweeps: expansion, a real dask LocalCluster with two workers, failures
+recorded, and a sweep killed mid-way then resumed."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from ftlab.errors import InputError
+from ftlab.sweep import expand, load_sweep, run_sweep
+
+# A pile small enough to pour in a few seconds: 30 grains of 1 mm in a 4 mm tube.
+TINY = """
+name = "tiny"
+seed = 1
+[container]
+kind = "cylinder"
+diameter = 0.004
+[grains]
+count = 30
+diameter = 0.001
+[contact]
+kn = 2000.0
+restitution = 0.3
+friction = 0.3
+[prep]
+ke_threshold = 1e-4
+check_every = 2000
+max_time = 0.2
+[output]
+dump = false
+"""
+
+
+def _write(tmp_path, sweep_text):
+    (tmp_path / "tiny.toml").write_text(TINY)
+    p = tmp_path / "sweep.toml"
+    p.write_text(sweep_text)
+    return p
+
+
+def test_expand_is_a_product_with_stable_names(tmp_path):
+    p = _write(tmp_path, 'base = "tiny.toml"\nrunner = "pile"\nseeds = [1, 2, 3]\n'
+                         '[grid]\n"contact.friction" = [0.1, 0.5]\n"contact.kn" = [1000.0, 2000.0]\n')
+    runs = expand(load_sweep(p))
+    assert len(runs) == 2 * 2 * 3  # the Cartesian product times the seeds
+    assert len({r.name for r in runs}) == 12
+    # the same points written in another order get the same names
+    p.write_text('base = "tiny.toml"\nrunner = "pile"\nseeds = [3, 2, 1]\n'
+                 '[grid]\n"contact.kn" = [2000.0, 1000.0]\n"contact.friction" = [0.5, 0.1]\n')
+    assert {r.name for r in expand(load_sweep(p))} == {r.name for r in runs}
+
+
+def test_bad_sweep_files_say_what(tmp_path):
+    p = _write(tmp_path, 'base = "missing.toml"\n')
+    with pytest.raises(InputError, match="missing.toml"):
+        load_sweep(p)
+    p.write_text('base = "tiny.toml"\nrunner = "fly"\n')
+    with pytest.raises(InputError, match="runner"):
+        load_sweep(p)
+    p.write_text('base = "tiny.toml"\nrunner = "pile"\n[grid]\n"contact.friction.x" = [1]\n')
+    with pytest.raises(InputError, match="is a value, not a table"):
+        load_sweep(p)
+
+
+def test_typo_in_override_stops_before_running(tmp_path):
+    p = _write(tmp_path, 'base = "tiny.toml"\nrunner = "pile"\n[grid]\n"contact.frictoin" = [0.1]\n')
+    with pytest.raises(InputError, match="frictoin"):
+        run_sweep(load_sweep(p), tmp_path / "out", workers=1, quiet=True)
+    assert not (tmp_path / "out" / "results.csv").exists()
+
+
+def test_local_cluster_two_workers_records_failure(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    # two good points and one whose time step is far above the stability
+    # limit (t_c ~ 6e-5 s here): the engine must stop it, the sweep goes on.
+    p = _write(tmp_path, 'base = "tiny.toml"\nrunner = "pile"\nseeds = [1]\n'
+                         '[[points]]\n"contact.friction" = 0.5\n'
+                         '[[points]]\n"contact.friction" = 0.1\n'
+                         '[[points]]\n"time.dt" = 1e-4\n')
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        assert len(client.nthreads()) == 2
+        table = run_sweep(load_sweep(p), tmp_path / "out", client=client, quiet=True)
+    table = table.set_index("run")
+    assert sorted(table["status"]) == ["done", "done", "failed"]
+    failed = table[table["status"] == "failed"].iloc[0]
+    assert "dt" in failed["error"]  # the error names the setting
+    done = table[table["status"] == "done"]
+    # a poured pile of 30 grains: a packing fraction between a gas and the densest packing
+    assert ((done["eta_height"] > 0.3) & (done["eta_height"] < 0.74)).all()
+    on_disk = pd.read_csv(tmp_path / "out" / "results.csv")
+    assert len(on_disk) == 3
+
+
+def test_killed_sweep_resumes_and_skips_finished(tmp_path):
+    p = _write(tmp_path, 'base = "tiny.toml"\nrunner = "pile"\nseeds = [1, 2, 3]\n')
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "ftlab", "sweep", str(p), "--out", str(out), "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 240
+    done_first = None
+    while time.time() < deadline and proc.poll() is None:
+        states = {d.name: json.loads((d / "status.json").read_text()).get("state")
+                  for d in (out / "runs").glob("p*") if (d / "status.json").exists()}
+        finished = [n for n, s in states.items() if s == "done"]
+        if finished:
+            done_first = finished[0]
+            break
+        time.sleep(0.2)
+    assert done_first is not None, "no run finished before the kill"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    first_status = (out / "runs" / done_first / "status.json").read_text()
+    states = [json.loads((d / "status.json").read_text())["state"]
+              for d in (out / "runs").glob("p*") if (d / "status.json").exists()]
+    assert "done" in states and len(states) <= 3
+
+    table = run_sweep(load_sweep(p), out, workers=2, quiet=True)
+    assert (table["status"] == "done").all() and len(table) == 3
+    # the run finished before the kill was not run again
+    assert (out / "runs" / done_first / "status.json").read_text() == first_status
