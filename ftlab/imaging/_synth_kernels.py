@@ -44,7 +44,11 @@ def draw_beads(trans, cx, cy, r, x_lo, x_hi, t_centre, t_rim, rim_power):
                 rho = d / ri
                 if rho > 1.0:
                     rho = 1.0
-                t = t_centre + (t_rim - t_centre) * rho ** rim_power
+                if rim_power == 3.0:
+                    pw = rho * rho * rho
+                else:
+                    pw = rho ** rim_power
+                t = t_centre + (t_rim - t_centre) * pw
                 trans[y, x] *= 1.0 - cov * (1.0 - t)
 
 

@@ -173,6 +173,49 @@ def _cov(d):
     return np.clip(d + 0.5, 0.0, 1.0)
 
 
+def _static(scene: Scene) -> dict:
+    """Per-pixel quantities that do not change from frame to frame (cached on the scene)."""
+    st = getattr(scene, "_static_cache", None)
+    if st is not None:
+        return st
+    geo = scene.cfg
+    W, H = geo.image_size
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    xs, ys = _to_scene(geo, xx, yy)
+    u = xs - np.float32(scene.xa0)
+    a = np.abs(u)
+    w = scene.r_out - scene.r_in
+    # walls and panel: transmission as a function of |u|
+    inside = _cov(scene.r_in - a)  # 1 inside the bore
+    in_wall = _cov(scene.r_out - a) - inside
+    wall_t = 0.6 - 0.4 * _cov(a - (scene.r_out - 0.3 * w)) - 0.25 * _cov((scene.r_in + 0.2 * w) - a)
+    base = (1.0 - inside - in_wall) + in_wall * wall_t + inside
+    rise = geo.meniscus_rise_mm / scene.mpp
+    lc = geo.capillary_length_mm / scene.mpp
+    slope = rise * np.sinh(np.minimum(a, scene.r_in) / lc) / lc / (math.cosh(scene.r_in / lc) - 1.0)
+    st = dict(ys=ys.astype(np.float32), inside=inside.astype(np.float32),
+              outside=(base * (1.0 - inside)).astype(np.float32),
+              drop=_meniscus_drop(scene, u).astype(np.float32),
+              slope_n=np.sqrt(1.0 + slope * slope).astype(np.float32),
+              tilt_rows=abs(math.sin(math.radians(geo.tilt_deg))) * W / 2 + 2, xx=xx, yy=yy)
+    scene._static_cache = st
+    return st
+
+
+def _light(scene: Scene, cfg: SceneConfig) -> np.ndarray:
+    key = (cfg.gradient, cfg.vignetting)
+    cache = scene.__dict__.setdefault("_light_cache", {})
+    if key not in cache:
+        st = _static(scene)
+        xx, yy = st["xx"], st["yy"]
+        W, H = scene.cfg.image_size
+        xc, yc = (W - 1) / 2.0, (H - 1) / 2.0
+        gx, gy = cfg.gradient
+        rr = ((xx - xc) ** 2 + (yy - yc) ** 2) / (xc * xc + yc * yc)
+        cache[key] = ((1.0 + gx * (xx - xc) / W + gy * (yy - yc) / H) * (1.0 - cfg.vignetting * rr)).astype(np.float32)
+    return cache[key]
+
+
 def render_frame(scene: Scene, grain_shift_px: float = 0.0, water_shift_px: float = 0.0,
                  *, frozen: bool = False, rng: np.random.Generator | None = None,
                  cfg: SceneConfig | None = None) -> tuple[np.ndarray, dict]:
@@ -210,32 +253,28 @@ def render_frame(scene: Scene, grain_shift_px: float = 0.0, water_shift_px: floa
     geo = scene.cfg
     rng = rng or np.random.default_rng(0)
     W, H = geo.image_size
-    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
-    xs, ys = _to_scene(geo, xx, yy)
-    u = xs - np.float32(scene.xa0)
-    a = np.abs(u)
-    w = scene.r_out - scene.r_in
-    # --- walls and panel: transmission as a function of |u| --------------------
-    inside = _cov(scene.r_in - a)  # 1 inside the bore
-    in_wall = _cov(scene.r_out - a) - inside
-    wall_t = 0.6 - 0.4 * _cov(a - (scene.r_out - 0.3 * w)) - 0.25 * _cov((scene.r_in + 0.2 * w) - a)
-    trans = (1.0 - inside - in_wall) + in_wall * wall_t + inside
+    st = _static(scene)
+    ys, inside = st["ys"], st["inside"]
     # --- inside the bore: air / meniscus band / water --------------------------
     v_apex = scene.water_row0 - water_shift_px
     rise = geo.meniscus_rise_mm / scene.mpp
-    drop = _meniscus_drop(scene, u)
-    v_surf = v_apex - drop  # lower edge of the band (the surface curve)
     v_top = v_apex - rise  # contact-line row: the band's flat upper edge
-    lc = geo.capillary_length_mm / scene.mpp
-    slope = rise * np.sinh(np.minimum(a, scene.r_in) / lc) / lc / (math.cosh(scene.r_in / lc) - 1.0)
-    below = _cov((ys - v_surf) / np.sqrt(1.0 + slope * slope))  # 1 in water
-    above_top = _cov(v_top - ys)  # 1 in air
-    band = np.clip(1.0 - below - above_top, 0.0, 1.0)
-    depth = np.clip((v_surf - ys) / max(rise, 1.0), 0.0, 1.0)
-    band_t = 0.22 + 0.35 * depth  # darkest at the surface curve
-    medium = above_top * 1.0 + band * band_t + below * 0.93
-    trans = trans * (1.0 - inside) + inside * medium
-    trans = trans.astype(np.float64)
+    below = (ys >= v_apex + 1.0).astype(np.float32)  # 1 in water (exact in the band rows below)
+    medium = np.where(ys < v_top - 1.0, np.float32(1.0), np.float32(0.93))
+    # rows that can hold the band (the tilt spreads a scene row over tilt_rows image rows)
+    r0 = max(int(math.floor(v_top - 3 - st["tilt_rows"])), 0)
+    r1 = min(int(math.ceil(v_apex + 3 + st["tilt_rows"])), H)
+    if r1 > r0:
+        ysb = ys[r0:r1]
+        v_surf = v_apex - st["drop"][r0:r1]  # lower edge of the band (the surface curve)
+        bl = _cov((ysb - v_surf) / st["slope_n"][r0:r1])
+        above_top = _cov(v_top - ysb)  # 1 in air
+        band = np.clip(1.0 - bl - above_top, 0.0, 1.0)
+        depth = np.clip((v_surf - ysb) / max(rise, 1.0), 0.0, 1.0)
+        band_t = 0.22 + 0.35 * depth  # darkest at the surface curve
+        medium[r0:r1] = above_top * 1.0 + band * band_t + bl * 0.93
+        below[r0:r1] = bl
+    trans = (st["outside"] + inside * medium).astype(np.float32)
     # --- beads -----------------------------------------------------------------
     bx, by = _to_image(geo, scene.bead_x, scene.bead_y - grain_shift_px)
     th = math.radians(geo.tilt_deg)
@@ -279,16 +318,15 @@ def render_frame(scene: Scene, grain_shift_px: float = 0.0, water_shift_px: floa
             milky = (1.0 - 0.55 * c) * ((1.0 - c) * trans + c * scat) * (1.0 + 0.15 * c * m)
             trans = trans * (1.0 - ice) + ice * milky
     # --- light, optics, sensor -----------------------------------------------------
-    gx, gy = cfg.gradient
-    rr = ((xx - xc) ** 2 + (yy - yc) ** 2) / (xc * xc + yc * yc)
-    light = (1.0 + gx * (xx - xc) / W + gy * (yy - yc) / H) * (1.0 - cfg.vignetting * rr)
-    img = cfg.panel_level * light * trans
+    light = _light(scene, cfg)
+    img = (np.float32(cfg.panel_level) * light * trans).astype(np.float32)
     if cfg.blur_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), cfg.blur_px)
     if cfg.noise > 0:
         level = cfg.panel_level
-        sd = cfg.noise * np.sqrt(level * np.clip(img, 0, None) * 0.8 + 0.2 * level * level)
-        img = img + sd * rng.standard_normal(img.shape)
+        sd = np.float32(cfg.noise) * np.sqrt(np.float32(0.8 * level) * np.maximum(img, np.float32(0.0))
+                                             + np.float32(0.2 * level * level))
+        img = img + sd * rng.standard_normal(img.shape, dtype=np.float32)
     if cfg.hot_pixels > 0:
         n = rng.binomial(H * W, cfg.hot_pixels)
         img.flat[rng.integers(0, H * W, n)] = 1.0
@@ -452,7 +490,7 @@ def history(eta_per_cycle: Sequence[float], *, frames_per_cycle: int = 10, perio
 
 def render_series(out_dir, eta_per_cycle: Sequence[float], *, frames_per_cycle: int = 10,
                   tube_inner_mm: float = 18.4, tube_outer_mm: float = 22.0, bead_mm: float = 0.5,
-                  image_size: tuple[int, int] = (1280, 1024), noise: float = 0.01, blur_px: float = 0.8,
+                  image_size: tuple[int, int] = (640, 512), noise: float = 0.01, blur_px: float = 0.8,
                   tilt_deg: float = 0.0, bit_depth: int = 8, colour: bool = False,
                   jpeg_quality: int | None = None, ice_cloudiness: float = 0.0, ice_cracks: int = 0,
                   h0_mm: float = 60.0, water_rise_mm: float = 0.6, grain_heave_mm: float = 0.25,
@@ -537,6 +575,13 @@ def render_series(out_dir, eta_per_cycle: Sequence[float], *, frames_per_cycle: 
                {k: calib[k] for k in ("seed", "eta_per_cycle", "scene", "frames_per_cycle")}
         if not same:
             raise InputError(f"{out}: holds a different synthetic series; choose another folder or overwrite=True")
+    stale = sorted(q for q in out.iterdir() if q.is_file() and q.suffix.lower() in (".png", ".tif", ".tiff"))
+    if stale and not calib_path.exists() and not overwrite:
+        raise InputError(f"{out}: already holds {len(stale)} image files that are not a synthetic series; "
+                         "choose an empty folder")
+    for q in stale:  # an older series (same settings or overwrite=True): its frames go
+        if q.name.startswith("frame_"):
+            q.unlink()
     rng = np.random.default_rng(seed + 1)
     truth_rows, paths = [], []
     it = range(len(frames))
