@@ -287,3 +287,37 @@ def test_noise_level_reported(full):
     # eta_err = NOISE is the true noise: reduced chi^2 ~ 1 (19 dof: 0.3 < chi2/dof < 2.2 at 99.8 %)
     assert 0.3 < fits.loc[("experiment", "loose"), "redchi"] < 2.2
     assert NOISE == 5e-4
+
+
+@pytest.mark.skipif(not (HAVE_PLOTS and _have("ftlab.imaging.synth", "render_series")),
+                    reason="ftlab.imaging not in this build")
+def test_cli_from_frames_heights_and_temperature(tmp_path):
+    """heights.csv (no temperature) + a temperature log + frames -> eta(n), Fig. 2, overlay."""
+    import json as _json
+
+    from ftlab.imaging import cycles_from_heights, process_frames
+    from ftlab.imaging.synth import render_series
+
+    # ground truth: a Mehta law rendered into 320x256 frames, 4 cycles
+    truth = 0.592 - 0.019 * np.exp(-np.arange(5) / 3.5)
+    fr = tmp_path / "frames"
+    render_series(fr, truth, frames_per_cycle=6, image_size=(320, 256), seed=5)
+    cal = _json.loads((fr / "calibration.json").read_text())
+    df = process_frames(fr, times=fr / "times.csv", mm_per_px=cal["mm_per_px"])
+    assert "T_pile_C" not in df.columns
+    heights = tmp_path / "heights.csv"
+    df.to_csv(heights, index=False)
+    rc = main(["report", "--experiment", str(heights), "--temperature", str(fr / "temperature.csv"),
+               "--frames", str(fr), "--grain-mass-g", str(cal["grain_mass_g"]), "--h0-mm", str(cal["h0_mm"]),
+               "--out", str(tmp_path / "r")])
+    assert rc == 0
+    res = json.loads((tmp_path / "r" / "report.json").read_text())
+    assert {"eta_experiment", "one_cycle", "frame_interfaces"} <= set(res["figures"])
+    got = pd.read_csv(tmp_path / "r" / "tables" / "eta_series.csv")
+    # reference 1: the imaging stage's own eta(n), called directly on the same table
+    ref = cycles_from_heights(pd.read_csv(heights), grain_mass_g=cal["grain_mass_g"], h0_mm=cal["h0_mm"])
+    np.testing.assert_allclose(got["eta"].to_numpy(), ref["eta"].to_numpy(), rtol=1e-12)
+    # reference 2: the law the frames were rendered from (imaging accuracy ~1e-4 on these frames)
+    np.testing.assert_allclose(got["eta"].to_numpy(), truth, atol=1e-3)
+    roles = set(pd.read_csv(tmp_path / "r" / "tables" / "inputs.csv")["role"])
+    assert {"heights table", "temperature log", "frame shown"} <= roles

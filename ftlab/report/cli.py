@@ -24,6 +24,8 @@ def register(sub) -> None:
                    help="initial packing fraction per experiment given as heights.csv")
     p.add_argument("--grain-mass-g", nargs="+", action="extend", default=[], type=float, metavar="M",
                    help="grain mass per experiment given as heights.csv (instead of --eta0)")
+    p.add_argument("--h0-mm", nargs="+", action="extend", default=[], type=float, metavar="H",
+                   help="absolute initial bed height per experiment given as heights.csv (mm)")
     p.add_argument("--label", nargs="+", action="extend", default=[], metavar="TEXT",
                    help="legend label per experiment (default: its initial packing)")
     p.add_argument("--simulation", nargs="+", action="extend", default=[], metavar="RUN",
@@ -68,12 +70,13 @@ def _report(args) -> int:
 
     n = len(args.experiment)
     opts = {k: _per_series(getattr(args, k.replace("-", "_")), n, f"--{k}", "--experiment")
-            for k in ("temperature", "heights", "frames", "eta0", "grain-mass-g", "label")}
+            for k in ("temperature", "heights", "frames", "eta0", "grain-mass-g", "h0-mm", "label")}
     exps = [ExperimentInput(Path(p), label=opts["label"][i],
                             temperature=Path(opts["temperature"][i]) if opts["temperature"][i] else None,
                             heights=Path(opts["heights"][i]) if opts["heights"][i] else None,
                             frames=Path(opts["frames"][i]) if opts["frames"][i] else None,
-                            eta0=opts["eta0"][i], grain_mass_g=opts["grain-mass-g"][i])
+                            eta0=opts["eta0"][i], grain_mass_g=opts["grain-mass-g"][i],
+                            h0_mm=opts["h0-mm"][i])
             for i, p in enumerate(args.experiment)]
     labels = _per_series(args.sim_label, len(args.simulation), "--sim-label", "--simulation")
     sims = [SimulationInput(Path(p), label=labels[i], eta_col=args.sim_eta)

@@ -161,17 +161,15 @@ class ExperimentSeries:
 
 
 def _attach_temperature(heights: pd.DataFrame, log_path: Path, files: list) -> pd.DataFrame:
-    """Interpolate a temperature log (time_s, T_pile_C) onto the frames' times."""
-    log = read_csv(log_path, ("time_s", "T_pile_C"), "a temperature log")
-    _finite(log, ("time_s", "T_pile_C"), log_path)
+    """The temperature log interpolated at the frames' times (ftlab.imaging.io),
+    for a heights table written without one."""
+    io = need("ftlab.imaging.io", f"{log_path.name}: temperature at the frame times",
+              ("read_temperature", "temperature_at"))
+    log = io.read_temperature(log_path)
     files.append(InputFile.of("temperature log", log_path))
-    log = log.sort_values("time_s")
     out = heights.copy()
-    out["T_pile_C"] = np.interp(out["time_s"].to_numpy(float), log["time_s"].to_numpy(float),
-                                log["T_pile_C"].to_numpy(float))
-    if "cycle" not in out.columns and "cycle" in log.columns:
-        idx = np.searchsorted(log["time_s"].to_numpy(float), out["time_s"].to_numpy(float), side="right") - 1
-        out["cycle"] = log["cycle"].to_numpy()[np.clip(idx, 0, len(log) - 1)]
+    for col, v in io.temperature_at(log, out["time_s"].to_numpy(float)).items():
+        out[col] = v
     return out
 
 
