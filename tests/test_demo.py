@@ -167,3 +167,14 @@ def test_demo_chain_reduced(tmp_path):
     # a different setting into the same folder is refused
     with pytest.raises(InputError, match="other settings"):
         run_demo(out, quick=True, quiet=True)
+
+
+def test_cli_demo_refuses_a_foreign_folder(tmp_path, capsys):
+    from ftlab.cli import main
+
+    (tmp_path / "mine.txt").write_text("not a demo")
+    assert main(["demo", "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "not a demo folder" in err and "Traceback" not in err
+    assert (tmp_path / "mine.txt").read_text() == "not a demo"  # untouched
+    assert not (tmp_path / "demo.json").exists()

@@ -356,6 +356,12 @@ def run_demo(out, *, quick: bool = False, quiet: bool = False, reduced: bool = F
     if not result:  # reused: read what the report recorded
         result = json.loads((rep_dir / "report.json").read_text())
     wall = time.perf_counter() - t_all
+    for e in exp_inputs:  # closing the loop, in one line per series
+        fit = next((v for k, v in (result.get("fits") or {}).items() if k.startswith(e["start"])), None)
+        if fit:
+            got = ", ".join(f"{p} {fit['params'][p]['value']:.4g} (rendered {e['rendered'][p]:.4g})"
+                            for p in ("eta_inf", "delta_eta", "tau") if fit["params"].get(p, {}).get("value") is not None)
+            D.say(f"  experiment {e['start']}: recovered from the frames: {got}")
     D.say(f"demo finished in {wall:.0f} s: {rep_dir / 'report.html'}")
     write_json(out / "demo.json", {"ftlab": ftlab.__version__, "mode": mode, "config": asdict(cfg),
                                    "versions": versions(), "stages": D.log, "wall_s": round(wall, 1)})
