@@ -5,7 +5,6 @@ from __future__ import annotations
 import importlib
 import json
 import sys
-from dataclasses import replace
 
 import numpy as np
 import pandas as pd
@@ -85,70 +84,12 @@ def _missing_modules():
     return out
 
 
-D_GRAIN = 1e-3  # m
-TUBE = 5e-3  # m
-
-
-def tiny_pile(path, seed):
-    """A small static-looking pile, built geometrically (no pour, which costs
-    ~1e5 DEM steps): triangular layers of touching 1 mm grains in a 5 mm tube,
-    each layer in the hollows of the one below (ABAB, layer pitch d sqrt(2/3)),
-    with a 1 % jitter so that the Delaunay tessellation is not degenerate."""
-    from ftlab.sim.io import save_snapshot
-    from ftlab.sim.state import State
-
-    rng = np.random.default_rng(seed)
-    a = 1.03 * D_GRAIN
-    rmax = TUBE / 2 - 0.52 * D_GRAIN
-    pts = []
-    for layer in range(6):
-        off = (0.0, 0.0) if layer % 2 == 0 else (a / 2, a / (2 * np.sqrt(3)))
-        z = 0.51 * D_GRAIN + layer * a * np.sqrt(2 / 3)
-        for i in range(-4, 5):
-            for j in range(-4, 5):
-                x = off[0] + a * (i + 0.5 * j)
-                y = off[1] + a * np.sqrt(3) / 2 * j
-                if np.hypot(x, y) < rmax:
-                    pts.append((x, y, z))
-    pos = np.array(pts) + rng.normal(0, 0.005 * D_GRAIN, (len(pts), 3))
-    save_snapshot(path, State.spheres(pos, D_GRAIN / 2, 2500.0, seed=seed))
-    return path, len(pos)
-
-
-def tiny_scene(folder, name, seed):
-    """A scene with one short freeze-thaw cycle on the tiny pile."""
-    pile, n = tiny_pile(folder / f"{name}_pile.npz", seed)
-    scene = folder / f"{name}.toml"
-    scene.write_text(f"""name = "{name}"
-seed = {seed}
-[container]
-kind = "cylinder"
-diameter = {TUBE}
-[grains]
-count = {n}
-diameter = {D_GRAIN}
-[freeze_thaw]
-pile = "{pile}"
-cycles = 1
-freeze_steps = 1000
-hold_steps = 100
-thaw_steps = 800
-settle_chunk = 1000
-settle_ke = 1e-3
-settle_max_steps = 2000
-bulk_margin = 0.5
-""")
-    return scene
-
-
 def test_demo_chain_reduced(tmp_path):
     missing = _missing_modules()
     if missing:
         pytest.skip(f"stages not in this build yet: {', '.join(missing)}")
     out = tmp_path / "demo"
-    scenes = {"loose": str(tiny_scene(tmp_path, "tiny_loose", 1)), "dense": str(tiny_scene(tmp_path, "tiny_dense", 2))}
-    cfg = replace(config_for(reduced=True), scenes=scenes, scene_overrides={})
-    res = run_demo(out, config=cfg, quiet=True)
+    res = run_demo(out, reduced=True, quiet=True)
     assert res["html"].is_file()
     assert all(not s["reused"] for s in res["stages"])
     fits = pd.read_csv(out / "report" / "tables" / "fits.csv")
@@ -161,7 +102,7 @@ def test_demo_chain_reduced(tmp_path):
         assert np.sign(r["delta_eta"]) == np.sign(demo.SERIES[start]["delta_eta"])
     # run again: every stage reused, nothing rewritten
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name != "demo.json"}
-    res2 = run_demo(out, config=cfg, quiet=True)
+    res2 = run_demo(out, reduced=True, quiet=True)
     assert all(s["reused"] for s in res2["stages"])
     assert {p: p.stat().st_mtime_ns for p in before} == before
     # a different setting into the same folder is refused
@@ -178,3 +119,24 @@ def test_cli_demo_refuses_a_foreign_folder(tmp_path, capsys):
     assert "not a demo folder" in err and "Traceback" not in err
     assert (tmp_path / "mine.txt").read_text() == "not a demo"  # untouched
     assert not (tmp_path / "demo.json").exists()
+
+
+def test_tiny_pile_is_a_valid_packing(tmp_path):
+    pytest.importorskip("ftlab.sim.io")
+    from scipy.spatial.distance import pdist
+
+    from ftlab.sim.io import load_snapshot
+
+    n = demo.tiny_pile(tmp_path / "p.npz", seed=3)
+    st, _ = load_snapshot(tmp_path / "p.npz")
+    assert st.n == n > 50
+    d = 1e-3
+    # no two grains overlap (centres >= d apart, up to the 0.5 % jitter), none crosses the 5 mm tube or the floor
+    assert pdist(st.pos).min() > 0.98 * d
+    assert np.hypot(st.pos[:, 0], st.pos[:, 1]).max() + d / 2 < 2.5e-3
+    assert st.pos[:, 2].min() - d / 2 > -0.02 * d
+    # close to touching: each layer sits on the one below (pitch 1.03 d sqrt(2/3))
+    z = np.sort(st.pos[:, 2]) / d
+    layers = np.split(z, np.flatnonzero(np.diff(z) > 0.4) + 1)
+    assert len(layers) == 6
+    assert np.allclose(np.diff([m.mean() for m in layers]), 1.03 * np.sqrt(2 / 3), atol=0.01)

@@ -76,7 +76,7 @@ def config_for(quick: bool = False, reduced: bool = False) -> DemoConfig:
     """The demo's settings: default (~10 min), ``quick``, or ``reduced`` (tests)."""
     if reduced:
         return DemoConfig(cycles=6, frames_per_cycle=6, render=dict(REDUCED_RENDER),
-                          scene_overrides=dict(REDUCED_SCENE))
+                          scenes={"loose": TINY + "1", "dense": TINY + "2"})
     if quick:
         return DemoConfig(frames_per_cycle=8, render=dict(QUICK_RENDER), scene_overrides=dict(QUICK_SCENE))
     return DemoConfig(frames_per_cycle=12, render=dict(RENDER))
@@ -89,14 +89,64 @@ RENDER = {"image_size": (640, 512)}
 QUICK_RENDER = {"image_size": (480, 384)}
 REDUCED_RENDER = {"image_size": (320, 256)}
 QUICK_SCENE: dict = {"freeze_thaw.cycles": 10}
-#: the reduced setting's tiny scene: 120 grains in a 5 mm tube, a short pour, one short cycle
-REDUCED_SCENE: dict = {
-    "grains.count": 120, "container.diameter": 0.005, "freeze_thaw.pile": "",
-    "prep.column_fraction": 0.45, "prep.ke_threshold": 1e-3, "prep.check_every": 2000, "prep.max_time": 0.05,
-    "freeze_thaw.cycles": 1, "freeze_thaw.freeze_steps": 1000, "freeze_thaw.hold_steps": 100,
-    "freeze_thaw.thaw_steps": 800, "freeze_thaw.settle_chunk": 1000, "freeze_thaw.settle_ke": 1e-3,
-    "freeze_thaw.settle_max_steps": 2000, "freeze_thaw.bulk_margin": 0.5,
-}
+#: the reduced setting (tests): a tiny scene written by the demo itself, one
+#: short cycle on a pile built geometrically (a pour costs ~1e5 DEM steps)
+TINY = "tiny:"
+TINY_SCENE = """name = "{name}"
+seed = {seed}
+[container]
+kind = "cylinder"
+diameter = {tube}
+[grains]
+count = {n}
+diameter = {d}
+[freeze_thaw]
+pile = "{pile}"
+cycles = 1
+freeze_steps = 1000
+hold_steps = 100
+thaw_steps = 800
+settle_chunk = 1000
+settle_ke = 1e-3
+settle_max_steps = 2000
+bulk_margin = 0.5
+"""
+
+
+def tiny_pile(path: Path, seed: int, d: float = 1e-3, tube: float = 5e-3, layers: int = 6) -> int:
+    """Write a small pile snapshot, built geometrically: triangular layers of
+    touching grains (diameter ``d`` m) in a tube of diameter ``tube`` m, each
+    layer in the hollows of the one below (pitch d sqrt(2/3)), 3 % apart and
+    jittered by 0.5 % so that the Delaunay tessellation is not degenerate.
+    Returns the number of grains."""
+    need("ftlab.sim.io", "the reduced demo's tiny pile", ("save_snapshot",))
+    from ftlab.sim.io import save_snapshot
+    from ftlab.sim.state import State
+
+    rng = np.random.default_rng(seed)
+    a = 1.03 * d
+    rmax = tube / 2 - 0.52 * d
+    pts = []
+    for layer in range(layers):
+        off = (0.0, 0.0) if layer % 2 == 0 else (a / 2, a / (2 * math.sqrt(3)))
+        z = 0.51 * d + layer * a * math.sqrt(2 / 3)
+        for i in range(-8, 9):
+            for j in range(-8, 9):
+                x, y = off[0] + a * (i + 0.5 * j), off[1] + a * math.sqrt(3) / 2 * j
+                if math.hypot(x, y) < rmax:
+                    pts.append((x, y, z))
+    pos = np.array(pts) + rng.normal(0.0, 0.005 * d, (len(pts), 3))
+    save_snapshot(path, State.spheres(pos, d / 2, 2500.0, seed=seed))
+    return len(pos)
+
+
+def _tiny_scene(dst: Path, name: str, seed: int) -> Path:
+    pile = dst.with_name(f"{name}_pile.npz")
+    if dst.is_file() and pile.is_file():  # written by an earlier run of this demo folder
+        return dst
+    n = tiny_pile(pile, seed)
+    atomic_write_text(dst, TINY_SCENE.format(name=name, seed=seed, tube=5e-3, n=n, d=1e-3, pile=pile.resolve()))
+    return dst
 
 
 # --------------------------------------------------------------------------- stage machinery
@@ -315,12 +365,15 @@ def run_demo(out, *, quick: bool = False, quiet: bool = False, reduced: bool = F
     # -- simulation: quick scenes -> cycles, Voronoi
     run_dirs = []
     for start in sims:
-        src = REPO / cfg.scenes[start]
-        if not src.is_file():
-            raise InputError(f"{src}: the demo's {start} scene is missing; run the demo from a source "
-                             "checkout (`pip install -e .`)")
         scene = out / "scenes" / f"{start}.toml"
-        _scene_with(src, cfg.scene_overrides, scene)
+        if cfg.scenes[start].startswith(TINY):
+            _tiny_scene(scene, f"tiny_{start}", int(cfg.scenes[start][len(TINY):]))
+        else:
+            src = REPO / cfg.scenes[start]
+            if not src.is_file():
+                raise InputError(f"{src}: the demo's {start} scene is not there; the quick scenes ship in the "
+                                 "repository's scenes/ folder (a checkout installed with `pip install -e .`)")
+            _scene_with(src, cfg.scene_overrides, scene)
         run = out / "simulation" / start
 
         def simulate(scene=scene, run=run):
