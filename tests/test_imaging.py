@@ -333,3 +333,81 @@ def test_eta_error_from_plateau_scatter():
     e = cycles_from_heights(t, eta0=0.58, h0_mm=60.0, calib_rel_err=0.0)
     s = 0.1 / math.sqrt(3)
     assert e.eta_err[1] == pytest.approx(e.eta[1] * s / 59.0, rel=1e-9)
+
+
+# ---------------------------------------------------------------- shipped sample, video, times, determinism
+def test_sample_frames_match_their_truth(repo_dir):
+    # sample_data/frames_loose: 1280x1024 frames rendered with a recorded seed (see sample_data/README.md)
+    d = repo_dir / "sample_data" / "frames_loose"
+    if not d.is_dir():
+        pytest.skip("sample_data/frames_loose not in this checkout")
+    truth = pd.read_csv(d / "truth.csv")
+    import json
+
+    cal = json.loads((d / "calibration.json").read_text())
+    df = process_frames(d, times=d / "times.csv", temperature=d / "temperature.csv", tube_outer_mm=22.0)
+    assert df.attrs["mm_per_px"] == pytest.approx(cal["mm_per_px"], rel=5e-4)
+    assert df.grain_ok.all() and df.water_ok.all()
+    assert (df.grain_row_px - truth.grain_row_px).abs().max() <= 0.3
+    assert (df.water_row_px - truth.water_row_px).abs().max() <= 0.3
+    e = cycles_from_heights(df, grain_mass_g=cal["grain_mass_g"], h0_mm=cal["h0_mm"])
+    np.testing.assert_allclose(e.eta, cal["eta_per_cycle"], atol=2e-4)
+
+
+def test_video_input(tmp_path):
+    cfg = synth.SceneConfig(image_size=(320, 256), noise=0.005)
+    scene = synth.make_scene(cfg, seed=8, max_rise_px=5)
+    vid = tmp_path / "v.avi"
+    wr = cv2.VideoWriter(str(vid), cv2.VideoWriter_fourcc(*"MJPG"), 2.0, (320, 256), isColor=False)
+    if not wr.isOpened():
+        pytest.skip("this OpenCV build cannot write MJPG video")
+    truth = []
+    rng = np.random.default_rng(0)
+    for k in range(4):
+        img, tr = synth.render_frame(scene, 0.5 * k, 0.3 * k, rng=rng)
+        wr.write(img)
+        truth.append(tr)
+    wr.release()
+    df = process_frames(vid, mm_per_px=scene.mpp)
+    assert len(df) == 4 and list(df.file) == [f"v.avi#{k}" for k in range(4)]
+    np.testing.assert_allclose(df.time_s, [0.0, 0.5, 1.0, 1.5])  # from the container's 2 fps
+    # MJPG is lossy: rows within 0.5 px of the drawn geometry
+    assert (df.grain_row_px - [t["grain_row_px"] for t in truth]).abs().max() < 0.5
+    assert (df.water_row_px - [t["water_row_px"] for t in truth]).abs().max() < 0.5
+
+
+def test_times_from_fps_and_file_times(tmp_path, series):
+    out, _, r = series
+    files = sorted(out.glob("frame_*.png"))[:3]
+    for i, f in enumerate(files):
+        d = tmp_path / f.name
+        d.write_bytes(f.read_bytes())
+        import os
+
+        os.utime(d, (1000.0 + 7.5 * i, 1000.0 + 7.5 * i))
+    df = process_frames(tmp_path, mm_per_px=0.1, fps=4.0, segment=False)
+    np.testing.assert_allclose(df.time_s, [0.0, 0.25, 0.5])
+    with pytest.warns(UserWarning, match="modification times"):
+        df = process_frames(tmp_path, mm_per_px=0.1, segment=False)
+    np.testing.assert_allclose(df.time_s, [0.0, 7.5, 15.0])
+
+
+def test_synth_is_deterministic(tmp_path):
+    a = synth.render_series(tmp_path / "a", [0.58, 0.585], frames_per_cycle=6, image_size=(160, 128), seed=9)
+    b = synth.render_series(tmp_path / "b", [0.58, 0.585], frames_per_cycle=6, image_size=(160, 128), seed=9)
+    assert [p.read_bytes() for p in a["frames"]] == [p.read_bytes() for p in b["frames"]]
+    pd.testing.assert_frame_equal(a["truth"].drop(columns="file"), b["truth"].drop(columns="file"))
+    # a different series is not written over an existing one
+    with pytest.raises(InputError, match="different synthetic series"):
+        synth.render_series(tmp_path / "a", [0.58, 0.59], frames_per_cycle=6, image_size=(160, 128), seed=9)
+
+
+def test_segmentation_follows_the_protocol(series):
+    out, _, r = series
+    truth = r["truth"]
+    df = process_frames(out, times=r["times_csv"], temperature=r["temperature_csv"], tube_outer_mm=22.0)
+    # every end-of-thaw plateau frame of the history (phase 'warm') is labelled warm, in its cycle
+    w = truth.phase == "warm"
+    assert (df.phase[w] == "warm").all() and (df.cycle[w] == truth.cycle[w]).all()
+    # frozen frames (cold ramp) are never taken as plateau
+    assert not (df.phase[truth.phase == "cold"] == "warm").any()

@@ -176,10 +176,39 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
         if g_c is not None and g_c < n - 2:
             th15 = s_clear + 0.15 * (s_bed - s_clear)
             y_clean = g_c
-            while y_clean > 0 and Ss[y_clean] >= th15:
+            lim_walk = max(g_c - int(0.08 * n) - 4, 0)
+            while y_clean > lim_walk and Ss[y_clean] >= th15:
                 y_clean -= 1
+            if y_clean == lim_walk and Ss[y_clean] >= th15:
+                gflags.append("textured_water")  # texture goes on far above the bed top
         else:
             g_c = None
+    # second, independent cue: the bed is darker than the water above it
+    p_bed, p_top = float(np.median(Ps[-nb:])), float(np.max(Ps))
+    g_p = None
+    if p_top - p_bed > 0.1 * p_top:
+        thr = p_bed + 0.35 * (p_top - p_bed)
+        for y in range(n - 1, 3, -1):
+            if Ps[y] > thr and Ps[y - 1] > thr and Ps[y - 2] > thr:
+                g_p = y + 1
+                break
+    if g_p is not None and g_p >= n - 2:
+        g_p = None
+    tol = max(10, 0.03 * n)
+    if g_c is None and g_p is not None:
+        gflags.append("no_bed_texture")
+    elif g_c is not None and (g_p is None or abs(g_c - g_p) > tol):
+        # texture and darkness disagree (cloudy ice, fog, a textured band): trust neither
+        gflags.append("ambiguous_bed")
+        if g_p is not None:
+            g_c = None
+    if g_c is None and g_p is not None:
+        # carry on from the darkness cue so the meniscus search stays above the bed
+        g_c = g_p
+        y_clean = g_p
+        p_w = p_bed + 0.85 * (float(np.median(Ps[max(g_p - int(0.1 * n), 0):max(g_p - 3, 1)])) - p_bed)
+        while y_clean > 0 and Ps[y_clean] < p_w:
+            y_clean -= 1
     # ---------------- meniscus: coarse ---------------------------------------
     ax_mid = float(geom.axis(ym))
     acols = np.arange(int(ax_mid - 0.1 * win), int(ax_mid + 0.1 * win) + 1)
@@ -205,6 +234,11 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
     if g_c is None:
         gflags.append("no_bed_interface")
     else:
+        if g_p is not None and p_top > 0:
+            # water (or ice) just above the bed against the brightest rows (air): cloudy ice is dim
+            wl = float(np.median(Ps[max(y_clean - int(0.08 * n), 0):max(y_clean - 3, 1)]))
+            if wl / p_top < opts.cloudy_ratio and "cloudy_ice" not in gflags:
+                gflags.append("cloudy_ice")
         g_abs = g_c + ytop
         yc_abs = y_clean + ytop
         r0 = max(yc_abs - max(8, g_abs - yc_abs), ytop + 2)
@@ -325,6 +359,8 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
                 gflags.append("cloudy_ice")
         if float(np.max(Ss[wr])) > s_clear + 0.3 * (s_bed - s_clear) and "textured_water" not in gflags:
             gflags.append("textured_water")
+    gflags = list(dict.fromkeys(gflags))
+    wflags = list(dict.fromkeys(wflags))
     out["grain_ok"] = not gflags
     out["grain_flag"] = ";".join(gflags)
     out["water_ok"] = not wflags

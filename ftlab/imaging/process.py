@@ -178,6 +178,7 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     for c in COLUMNS:
         if c not in df:
             df[c] = np.nan
+    _series_checks(df)
     # --- heights --------------------------------------------------------------------
     cos = math.cos(math.atan(geom.slope))
     scale_v = mpp * vertical_scale / cos  # mm per image row along the tube axis
@@ -211,6 +212,40 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
         except InputError as exc:
             df.attrs["segmentation"] = f"none ({exc})"
     return df
+
+
+def _flag(df, mask, name, reason):
+    mask = mask & df["frame_ok"].astype(bool).to_numpy()
+    if not mask.any():
+        return
+    ok = df[f"{name}_ok"].to_numpy(bool).copy()
+    flags = df[f"{name}_flag"].fillna("").astype(str).to_numpy(object)
+    for i in np.flatnonzero(mask):
+        flags[i] = f"{flags[i]};{reason}" if flags[i] else reason
+        ok[i] = False
+    df[f"{name}_ok"] = ok
+    df[f"{name}_flag"] = flags
+
+
+def _series_checks(df, min_rel_contrast: dict | None = None):
+    """Flags that need the whole series: an interface whose contrast falls well
+    below the series' median (cloudy ice, fogging, a light failure), a bed
+    top much rougher than usual (cracks, bubbles, debris on it)."""
+    rel = min_rel_contrast or {"grain": 0.6, "water": 0.4}
+    good = df["frame_ok"].astype(bool).to_numpy()
+    if good.sum() < 3:
+        return
+    for name, f in rel.items():
+        c = df[f"{name}_contrast"].to_numpy(float)
+        med = np.nanmedian(c[good]) if np.isfinite(c[good]).any() else np.nan
+        if np.isfinite(med) and med > 0:
+            with np.errstate(invalid="ignore"):
+                _flag(df, c < f * med, name, "contrast_drop")
+    r = df["grain_roughness_px"].to_numpy(float)
+    if np.isfinite(r[good]).any():
+        med = np.nanmedian(r[good])
+        with np.errstate(invalid="ignore"):
+            _flag(df, r > 2.5 * med + 1.0, "grain", "roughness_jump")
 
 
 def _progress(n, on):
