@@ -70,13 +70,19 @@ def main(argv=None):
         P, cyl = rsa_tube(n)
         rep = a.repeat if n <= 20000 else 1
         res = {}
-        for eng, wall in (("qhull", "prism"), ("qhull", "tangent"), ("clip", "prism"), ("voro++", "prism")):
-            t, df = timed(lambda: voronoi_cells(P, 0.5, cyl, engine=eng, wall=wall), rep)
+        for eng, wall, which in (("qhull", "prism", "bulk"), ("qhull", "prism", "all"), ("qhull", "tangent", "all"),
+                                 ("clip", "prism", "all"), ("voro++", "prism", "all")):
+            t, df = timed(lambda: voronoi_cells(P, 0.5, cyl, engine=eng, wall=wall, cells=which), rep)
+            if which == "bulk":
+                print(f"tube  N={n:>6} {eng:>6}/bulk-only {t:7.3f} s  {n / t:9.0f} cells/s  "
+                      f"({int(df.bulk.sum())} bulk cells)", flush=True)
+                rows.append({"case": "tube-bulk", "n": n, "engine": eng, "s": t, "cells_per_s": n / t})
+                continue
             res[(eng, wall)] = df
             rows.append({"case": "tube", "n": n, "engine": eng, "wall": wall, "s": t, "cells_per_s": n / t,
                          "sum_over_tube_minus_1": float(df.volume.sum() / cyl.volume() - 1),
                          "wall_cells": int(df.at_wall.sum()), "bulk": int(df.bulk.sum())})
-            print(f"tube  N={n:>6} {eng:>6}/{wall:<7} {t:7.3f} s  {n / t:9.0f} cells/s  "
+            print(f"tube  N={n:>6} {eng:>6}/{wall:<9} {t:7.3f} s  {n / t:9.0f} cells/s  "
                   f"sum/(pi R^2 H) - 1 = {rows[-1]['sum_over_tube_minus_1']:+.2e}", flush=True)
         ref = res[("qhull", "prism")]
         inner = (ref.at_wall + ref.at_bottom + ref.at_top).to_numpy() == 0

@@ -378,6 +378,14 @@ def test_cli(tmp_path, pile, capsys):
     assert {"id", "volume", "bulk", "faces"} <= set(cells.columns)
     assert printed["n_bulk"] == int(cells.bulk.sum())
     assert (tmp_path / "f.png").stat().st_size > 1000
+    assert (tmp_path / "f_sigma_eta.png").stat().st_size > 1000
+    # several snapshots: one table with a 'snapshot' column, one summary per snapshot
+    rc = main(["voronoi", str(tmp_path / "p.dump"), str(tmp_path / "p.dump"), "--out", str(tmp_path / "two.csv"),
+               "--cylinder-radius", "5", "--z-bottom", "0", "--bulk-margin", "1.5", "--bulk-only", "--json"])
+    both = json.loads(capsys.readouterr().out)
+    assert rc == 0 and len(both) == 2 and both[0]["n_bulk"] == printed["n_bulk"]
+    assert both[0]["mu_v"] == pytest.approx(printed["mu_v"], rel=1e-12)
+    assert set(pd.read_csv(tmp_path / "two.csv").snapshot) == {0, 1}
     # the tube is not given: exit 2 with one line naming the option
     rc = main(["voronoi", str(tmp_path / "p.dump"), "--out", str(tmp_path / "c2.csv")])
     err = capsys.readouterr().err.strip()
@@ -402,3 +410,34 @@ def test_bulk_only_path_matches(pile, lid):
     assert bulk_summary(full) == bulk_summary(fast)
     skipped = fast.at_wall == -1
     assert skipped.sum() > 50 and (fast.volume_ok[skipped] == 0).all() and (fast.volume[skipped] == 0).all()
+
+
+def test_snapshot_container_from_scene(tmp_path, pile):
+    # ftlab sim run lays out RUN/scene.toml and RUN/snapshots/cycle_NNN.npz: the tube comes
+    # from the scene's [container] table (diameter, bottom, lid_height)
+    P, r, cyl = pile
+    (tmp_path / "snapshots").mkdir()
+    (tmp_path / "scene.toml").write_text('[container]\nkind = "cylinder"\ndiameter = 10.0\n'
+                                         'bottom = true\nlid_height = 0.0\n')
+    np.savez(tmp_path / "snapshots" / "cycle_000.npz", pos=P, radius=np.full(len(P), r),
+             kind=np.zeros(len(P), int), id=np.arange(len(P)))
+    pk = read_packing(tmp_path / "snapshots" / "cycle_000.npz")
+    assert pk.container.radius == 5.0 and pk.container.z_bottom == 0.0 and pk.container.z_top is None
+
+
+@pytest.mark.parametrize("engine", ["qhull", "clip"])
+def test_slabs_match_one_tessellation(monkeypatch, engine):
+    # long tubes are tessellated in overlapping slabs (linear cost); the cells kept from
+    # each slab are certified, so they equal the cells of one tessellation of the
+    # whole tube to round-off
+    import ftlab.structure.tessellation as T
+    P = rsa_cylinder(6000, 3.0, 40.0, 1.0, seed=11)
+    cyl = Cylinder(3.0, 0.0, None)
+    monkeypatch.setattr(T, "SLAB_POINTS", 10**9)
+    one = voronoi_cells(P, 0.5, cyl, engine=engine, bulk_margin=1.0)
+    monkeypatch.setattr(T, "SLAB_POINTS", 100)
+    slabs = voronoi_cells(P, 0.5, cyl, engine=engine, bulk_margin=1.0)
+    assert len(P) > 400
+    np.testing.assert_allclose(slabs.volume, one.volume, rtol=1e-12)
+    for c in ("faces", "bulk", "at_wall", "at_bottom", "at_top", "volume_ok"):
+        assert (slabs[c] == one[c]).all(), c

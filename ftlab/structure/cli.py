@@ -14,7 +14,9 @@ def register(subparsers) -> None:
         description="Voronoi cells of every grain, clipped by the tube (wall, bottom, top), the bulk "
                     "statistics mu_v, sigma_v, eta = V_grain/mu_v, the Aste-Di Matteo k and the KS distance "
                     "to the k-Gamma. Writes cells.csv and a summary JSON beside it. Lengths in the file's units.")
-    p.add_argument("snapshot", metavar="SNAPSHOT", help="packing file: .npz snapshot, LAMMPS/LIGGGHTS dump, .csv")
+    p.add_argument("snapshot", metavar="SNAPSHOT", nargs="+",
+                   help="packing file(s): .npz snapshot, LAMMPS/LIGGGHTS dump, .csv; several (e.g. the cycles "
+                        "of a run) go into one table with a 'snapshot' column and onto one set of plots")
     p.add_argument("--out", required=True, metavar="CELLS.csv", help="cells table to write (a .summary.json goes beside it)")
     p.add_argument("--cylinder-radius", type=float, metavar="R", help="tube radius (needed unless the file gives it)")
     p.add_argument("--z-range", type=float, nargs=2, metavar=("Z0", "Z1"),
@@ -28,8 +30,12 @@ def register(subparsers) -> None:
                    help="curved wall: exact M-gon prism (default) or voro++'s tangent plane")
     p.add_argument("--v-min", default=None, metavar="V",
                    help="V_min of k: 'dodecahedron' (default, 0.6938 d^3), 'fcc' (0.7071 d^3) or a volume")
+    p.add_argument("--bulk-only", action="store_true",
+                   help="build only the cells that can be bulk (fast; wall cells get volume 0, volume_ok 0)")
     p.add_argument("--json", action="store_true", help="print the bulk summary as JSON")
-    p.add_argument("--plot", metavar="FIG.png", help="also draw the volume PDF with the k-Gamma curve")
+    p.add_argument("--plot", metavar="FIG.png", help="also draw the volume PDF with the k-Gamma curve (FIG.png, "
+                                                       "the paper's Fig. 5) and sigma_v against eta with the Aste "
+                                                       "guide (FIG_sigma_eta.png, Fig. 6)")
     p.add_argument("--force", action="store_true", help="overwrite outputs of a different run")
     p.set_defaults(func=_run)
 
@@ -55,37 +61,59 @@ def _run(args: argparse.Namespace) -> int:
             v_min = float(v_min)
         except ValueError:
             raise InputError(f"--v-min {args.v_min!r}: expected 'dodecahedron', 'fcc' or a number") from None
-    pk = read_packing(args.snapshot, cylinder_radius=args.cylinder_radius, z_range=args.z_range,
-                      z_bottom=args.z_bottom, periodic=args.periodic)
-    cells, summary = analyze(pk.positions, pk.radii, pk.container, ids=pk.ids, bulk_margin=args.bulk_margin,
-                             engine=args.engine, wall=args.wall, v_min=v_min)
-    src = str(Path(args.snapshot).resolve())
-    record = {"summary": summary, "input": {"path": src, "sha256": sha256(args.snapshot)},
-              "options": {"cylinder_radius": args.cylinder_radius, "z_range": args.z_range,
-                          "z_bottom": args.z_bottom, "bulk_margin": args.bulk_margin, "engine": args.engine,
-                          "wall": args.wall, "v_min": args.v_min, "periodic": args.periodic},
-              "cells_csv": out.name, "versions": versions()}
+    tables, entries = [], []
+    for n, snap in enumerate(args.snapshot):
+        pk = read_packing(snap, cylinder_radius=args.cylinder_radius, z_range=args.z_range,
+                          z_bottom=args.z_bottom, periodic=args.periodic)
+        cells, summary = analyze(pk.positions, pk.radii, pk.container, ids=pk.ids, bulk_margin=args.bulk_margin,
+                                 engine=args.engine, wall=args.wall, v_min=v_min,
+                                 cells="bulk" if args.bulk_only else "all")
+        if len(args.snapshot) > 1:
+            cells.insert(0, "snapshot", n)
+        tables.append(cells)
+        entries.append({"path": str(Path(snap).resolve()), "sha256": sha256(snap), "summary": summary})
+    options = {"cylinder_radius": args.cylinder_radius, "z_range": args.z_range, "z_bottom": args.z_bottom,
+               "bulk_margin": args.bulk_margin, "engine": args.engine, "wall": args.wall, "v_min": args.v_min,
+               "periodic": args.periodic, "bulk_only": args.bulk_only}
+    single = len(entries) == 1
+    record = {"summary": entries[0]["summary"] if single else [e["summary"] for e in entries],
+              "input": ({"path": entries[0]["path"], "sha256": entries[0]["sha256"]} if single
+                        else [{"path": e["path"], "sha256": e["sha256"]} for e in entries]),
+              "options": options, "cells_csv": out.name, "versions": versions()}
     if summary_path.exists() and not args.force:
         try:
             old = json.loads(summary_path.read_text())
         except ValueError:
             old = {}
-        if old.get("input", {}).get("sha256") != record["input"]["sha256"] or old.get("options") != record["options"]:
+        if old.get("input") != record["input"] or old.get("options") != record["options"]:
             raise InputError(f"{summary_path}: exists from a different run (input or options differ); "
                              f"choose another --out or pass --force")
-    atomic_write_text(out, cells.to_csv(index=False, float_format="%.10g"))
+    import pandas as pd
+    table = tables[0] if single else pd.concat(tables, ignore_index=True)
+    atomic_write_text(out, table.to_csv(index=False, float_format="%.10g"))
     write_json(summary_path, record)
     if args.plot:
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        from ftlab.structure.plot import plot_pdf
-        ax = plot_pdf([cells], labels=[Path(args.snapshot).name], v_min=v_min)
-        ax.set_title(f"eta = {summary['eta']:.4f}, sigma_v = {summary['sigma_v']:.3g}, k = {summary['k']:.2f}",
-                     fontsize=9)
+        from ftlab.structure.plot import plot_pdf, plot_sigma_eta
+        names = [Path(sn).name for sn in args.snapshot]
+        ax = plot_pdf(tables, labels=names, v_min=v_min)
+        if single:
+            s0 = entries[0]["summary"]
+            ax.set_title(f"eta = {s0['eta']:.4f}, sigma_v = {s0['sigma_v']:.3g}, k = {s0['k']:.2f}", fontsize=9)
         ax.figure.tight_layout()
         ax.figure.savefig(args.plot, dpi=130)
         plt.close(ax.figure)
+        plot2 = Path(args.plot)
+        plot2 = plot2.with_name(plot2.stem + "_sigma_eta" + (plot2.suffix or ".png"))
+        sums = [e["summary"] for e in entries]
+        d = sums[0]["grain_diameter"]
+        ax = plot_sigma_eta([([q["eta"] for q in sums], [q["sigma_v"] for q in sums],
+                              f"{len(sums)} snapshot(s)")], grain_diameter=d)
+        ax.figure.tight_layout()
+        ax.figure.savefig(plot2, dpi=130)
+        plt.close(ax.figure)
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json.dumps(record["summary"], indent=2))
     return 0

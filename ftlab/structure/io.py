@@ -56,7 +56,9 @@ def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_
         ``.npz``: an ftlab simulation snapshot (arrays ``pos (N,3)``,
         ``radius (N,)``, optional ``kind`` (only kind 0, grains, is kept),
         optional ``id``/``ids``, optional scalar ``cylinder_radius`` or the
-        container in the snapshot metadata) or a plain npz with ``pos`` or
+        container in the snapshot metadata, else the ``[container]`` table of
+        the run's ``scene.toml`` beside the snapshot or one folder up, as
+        ``ftlab sim run`` lays out RUN/scene.toml and RUN/snapshots/) or a plain npz with ``pos`` or
         ``positions`` and ``radius``/``radii``/``diameter``.
         ``.csv``: columns x, y, z and radius (or diameter), optional id.
         Anything else: a LAMMPS/LIGGGHTS text dump (``ITEM: ATOMS ...`` with
@@ -85,6 +87,8 @@ def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_
     suffix = path.suffix.lower()
     if suffix == ".npz":
         ids, pos, rad, meta = _read_npz(path)
+        if "cylinder_radius" not in meta:
+            meta.update(_scene_container(path))
     elif suffix == ".csv":
         ids, pos, rad = _read_csv(path)
     else:
@@ -123,6 +127,28 @@ def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_
             z_top = float(meta["z_top"])
     cont = Cylinder(float(R), z_bottom=z_bottom, z_top=z_top, center=tuple(center))
     return Packing(ids, pos, rad, cont, str(path), box)
+
+
+def _scene_container(path: Path) -> dict:
+    """Tube of an ftlab run from RUN/scene.toml ([container] kind, diameter, bottom, lid_height)."""
+    import tomllib
+    for cand in (path.parent / "scene.toml", path.parent.parent / "scene.toml"):
+        if not cand.is_file():
+            continue
+        try:
+            with open(cand, "rb") as f:
+                c = tomllib.load(f).get("container", {})
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise InputError(f"{cand}: unreadable scene beside the snapshot ({exc})") from None
+        if c.get("kind", "cylinder") != "cylinder" or not c.get("diameter"):
+            return {}
+        out = {"cylinder_radius": 0.5 * float(c["diameter"]), "scene": str(cand)}
+        if c.get("bottom", True):
+            out["z_bottom"] = 0.0
+        if float(c.get("lid_height", 0.0) or 0.0) > 0:
+            out["z_top"] = float(c["lid_height"])
+        return out
+    return {}
 
 
 def _npz_get(z, names):

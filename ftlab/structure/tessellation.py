@@ -23,7 +23,7 @@ The cylinder wall (``wall=``):
     same cross-section area (circumradius R_M = R sqrt(2 pi / (M sin(2 pi/M))));
     cells are the exact intersection with that prism, so they add up to
     pi R^2 H to round-off; the prism's surface is within
-    (pi^2 / 3M^2) R of the cylinder (7.8e-7 R for M = 2048), which bounds the
+    (pi^2 / 3M^2) R of the cylinder (3.1e-6 R for M = 1024), which bounds the
     error of a cell to its wall area times that distance.
 ``"tangent"``
     voro++'s ``wall_cylinder``: each cell is cut by the one plane tangent to
@@ -41,6 +41,8 @@ from ftlab.structure.containers import Cylinder, PeriodicBox
 
 ENGINES = ("qhull", "clip", "voro++")
 WALLS = ("prism", "tangent")
+#: Tubes of more grains than this are tessellated in overlapping slabs.
+SLAB_POINTS = 12000
 COLUMNS = ["id", "x", "y", "z", "radius", "volume", "bulk", "faces",
            "volume_ok", "at_wall", "at_bottom", "at_top"]
 
@@ -95,20 +97,21 @@ def _clip(cells, P, tri, n_real, box, wall_kind, cx, cy, r_wall, n_facets, scale
     vol = np.empty(K_.size)
     nface = np.empty(K_.size, np.int64)
     flags = np.empty(K_.size, np.int64)
+    reach = np.empty(K_.size)
     max_faces = 160 + (n_facets // 8 if wall_kind == K.WALL_PRISM else 0)
     for attempt in range(3):
         K.clip_cells(K_, P, ptr.astype(np.int64), idx.astype(np.int64), n_real,
                      np.asarray(box, dtype=float), wall_kind, cx, cy, r_wall, n_facets,
-                     1e-12 * scale, area_tol, max_faces, max_faces, vol, nface, flags)
+                     1e-12 * scale, area_tol, max_faces, max_faces, vol, nface, flags, reach)
         if not np.any(flags & K.FLAG_OVERFLOW):
-            return vol, nface, flags
+            return vol, nface, flags, reach
         max_faces *= 2
     raise NumericalError(f"Voronoi clipping: a cell needs more than {max_faces // 2} faces; "
                          f"lower wall_facets (now {n_facets}) or check the input for outliers")
 
 
 def voronoi_cells(positions, radii, container, *, ids=None, bulk_margin: float = 2.0, top=None,
-                  engine: str = "qhull", wall: str = "prism", wall_facets: int = 2048,
+                  engine: str = "qhull", wall: str = "prism", wall_facets: int = 1024,
                   cells: str = "all") -> pd.DataFrame:
     """Voronoi cell of every grain, clipped by the container.
 
@@ -225,57 +228,48 @@ def _cylinder(P, r, ids, cyl: Cylinder, d, bulk_margin, top, engine, wall, M, wh
     else:
         wall_kind, r_wall, n_fac = K.WALL_TANGENT, R, 0
         r_safe = R
-    H = z1 - z0
-    scale = float(np.hypot(2 * r_wall, H))
-    # eight far corners bound every cell; their bisectors never reach the tube
-    A = 3.0 * scale
-    zc = 0.5 * (z0 + z1)
-    ghosts = np.array([[cx + sx * A, cy + sy * A, zc + sz * A]
-                       for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-    PG = np.ascontiguousarray(np.vstack([P, ghosts]))
     area_tol = 1e-9 * d * d
-    box = (cx - r_wall, cx + r_wall, cy - r_wall, cy + r_wall, z0, z1)
-    tri = _delaunay(PG, "positions")
-
-    vol = np.empty(n)
-    nface = np.empty(n, np.int64)
-    flags = np.zeros(n, np.int64)
-    if engine == "clip":
-        todo = np.arange(n)
-    else:
-        C = circumcenters(PG, tri)
-        rc = np.hypot(C[:, 0] - cx, C[:, 1] - cy)
-        inside = (rc <= r_safe) & (C[:, 2] >= z0) & (C[:, 2] <= z1)
-        S = tri.simplices
-        n_bad = np.bincount(S[~inside].ravel(), minlength=PG.shape[0])[:n]
-        todo = np.nonzero(n_bad > 0)[0]
-        ok = n_bad == 0
-        if engine == "qhull":
-            v, f, _ = delaunay_volumes(PG, tri, C, n, area_tol=area_tol)
-            vol[ok] = v[ok]
-            nface[ok] = f[ok]
-        else:
-            v, f, inside_box = _voro_box(P, box)
-            # voro++ cells: exact where qhull says the cell lies inside the tube
-            vol[ok] = v[ok]
-            nface[ok] = f[ok]
     m = bulk_margin * d
     inner = rho <= R - m
-    skipped = np.zeros(n, bool)
-    if which == "bulk" and todo.size:
-        never = ~inner[todo] | (P[todo, 2] < z0 + m)
+    never = np.zeros(n, bool)  # cells that cannot be bulk: not built with cells="bulk"
+    if which == "bulk":
+        never = ~inner | (P[:, 2] < z0 + m)
         if not open_top:
-            never |= P[todo, 2] > z1 - m
-        skipped[todo[never]] = True
-        todo = todo[~never]
-    if todo.size:
-        v, f, fl = _clip(todo, PG, tri, n, box, wall_kind, cx, cy, r_wall, n_fac, scale, area_tol)
-        vol[todo] = v
-        nface[todo] = f
-        flags[todo] = fl
-    vol[skipped] = 0.0
-    nface[skipped] = 0
-    good = ~skipped
+            never |= P[:, 2] > z1 - m
+    geo = dict(r_wall=r_wall, r_safe=r_safe, wall_kind=wall_kind, n_fac=n_fac, z0=z0, z1=z1,
+               area_tol=area_tol, engine=engine)
+    vol = np.zeros(n)
+    nface = np.zeros(n, np.int64)
+    flags = np.zeros(n, np.int64)
+    built = np.zeros(n, bool)
+    # slabs along the tube: each tessellated on its own (cost linear in N, coordinates
+    # local); a slab's cells are kept only where they are certain (see _slab)
+    z = P[:, 2]
+    w0 = 3.0 * d
+    n_slab = int(max(1, min(np.ceil(n / SLAB_POINTS), (z1 - z0) // (4 * w0))))
+    cuts = np.quantile(z, np.arange(1, n_slab) / n_slab) if n_slab > 1 else np.array([])
+    bounds = np.concatenate([[-np.inf], cuts, [np.inf]])
+    for s_ in range(n_slab):
+        za, zb = bounds[s_], bounds[s_ + 1]
+        core = np.nonzero((z >= za) & (z < zb))[0]
+        if core.size == 0:
+            continue
+        w = w0
+        while True:
+            lo, hi = za - w, zb + w
+            halo = np.nonzero(((z >= lo) & (z < za)) | ((z >= zb) & (z < hi)))[0]
+            sub = np.concatenate([core, halo])
+            v, f, fl, b, sure = _slab(P[sub], core.size, never[core], (cx, cy), lo, hi, geo)
+            if sure.all():
+                break
+            if lo <= z0 and hi >= z1:
+                bad = core[~sure][0]
+                raise NumericalError(f"Voronoi: cell of grain {ids[bad]} could not be certified "
+                                     f"(engine={engine!r}); this needs a look")
+            w *= 2.0
+        vol[core], nface[core], flags[core], built[core] = v, f, fl, b
+    skipped = ~built
+    good = built
     if not np.all(np.isfinite(vol[good])) or np.any(vol[good] <= 0):
         bad = int(np.nonzero(good & ~(np.isfinite(vol) & (vol > 0)))[0][0])
         raise NumericalError(f"Voronoi: cell of grain {ids[bad]} came out with volume {vol[bad]!r}; "
@@ -309,6 +303,75 @@ def _cylinder(P, r, ids, cyl: Cylinder, d, bulk_margin, top, engine, wall, M, wh
                     z_top_plane=z1, open_top=open_top, z_surface=z_surface,
                     bulk_margin=float(bulk_margin), grain_diameter=d)
     return df
+
+
+def _slab(Ps, nc, never, center, lo, hi, geo):
+    """Cells of the first ``nc`` points of ``Ps`` (the slab's core; the rest are its
+    halo), in coordinates local to the slab.
+
+    A cell is certain when it cannot see past the halo: for a cell built from
+    qhull's circumcentres, every tetrahedron around it has its circumsphere within
+    lo <= z <= hi (then it is a Delaunay tetrahedron of the whole packing); for a
+    clipped cell, its farthest vertex is at distance D with z -+ 2 D within
+    [lo, hi] (no grain beyond can cut it). Returns vol, faces, flags, built, certain.
+    """
+    from ftlab.structure import _clip as K
+    from ftlab.structure._delaunay import circumcenters, delaunay_volumes
+
+    engine = geo["engine"]
+    z0, z1 = geo["z0"], geo["z1"]
+    za, zb = max(lo, z0), min(hi, z1)  # the part of the tube this slab sees
+    zm = 0.5 * (za + zb)
+    shift = np.array([center[0], center[1], zm])
+    Q = Ps - shift
+    lo_, hi_ = lo - zm, hi - zm
+    z0_, z1_ = z0 - zm, z1 - zm
+    r_wall, r_safe = geo["r_wall"], geo["r_safe"]
+    scale = float(np.hypot(2 * r_wall, zb - za))
+    # eight far corners bound every cell; they are farther from the slab's part of
+    # the tube than its diameter, so their bisectors never reach it
+    A = 3.0 * scale
+    ghosts = np.array([[sx * A, sy * A, sz * A] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    QG = np.ascontiguousarray(np.vstack([Q, ghosts]))
+    ns = Q.shape[0]
+    tri = _delaunay(QG, "positions")
+    box = (-r_wall, r_wall, -r_wall, r_wall, z0_, z1_)
+    vol = np.zeros(nc)
+    nface = np.zeros(nc, np.int64)
+    flags = np.zeros(nc, np.int64)
+    built = np.zeros(nc, bool)
+    sure = np.zeros(nc, bool)
+    if engine == "clip":
+        todo = np.nonzero(~never)[0]
+    else:
+        C = circumcenters(QG, tri)
+        S = tri.simplices
+        rc = np.hypot(C[:, 0], C[:, 1])
+        inside = (rc <= r_safe) & (C[:, 2] >= z0_) & (C[:, 2] <= z1_)
+        n_bad = np.bincount(S[~inside].ravel(), minlength=QG.shape[0])[:nc]
+        ok = n_bad == 0
+        rad = np.linalg.norm(C - QG[S[:, 0]], axis=1)
+        certain_t = (C[:, 2] - rad >= lo_) & (C[:, 2] + rad <= hi_)
+        n_unsure = np.bincount(S[~certain_t].ravel(), minlength=QG.shape[0])[:nc]
+        if engine == "qhull":
+            v, f, _ = delaunay_volumes(QG, tri, C, nc, area_tol=geo["area_tol"])
+        else:
+            v, f, _ = _voro_box(Q, (-r_wall, r_wall, -r_wall, r_wall, max(z0_, lo_), min(z1_, hi_)))
+            v, f = v[:nc], f[:nc]
+        vol[ok] = v[ok]
+        nface[ok] = f[ok]
+        built[ok] = True
+        sure[ok] = n_unsure[ok] == 0
+        todo = np.nonzero(~ok & ~never)[0]
+    if todo.size:
+        v, f, fl, reach = _clip(todo, QG, tri, ns, box, geo["wall_kind"], 0.0, 0.0, r_wall, geo["n_fac"],
+                                scale, geo["area_tol"])
+        vol[todo], nface[todo], flags[todo] = v, f, fl
+        built[todo] = True
+        zt = Q[todo, 2]
+        sure[todo] = (zt - 2 * reach >= lo_) & (zt + 2 * reach <= hi_)
+    sure |= ~built  # nothing to certify where nothing was built
+    return vol, nface, flags, built, sure
 
 
 def _voro_box(P, box, periodic=False):
@@ -346,8 +409,6 @@ def _periodic(P, r, ids, box: PeriodicBox, engine):
     w = 3.0 * spacing
     shifts = np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij")).reshape(3, -1).T
     shifts = shifts[np.any(shifts != 0, axis=1)]
-    # distance of each point to the nearest face of the box
-    dface = np.min(np.minimum(P - lo, lo + L - P), axis=1)
     for attempt in range(6):
         w = min(w, float(L.min()))
         imgs = (P[None, :, :] + (shifts * L)[:, None, :]).reshape(-1, 3)
@@ -356,25 +417,22 @@ def _periodic(P, r, ids, box: PeriodicBox, engine):
         tri = _delaunay(PG, "positions")
         C = circumcenters(PG, tri)
         S = tri.simplices
-        # cell i is exact when every point within 2 rho_i of p_i is present (rho_i: its
-        # farthest vertex), i.e. when 2 rho_i <= w + (distance of p_i to the box's faces)
+        # a tetrahedron is certain when its circumsphere lies inside the padded box,
+        # where every periodic image is present: then it is empty in the periodic
+        # packing too. A cell is exact when all its tetrahedra are certain.
         rad = np.linalg.norm(C - PG[S[:, 0]], axis=1)
-        flat = S.ravel()
-        o = np.argsort(flat, kind="stable")
-        fs = flat[o]
-        starts = np.searchsorted(fs, np.arange(n + 1))  # point n..: the images, never empty
-        rho = np.maximum.reduceat(np.repeat(rad, 4)[o], starts)[:n]
-        short = 2.0 * rho - dface - w
-        if short.max() <= 0:
+        room = np.min(np.minimum(C - (lo - w), (lo + L + w) - C), axis=1) - rad
+        uncertain = np.bincount(S[room < 0].ravel(), minlength=PG.shape[0])[:n]
+        if not uncertain.any():
             break
         if w >= L.min():
             raise InputError(f"positions: {n} points are too few for a periodic tessellation of this box "
-                             f"(a cell reaches {rho.max():.3g}, box side {L.min():.3g})")
-        w = 1.05 * (w + short.max())
+                             f"(box side {L.min():.3g})")
+        w = 1.5 * w
     if engine == "clip":
         from ftlab.structure import _clip as K
         bx = (lo[0] - w, lo[0] + L[0] + w, lo[1] - w, lo[1] + L[1] + w, lo[2] - w, lo[2] + L[2] + w)
-        v, f, _ = _clip(np.arange(n), PG, tri, PG.shape[0], bx, K.WALL_NONE, 0.0, 0.0, 0.0, 0,
+        v, f, _, _ = _clip(np.arange(n), PG, tri, PG.shape[0], bx, K.WALL_NONE, 0.0, 0.0, 0.0, 0,
                         float(np.linalg.norm(L)), area_tol)
     else:
         v, f, _ = delaunay_volumes(PG, tri, C, n, area_tol=area_tol)
