@@ -72,6 +72,12 @@ class SceneConfig:
     panel_level: float = 0.8  #: panel brightness as a fraction of full scale
     ice_cloudiness: float = 0.0  #: 0 clear ice .. 1 milky
     ice_cracks: int = 0  #: number of cracks drawn in the ice
+    bead_t_centre: float = 0.92  #: transmission at a bead's centre
+    bead_t_rim: float = 0.05  #: transmission at its rim
+    bead_rim_power: float = 3.0  #: t(rho) = centre + (rim - centre) * rho**power
+    band_style: str = "filled"  #: 'filled' (surface curve to flat contact line) or 'line' (band_mm thick)
+    band_mm: float = 0.3  #: thickness of a 'line' meniscus band
+    band_t: float = 0.22  #: darkest transmission of the meniscus band
 
     def resolved_mm_per_px(self) -> float:
         return float(self.mm_per_px) if self.mm_per_px else 0.025 * 1280.0 / self.image_size[0]
@@ -126,6 +132,8 @@ def make_scene(cfg: SceneConfig = SceneConfig(), seed: int = 0, max_rise_px: flo
         raise InputError(f"image_size={cfg.image_size}: frames must be at least 64x64 px")
     if cfg.bit_depth not in (8, 16):
         raise InputError(f"bit_depth={cfg.bit_depth}: expected 8 or 16")
+    if cfg.band_style not in ("filled", "line"):
+        raise InputError(f"band_style={cfg.band_style!r}: expected 'filled' or 'line'")
     mpp = cfg.resolved_mm_per_px()
     rng = np.random.default_rng(seed)
     xa0 = (W - 1) / 2.0 + cfg.axis_offset_px
@@ -262,16 +270,21 @@ def render_frame(scene: Scene, grain_shift_px: float = 0.0, water_shift_px: floa
     below = (ys >= v_apex + 1.0).astype(np.float32)  # 1 in water (exact in the band rows below)
     medium = np.where(ys < v_top - 1.0, np.float32(1.0), np.float32(0.93))
     # rows that can hold the band (the tilt spreads a scene row over tilt_rows image rows)
-    r0 = max(int(math.floor(v_top - 3 - st["tilt_rows"])), 0)
+    extra = geo.band_mm / scene.mpp if geo.band_style == "line" else 0.0
+    r0 = max(int(math.floor(v_top - extra - 3 - st["tilt_rows"])), 0)
     r1 = min(int(math.ceil(v_apex + 3 + st["tilt_rows"])), H)
     if r1 > r0:
         ysb = ys[r0:r1]
         v_surf = v_apex - st["drop"][r0:r1]  # lower edge of the band (the surface curve)
         bl = _cov((ysb - v_surf) / st["slope_n"][r0:r1])
-        above_top = _cov(v_top - ysb)  # 1 in air
+        if geo.band_style == "line":
+            above_top = _cov((v_surf - geo.band_mm / scene.mpp) - ysb)
+            band_t = np.float32(geo.band_t)
+        else:
+            above_top = _cov(v_top - ysb)  # 1 in air
+            depth = np.clip((v_surf - ysb) / max(rise, 1.0), 0.0, 1.0)
+            band_t = geo.band_t + 0.35 * depth  # darkest at the surface curve
         band = np.clip(1.0 - bl - above_top, 0.0, 1.0)
-        depth = np.clip((v_surf - ysb) / max(rise, 1.0), 0.0, 1.0)
-        band_t = 0.22 + 0.35 * depth  # darkest at the surface curve
         medium[r0:r1] = above_top * 1.0 + band * band_t + bl * 0.93
         below[r0:r1] = bl
     trans = (st["outside"] + inside * medium).astype(np.float32)
@@ -283,7 +296,8 @@ def render_frame(scene: Scene, grain_shift_px: float = 0.0, water_shift_px: floa
     x_lo = xc + (scene.xa0 - scene.r_in - xc) / math.cos(th) - math.tan(th) * (rows - yc)
     x_hi = xc + (scene.xa0 + scene.r_in - xc) / math.cos(th) - math.tan(th) * (rows - yc)
     keep = (by - scene.bead_r < H + 1) & (by + scene.bead_r > -1)
-    K.draw_beads(trans, bx[keep], by[keep], scene.bead_r[keep], x_lo, x_hi, 0.92, 0.05, 3.0)
+    K.draw_beads(trans, bx[keep], by[keep], scene.bead_r[keep], x_lo, x_hi, geo.bead_t_centre, geo.bead_t_rim,
+                 geo.bead_rim_power)
     prof = K.bead_top_profile(bx, by, scene.bead_r, W)
     # truth: columns strictly inside the inner edges at the bed row (iterate once)
     g = float(np.nanmedian(prof[np.isfinite(prof)]))
