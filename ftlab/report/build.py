@@ -580,12 +580,23 @@ def build_report(experiments=(), simulations=(), out=".", *, paper_reference: bo
     ]
     record = _inputs_record(exps, sims, options)  # now with the frames and cells read
     sections.append(("provenance", "Provenance", _provenance_section(R, exps, sims, record)))
-    summary = "".join(f"<li>{escape(k)}: {escape(s.label)}</li>" for k, g in
-                      (("experiment", exps), ("simulation", sims)) for s in g)
+    rows = []
+    for kind, g in (("experiment", exps), ("simulation", sims)):
+        for s in g:
+            x, y, _ = _series_xy(kind, s)
+            d = R.fits.get(s.label)
+            eta_inf = _pcell((d or {}).get("params", {}).get("eta_inf")) if d else "—"
+            rows.append([kind, s.label, len(x), H.fmt_num(float(y[0])), H.fmt_num(float(y[-1])), eta_inf])
+    verdicts = "".join(f"<li>{escape(k)}: {escape(str(g['dict'].get('comparison', {}).get('verdict', '—')))}</li>"
+                       for k, g in R.global_fits.items())
     notes = "".join(f"<li>{escape(n)}</li>" for n in R.notes) or "<li>none: every section is present</li>"
     sections.insert(0, ("summary", "Series and notes",
-                        f"<p>Series, each labelled by its initial packing:</p><ul>{summary}</ul>"
-                        f"<p>Notes (what is left out and why):</p><ul>{notes}</ul>"))
+                        "<p>Series, each labelled by its initial packing:</p>"
+                        + H.table(["kind", "series", "points", "η first", "η last", "η∞ (Mehta fit)"], rows,
+                                  num_cols={2, 3, 4, 5})
+                        + (f"<p>Does η∞ depend on the start? (global fit, shared η∞)</p><ul>{verdicts}</ul>"
+                           if verdicts else "")
+                        + f"<p>Notes (what is left out and why):</p><ul>{notes}</ul>"))
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     meta = f"ftlab {ftlab.__version__} · generated {now} · reference: {PAPER}"
     atomic_write_text(out / "report.html", H.page(title, meta, sections))
