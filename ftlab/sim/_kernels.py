@@ -20,11 +20,17 @@ a pair are accumulated into the buffer of the chunk that owns row i.
 Contact law of one pair (LAMMPS conventions: del = x_i - x_j, n = del/r):
 
     F_n = k_n delta - c_n v_n                   (linear), or
-    F_n = K_h sqrt(R* delta) delta - c_n v_n    (Hertz; c_n from S_n = 1.5 K_h sqrt(R* delta))
-    c_n = 2 zeta sqrt(k_n m*),  zeta = -ln e / sqrt(pi^2 + ln^2 e)
+    F_n = K_h sqrt(R* delta) delta - c_n v_n    (Hertz, K_h = 4/3 E*)
+    c_n = 2 zeta sqrt(k_n m*),  zeta = -ln e / sqrt(pi^2 + ln^2 e)        (linear: exact e)
+    c_n = 2 sqrt(5/6) zeta sqrt(S_n m*), S_n = 1.5 K_h sqrt(R* delta)      (Hertz, the
+          LIGGGHTS/EDEM Hertz-Mindlin damping: e nearly independent of speed)
     s  += v_t,rel dt, projected on the tangent plane every step
     F_t = -(k_t s + c_t v_t,rel), |F_t| <= mu |F_n| (s rescaled, LAMMPS style)
     M_roll = -mu_r R* |F_n,el| w_rel/|w_rel|     (constant-torque model A)
+
+Lever arms: the contact point is the middle of the overlap (l_i = r_i -
+delta/2), where LAMMPS uses r_i; the difference is O(delta/d) ~ 1e-4 in a
+pile, and it makes angular momentum conserved to round-off.
 """
 from __future__ import annotations
 
@@ -50,7 +56,10 @@ NPTAB = 7
 def _contact(model, kn_, zeta, ktr, gtr, mu, mur, delta, r, rinv, radi, radj, meff, reff,
              dx, dy, dz, vrx, vry, vrz, wix, wiy, wiz, wjx, wjy, wjz, s0, s1, s2, use_t, use_r,
              update, dt):
-    """One contact. Returns (F_i (3), torque_i (3), torque_j (3), shear (3),
+    """One contact. ``radi``, ``radj`` are the lever arms from the centres to
+    the contact point (r_i - delta/2, r_j - delta/2 for a pair, so that they
+    add up to r and angular momentum is conserved exactly; h for a wall).
+    Returns (F_i (3), torque_i (3), torque_j (3), shear (3),
     elastic normal force). (s0, s1, s2) is the shear history; the returned
     one is the updated history when ``update`` (else the input)."""
     rsqinv = rinv * rinv
@@ -58,11 +67,12 @@ def _contact(model, kn_, zeta, ktr, gtr, mu, mur, delta, r, rinv, radi, radj, me
     if model == 0:
         kn = kn_
         fel = kn * delta
+        cn = 2.0 * zeta * math.sqrt(kn * meff)
     else:
         sq = math.sqrt(reff * delta)
         fel = kn_ * sq * delta
         kn = 1.5 * kn_ * sq
-    cn = 2.0 * zeta * math.sqrt(kn * meff)
+        cn = 1.8257418583505538 * zeta * math.sqrt(kn * meff)  # 2 sqrt(5/6): Tsuji-type
     ccel = fel * rinv - cn * vnnr * rsqinv
     fx = dx * ccel
     fy = dy * ccel
@@ -219,7 +229,7 @@ def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, 
                 (fx, fy, fz, ti1, ti2, ti3, tj1, tj2, tj3, s0, s1, s2, fel) = _contact(
                     model, ptab[ki, kj, P_KN], ptab[ki, kj, P_ZETA], ptab[ki, kj, P_KT],
                     ptab[ki, kj, P_GT], ptab[ki, kj, P_MU], ptab[ki, kj, P_MUR],
-                    delta, r, rinv, radi, radj, meff, reff, dx, dy, dz,
+                    delta, r, rinv, radi - 0.5 * delta, radj - 0.5 * delta, meff, reff, dx, dy, dz,
                     vxi - vel[j, 0], vyi - vel[j, 1], vzi - vel[j, 2], wxi, wyi, wzi,
                     omega[j, 0], omega[j, 1], omega[j, 2],
                     shear[i, k, 0], shear[i, k, 1], shear[i, k, 2], use_t, use_r, update, dt)
@@ -261,7 +271,7 @@ def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, 
                 hh = max(h, 1e-3 * radi)
                 (fx, fy, fz, ti1, ti2, ti3, tj1, tj2, tj3, s0, s1, s2, fel) = _contact(
                     model, wtab[ki, P_KN], wtab[ki, P_ZETA], wtab[ki, P_KT], wtab[ki, P_GT],
-                    wtab[ki, P_MU], wtab[ki, P_MUR], radi - hh, hh, 1.0 / hh, radi, 0.0, mi, radi,
+                    wtab[ki, P_MU], wtab[ki, P_MUR], radi - hh, hh, 1.0 / hh, hh, 0.0, mi, radi,
                     planes[p, 0] * hh, planes[p, 1] * hh, planes[p, 2] * hh, vxi, vyi, vzi,
                     wxi, wyi, wzi, 0.0, 0.0, 0.0, whist[i, p, 0], whist[i, p, 1], whist[i, p, 2],
                     use_t, use_r, update, dt)
@@ -302,7 +312,7 @@ def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, 
                         uy = 0.0
                     (fx, fy, fz, ti1, ti2, ti3, tj1, tj2, tj3, s0, s1, s2, fel) = _contact(
                         model, wtab[ki, P_KN], wtab[ki, P_ZETA], wtab[ki, P_KT], wtab[ki, P_GT],
-                        wtab[ki, P_MU], wtab[ki, P_MUR], radi - hh, hh, 1.0 / hh, radi, 0.0, mi,
+                        wtab[ki, P_MU], wtab[ki, P_MUR], radi - hh, hh, 1.0 / hh, hh, 0.0, mi,
                         radi, ux * hh, uy * hh, 0.0, vxi, vyi, vzi, wxi, wyi, wzi, 0.0, 0.0, 0.0,
                         whist[i, P, 0], whist[i, P, 1], whist[i, P, 2], use_t, use_r, update, dt)
                     if use_t and update:

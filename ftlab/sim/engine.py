@@ -16,6 +16,7 @@ from ftlab.sim import _kernels as K
 from ftlab.sim.state import State
 
 MODELS = {"linear": 0, "hertz": 1}
+PARALLEL_MIN_PER_THREAD = 400  # particles per thread below which fewer threads are used
 
 
 def zeta_from_restitution(e):
@@ -321,6 +322,7 @@ class Engine:
         import numba
 
         self.params = params
+        self._threads_given = threads
         self._threads = int(threads or numba.get_num_threads())
         self._load_state(state)
         self._set_params_arrays()
@@ -350,7 +352,10 @@ class Engine:
             if s.wall_hist.shape[0] == n and s.wall_hist.shape[1] <= W:
                 wh[:, : s.wall_hist.shape[1]] = s.wall_hist
             s.wall_hist = wh
-        T = max(1, min(self._threads, max(1, n // 16)))
+        # small systems run on one thread: a parallel region costs ~10 us per
+        # step (much more on a busy machine), worth it only for larger N
+        T = max(1, min(self._threads, n // PARALLEL_MIN_PER_THREAD)) if self._threads_given is None \
+            else max(1, min(self._threads, max(1, n)))
         self._T = T
         self._fbuf = np.zeros((T, n, 3))
         self._tbuf = np.zeros((T, n, 3))
@@ -396,7 +401,7 @@ class Engine:
             d = np.asarray(p.drag, np.float64)
             if d.shape != (n,):
                 raise InputError(f"engine params: drag has shape {d.shape}, expected ({n},)")
-            self._drag = np.ascontiguousarray(d)
+            self._drag = np.array(d, np.float64)  # writable copy: one compiled signature
             self._use_drag = bool((d != 0).any())
         else:
             self._drag = np.zeros(1)
@@ -423,8 +428,9 @@ class Engine:
             if ((ij < 0) | (ij >= n)).any() or (ij[:, 0] == ij[:, 1]).any():
                 raise InputError(f"bonds: indices must be distinct rows in 0..{n - 1}")
             self._bij = np.ascontiguousarray(ij)
-            self._bk = np.ascontiguousarray(np.broadcast_to(np.asarray(k, np.float64), (len(ij),)))
-            self._br0 = np.ascontiguousarray(np.broadcast_to(np.asarray(r0, np.float64), (len(ij),)))
+            # writable copies (a read-only array would be a second compiled signature)
+            self._bk = np.array(np.broadcast_to(np.asarray(k, np.float64), (len(ij),)))
+            self._br0 = np.array(np.broadcast_to(np.asarray(r0, np.float64), (len(ij),)))
         B = len(self._bk)
         self._bchunk = np.linspace(0, B, self._T + 1).round().astype(np.int64)
         self._forces_ok = False
@@ -553,6 +559,16 @@ class Engine:
                                self._fbuf, self._tbuf, self._ovmax, self._energy, energy)
 
     def _advance(self, nsteps):
+        import numba
+
+        prev = numba.get_num_threads()
+        numba.set_num_threads(min(self._T, numba.config.NUMBA_NUM_THREADS))
+        try:
+            return self._advance_inner(nsteps)
+        finally:
+            numba.set_num_threads(prev)
+
+    def _advance_inner(self, nsteps):
         s, p = self._s, self.params
         done = 0
         pending = False
@@ -702,6 +718,8 @@ class Engine:
 
     def elastic_energy(self) -> float:
         """Energy stored in normal springs (pairs, walls) and bonds (J), at the current positions."""
+        if not self._forces_ok or self._hist_pending:
+            self._setup_forces()
         self._fbuf[:] = 0
         self._tbuf[:] = 0
         self._pair_pass(update=False, energy=True)

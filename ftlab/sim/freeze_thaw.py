@@ -1,0 +1,525 @@
+"""The freeze–thaw protocol: void spheres grow in the pores, shrink, go; the pile settles.
+
+``ftlab sim run SCENE --out RUN [--resume] [--quiet]`` calls :func:`run_protocol`.
+Each cycle, on the current pile (``docs/freeze_thaw.md`` has every key):
+
+1. **Pores** (:func:`ftlab.sim.voids.find_voids`): Delaunay of the grain
+   centres, one void of water density per tetrahedron, at the circumcentre,
+   with the largest radius that overlaps no grain (times
+   ``void_radius_fraction``), inside the tube and under the pile's top
+   surface.  The water layer above the pile gets no voids.
+2. **Ice**: voids that overlap at insertion are linked by harmonic springs
+   (stiffness ``link_stiffness``, rest length = distance at insertion, fixed
+   or growing with the ice, ``link_rest``).  Voids do not touch each other
+   by contact (the ice network is held by its links only); they touch grains
+   and walls with the grains' law and friction ``void_friction``.
+3. **Freeze**: the void radii grow linearly by ``dilation`` over
+   ``freeze_steps`` (radius updates every ``ramp_chunk`` steps), then hold for
+   ``hold_steps``; viscous drag of time ``drag_time`` acts on every particle.
+4. **Thaw**: the radii shrink back over ``thaw_steps`` (drag on or off,
+   ``thaw_drag``), the voids are removed, and the grains settle (no drag)
+   until KE/(N m g d) < ``settle_ke`` or ``settle_max_steps``.
+5. **Measure**: ``eta_bulk`` and ``sigma_v`` (bulk Voronoi cells,
+   :mod:`ftlab.structure`), ``eta_height``, the rise during the freeze, voids
+   and links per grain; snapshot and cells written, ``cycles.csv`` updated.
+
+Void masses: the inertial mass of a void is max(m_water, ``void_mass_floor``
+m_grain) (mass scaling, so that voids run at the grains' time step); their
+weight is the true total water weight, spread evenly (per-kind gravity
+g Σm_water / Σm_inertial), or none (``void_weight = false``).
+
+Resume: every cycle starts from the snapshot of the previous one (also in
+an uninterrupted run), so a run killed anywhere and resumed with
+``--resume`` repeats the interrupted cycle exactly and ends with the same
+numbers as an uninterrupted run (same thread count).
+"""
+from __future__ import annotations
+
+import csv
+import io as _io
+import json
+import math
+import sys
+import time as _time
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from ftlab.errors import InputError, NumericalError
+from ftlab.provenance import atomic_write_text, host, versions, write_json
+
+__all__ = ["FreezeThawConfig", "run_protocol", "run_cycle", "void_params", "CYCLE_COLUMNS"]
+
+CYCLE_COLUMNS = ("cycle", "eta_bulk", "eta_height", "eta_core", "sigma_v", "mu_v", "k", "n_bulk",
+                 "H_top_mm", "rise_mm", "rise_ramp_mm", "voids_per_grain", "links_per_grain",
+                 "n_voids", "n_links", "n_grains", "void_radius_median_d", "min_gap_d",
+                 "settle_steps", "static", "ke_end_mgd", "steps", "wall_s", "t_voids_s",
+                 "t_freeze_s", "t_thaw_s", "t_settle_s", "t_measure_s")
+
+
+@dataclass(frozen=True)
+class FreezeThawConfig:
+    """The ``[freeze_thaw]`` table of a scene (SI units; "d" = grain diameter).
+
+    See ``docs/freeze_thaw.md`` for each key's effect and the measurements
+    behind its default.
+    """
+
+    cycles: int = 20                    # freeze–thaw cycles after the initial pile (cycle 0)
+    pile: str = ""                      # start from this snapshot (.npz), relative to the scene file; "" = prepare one
+    dilation: float = 1.03              # linear growth factor of void radii at full freeze (1.03 = +9.3 % volume)
+    void_radius_fraction: float = 1.0   # void radius / largest radius that fits in its pore
+    void_min_radius: float = 0.05       # d; smaller voids are dropped
+    void_merge: float = 0.0             # d; voids whose centres are closer are merged (0 = one per tetrahedron)
+    void_density: float = 1000.0        # kg/m^3, water (sets the void weight)
+    void_mass_floor: float = 0.2        # inertial mass of a void >= this x grain mass (mass scaling)
+    void_weight: bool = True            # voids carry the water's total weight
+    void_friction: float = 0.5          # sliding friction void–grain and void–wall
+    void_rolling_friction: float = 0.0  # rolling friction void–grain and void–wall
+    link_stiffness: float = -1.0        # N/m; < 0: contact.kn
+    link_rest: str = "fixed"            # "fixed": rest length = insertion distance; "grow": x current dilation
+    freeze_steps: int = 10000           # time steps of the growth ramp
+    hold_steps: int = 2000              # time steps held at full dilation
+    thaw_steps: int = 8000              # time steps of the shrink ramp
+    ramp_chunk: int = 50                # time steps between radius (and rest length) updates
+    drag_time: float = 1e-3             # s; viscous drag F = -m v / drag_time on all particles while voids exist (0 = off)
+    thaw_drag: bool = True              # keep the drag on during the thaw ramp
+    settle_drag_time: float = 0.0       # s; drag on the grains while they settle after the thaw (water), 0 = none
+    settle_ke: float = 1e-6             # static when KE per grain < settle_ke m g d
+    settle_chunk: int = 5000            # time steps between static checks
+    settle_max_steps: int = 150000      # give up settling after this many steps (flagged in cycles.csv)
+    bulk_margin: float = 2.0            # d; bulk Voronoi cells are this far from wall, bottom and top
+    write_cells: bool = True            # write RUN/voronoi/cells_NNN.csv every cycle
+    threads: int = 0                    # numba threads (0 = numba's default); results depend on it
+
+    @classmethod
+    def from_table(cls, table: dict | None, source: str = "<scene>") -> "FreezeThawConfig":
+        """Validate a raw ``[freeze_thaw]`` table (None: all defaults).
+        Unknown keys and wrong types raise InputError naming the key."""
+        table = dict(table or {})
+        known = {f.name: f for f in fields(cls)}
+        kw = {}
+        where = f"{source}: table [freeze_thaw]"
+        for key, value in table.items():
+            if key not in known:
+                raise InputError(f"{where}: unknown key '{key}'; known keys: " + ", ".join(sorted(known)))
+            default = known[key].default
+            if isinstance(default, bool):
+                ok = isinstance(value, bool)
+            elif isinstance(default, int):
+                ok = isinstance(value, int) and not isinstance(value, bool)
+            elif isinstance(default, float):
+                ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                value = float(value) if ok else value
+            else:
+                ok = isinstance(value, str)
+            if not ok:
+                raise InputError(f"{where}: key '{key}' must be of type {type(default).__name__}, got {value!r}")
+            kw[key] = value
+        cfg = cls(**kw)
+        cfg._validate(where)
+        return cfg
+
+    def _validate(self, where):
+        def bad(key, msg):
+            raise InputError(f"{where}: key '{key}' {msg}")
+
+        if self.cycles < 0:
+            bad("cycles", "must be >= 0")
+        if not 1.0 <= self.dilation <= 2.0:
+            bad("dilation", f"is {self.dilation}; expected a linear factor in [1, 2] (1.03 = +9 % volume)")
+        if not 0.0 < self.void_radius_fraction <= 1.0:
+            bad("void_radius_fraction", "must be in (0, 1]")
+        for key in ("void_min_radius", "void_merge", "void_friction", "void_rolling_friction",
+                    "drag_time", "settle_drag_time", "bulk_margin"):
+            if getattr(self, key) < 0:
+                bad(key, "must be >= 0")
+        if not self.void_density > 0:
+            bad("void_density", "must be > 0 (kg/m^3)")
+        if not self.void_mass_floor >= 0:
+            bad("void_mass_floor", "must be >= 0 (grain masses)")
+        if self.link_rest not in ("fixed", "grow"):
+            bad("link_rest", f"is {self.link_rest!r}; expected 'fixed' or 'grow'")
+        if self.link_stiffness == 0:
+            bad("link_stiffness", "must be > 0 (N/m), or < 0 for contact.kn")
+        for key in ("freeze_steps", "thaw_steps", "ramp_chunk", "settle_chunk"):
+            if getattr(self, key) < 1:
+                bad(key, "must be >= 1")
+        for key in ("hold_steps", "settle_max_steps", "threads"):
+            if getattr(self, key) < 0:
+                bad(key, "must be >= 0")
+        if not self.settle_ke > 0:
+            bad("settle_ke", "must be > 0 (units of m g d)")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+# ----------------------------------------------------------------- engine set-up
+def _kn_link(scene, cfg):
+    return float(cfg.link_stiffness) if cfg.link_stiffness > 0 else float(scene.contact.kn)
+
+
+def void_params(scene, cfg, *, drag=None, void_gravity=0.0):
+    """Engine parameters with two kinds, grains (0) and voids (1).
+
+    Grain–grain and grain–wall: the scene's law.  Void–grain and void–wall:
+    the same stiffness and restitution, friction ``void_friction`` and
+    ``void_rolling_friction``.  Void–void: no contact (stiffness 1e-9 of the
+    grains', no friction, overlap unchecked): the links hold the ice.
+    """
+    base = scene.engine_params()
+    kn = float(base.kn[0, 0])
+    mu, mur = float(base.mu[0, 0]), float(base.mu_roll[0, 0])
+    muv, murv = float(cfg.void_friction), float(cfg.void_rolling_friction)
+    kn_t = np.array([[kn, kn], [kn, kn * 1e-9]])
+    mu_t = np.array([[mu, muv], [muv, 0.0]])
+    mur_t = np.array([[mur, murv], [murv, 0.0]])
+    ov = float(base.overlap_limit[0, 0])
+    ov_t = np.array([[ov, max(ov, 0.3)], [max(ov, 0.3), np.inf]])
+    g = -scene.gravity.g
+    return base.with_(kn=kn_t, restitution=float(base.restitution[0, 0]),
+                      kt_ratio=float(base.kt_ratio[0, 0]),
+                      damping_t_ratio=float(base.damping_t_ratio[0, 0]), mu=mu_t, mu_roll=mur_t,
+                      overlap_limit=ov_t,
+                      wall_kn=np.array([float(base.wall_kn[0])] * 2),
+                      wall_restitution=np.array([float(base.wall_restitution[0])] * 2),
+                      wall_kt_ratio=np.array([float(base.wall_kt_ratio[0])] * 2),
+                      wall_damping_t_ratio=np.array([float(base.wall_damping_t_ratio[0])] * 2),
+                      wall_mu=np.array([float(base.wall_mu[0]), muv]),
+                      wall_mu_roll=np.array([float(base.wall_mu_roll[0]), murv]),
+                      wall_overlap_limit=np.array([float(base.wall_overlap_limit[0]), max(ov, 0.3)]),
+                      gravity=np.array([[0.0, 0.0, g], [0.0, 0.0, g * void_gravity]]),
+                      drag=drag, check_energy=False)
+
+
+def _ke_mgd(eng, scene, n_grains):
+    s = eng.state
+    g = scene.gravity.g if scene.gravity.g > 0 else 1.0
+    sel = s.kind == 0
+    ke = 0.5 * float((s.mass[sel] * (s.vel[sel] ** 2).sum(1)).sum()
+                     + (s.inertia[sel] * (s.omega[sel] ** 2).sum(1)).sum())
+    return ke / (max(n_grains, 1) * scene.grain_mass * g * scene.grains.diameter)
+
+
+def settle(eng, scene, cfg, n_grains):
+    """Run in chunks until KE per grain < settle_ke m g d or settle_max_steps.
+    Returns (steps, static, ke_mgd)."""
+    steps = 0
+    ke = _ke_mgd(eng, scene, n_grains)
+    while steps < cfg.settle_max_steps:
+        k = min(cfg.settle_chunk, cfg.settle_max_steps - steps)
+        eng.run(k)
+        steps += k
+        ke = _ke_mgd(eng, scene, n_grains)
+        if ke < cfg.settle_ke:
+            return steps, True, ke
+    return steps, ke < cfg.settle_ke, ke
+
+
+# ----------------------------------------------------------------- one cycle
+def run_cycle(state, scene, cfg, *, threads=None):
+    """One freeze–thaw cycle on a grain-only ``state`` (not modified).
+
+    Returns
+    -------
+    (State, dict)
+        The settled grain state, and the cycle's figures (rise, counts,
+        steps, timings; the measurement is done by the caller).
+    """
+    from ftlab.sim.engine import Engine
+    from ftlab.sim.measure import top_height
+    from ftlab.sim.state import GRAIN, VOID, State
+    from ftlab.sim.voids import find_voids
+
+    R = scene.tube_radius
+    d = scene.grains.diameter
+    mg = scene.grain_mass
+    st = state.copy()
+    ng = st.n
+    if (st.kind != GRAIN).any():
+        raise InputError("run_cycle: the state must hold grains only (kind 0)")
+    t0 = _time.perf_counter()
+    H0 = top_height(st, R)
+    vd = find_voids(st.pos, st.radius, R, H0, z_bottom=0.0, fraction=cfg.void_radius_fraction,
+                    min_radius=cfg.void_min_radius * d, merge_distance=cfg.void_merge * d)
+    nv = vd.n
+    if nv == 0:
+        raise InputError("freeze_thaw: no pore could hold a void (pile too small or void_min_radius too large)")
+    r0 = vd.radii.copy()
+    mw = cfg.void_density * 4.0 / 3.0 * np.pi * r0**3
+    mi = np.maximum(mw, cfg.void_mass_floor * mg)
+    start = int(st.id.max()) + 1
+    voids = State(pos=vd.centres, vel=np.zeros((nv, 3)), omega=np.zeros((nv, 3)), radius=r0,
+                  mass=mi, inertia=0.4 * mi * r0**2, kind=np.full(nv, VOID),
+                  id=np.arange(start, start + nv), step=st.step, time=st.time,
+                  rng_state=st.rng_state)
+    both = st.concat(voids)
+    both.step, both.time = st.step, st.time
+    vg = float(mw.sum() / mi.sum()) if cfg.void_weight else 0.0
+    drag_c = 1.0 / cfg.drag_time if cfg.drag_time > 0 else 0.0
+    drag = np.full(both.n, drag_c) if drag_c > 0 else None
+    pv = void_params(scene, cfg, drag=drag, void_gravity=vg)
+    eng = Engine(both, pv, threads=threads)
+    kl = _kn_link(scene, cfg)
+    rest0 = vd.rest.copy()
+    if len(rest0):
+        eng.set_bonds(ng + vd.links[:, 0], ng + vd.links[:, 1], np.full(len(rest0), kl), rest0.copy())
+    grain_r = st.radius.copy()
+    t_voids = _time.perf_counter() - t0
+
+    def set_factor(f):
+        eng.set_radii(np.concatenate([grain_r, r0 * f]))
+        if cfg.link_rest == "grow" and len(rest0):
+            eng.bonds_r0[:] = rest0 * f
+
+    def ramp(f_from, f_to, nsteps):
+        nch = max(1, int(math.ceil(nsteps / cfg.ramp_chunk)))
+        done = 0
+        for c in range(nch):
+            k = min(cfg.ramp_chunk, nsteps - done)
+            set_factor(f_from + (f_to - f_from) * (c + 1) / nch)
+            eng.run(k)
+            done += k
+
+    t1 = _time.perf_counter()
+    F = cfg.dilation
+    ramp(1.0, F, cfg.freeze_steps)
+    H_ramp = top_height(eng.state, R)
+    if cfg.hold_steps:
+        eng.run(cfg.hold_steps)
+    H_hold = top_height(eng.state, R)
+    t_freeze = _time.perf_counter() - t1
+    t2 = _time.perf_counter()
+    if not cfg.thaw_drag and drag is not None:
+        eng.set_params(replace(eng.params, drag=None))
+    ramp(F, 1.0, cfg.thaw_steps)
+    H_thaw = top_height(eng.state, R)
+    steps_void = cfg.freeze_steps + cfg.hold_steps + cfg.thaw_steps
+    grains = eng.state.select(eng.state.kind == GRAIN)
+    t_thaw = _time.perf_counter() - t2
+    t3 = _time.perf_counter()
+    pg = scene.engine_params()
+    if cfg.settle_drag_time > 0:
+        pg = pg.with_(drag=np.full(grains.n, 1.0 / cfg.settle_drag_time))
+    eng2 = Engine(grains, pg, threads=threads)
+    nset, static, ke = settle(eng2, scene, cfg, ng)
+    out = eng2.state
+    t_settle = _time.perf_counter() - t3
+    if out.n != ng:
+        raise NumericalError(f"freeze_thaw: {ng - out.n} grains lost during the cycle")
+    info = {
+        "rise_mm": 1e3 * (H_hold - H0), "rise_ramp_mm": 1e3 * (H_ramp - H0),
+        "H_thaw_mm": 1e3 * H_thaw, "voids_per_grain": nv / ng, "links_per_grain": len(rest0) / ng,
+        "n_voids": nv, "n_links": int(len(rest0)), "n_tetrahedra": vd.n_tetrahedra,
+        "void_radius_median_d": float(np.median(r0) / d), "min_gap_d": float(vd.min_gap / d),
+        "settle_steps": int(nset), "static": bool(static), "ke_end_mgd": float(ke),
+        "steps": int(steps_void + nset), "t_voids_s": t_voids, "t_freeze_s": t_freeze,
+        "t_thaw_s": t_thaw, "t_settle_s": t_settle,
+    }
+    return out, info
+
+
+# ----------------------------------------------------------------- measurement
+def measure(state, scene, cfg):
+    """Packing fractions and Voronoi statistics of a grain state.
+
+    Returns (dict, cells DataFrame or None).  ``sigma_v`` and ``mu_v`` are in
+    units of d^3 (d = grain diameter), as the paper's Fig. 6.
+    """
+    from ftlab.sim.measure import eta_height, eta_region, top_height
+    from ftlab.structure import Cylinder, bulk_summary, voronoi_cells
+
+    R = scene.tube_radius
+    d = scene.grains.diameter
+    H = top_height(state, R)
+    row = {"H_top_mm": 1e3 * H, "eta_height": eta_height(state, R), "n_grains": int(state.n)}
+    za, zb = 4 * d, H - 4 * d
+    row["eta_core"] = eta_region(state, za, zb, R - 2 * d) if zb > za and R > 2 * d else float("nan")
+    cells = voronoi_cells(state.pos, state.radius, Cylinder(R, 0.0), ids=state.id,
+                          bulk_margin=cfg.bulk_margin)
+    try:
+        bs = bulk_summary(cells)
+    except InputError as exc:
+        raise InputError(f"freeze_thaw: {exc} (bulk_margin = {cfg.bulk_margin} d in a pile of "
+                         f"{state.n} grains; lower freeze_thaw.bulk_margin or use more grains)") from None
+    row.update(eta_bulk=bs["eta"], sigma_v=bs["sigma_v"] / d**3, mu_v=bs["mu_v"] / d**3,
+               k=bs["k"] if bs["k"] is not None else float("nan"), n_bulk=bs["n_bulk"])
+    return row, cells
+
+
+# ----------------------------------------------------------------- the run
+def _read_rows(path: Path):
+    if not path.exists():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _write_rows(path: Path, rows):
+    cols = list(CYCLE_COLUMNS)
+    for r in rows:
+        for k in r:
+            if k not in cols:
+                cols.append(k)
+    buf = _io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: _fmt(r.get(k, "")) for k in cols})
+    atomic_write_text(path, buf.getvalue())
+
+
+def _fmt(v):
+    if isinstance(v, bool):
+        return int(v)
+    if isinstance(v, float):
+        return repr(v)
+    return v
+
+
+def resolved_toml(scene, cfg) -> str:
+    """The scene with every [freeze_thaw] default written out."""
+    return replace(scene, freeze_thaw=cfg.to_dict()).to_toml()
+
+
+def run_protocol(scene_path, out_dir, resume: bool = False, quiet: bool = False):
+    """Run a freeze–thaw scene: initial pile (cycle 0) then ``cycles`` cycles.
+
+    Writes under ``out_dir``: ``cycles.csv`` (one row per cycle, columns
+    :data:`CYCLE_COLUMNS`), ``scene.toml`` (resolved), ``manifest.json``,
+    ``snapshots/cycle_NNN.npz``, ``voronoi/cells_NNN.csv``, and ``pile/``
+    (the pile preparation, when the scene does not name a ``pile``).
+
+    ``resume``: continue from the last complete cycle of a killed run.
+    Returns 0 (all settles static) or 1 (some cycle hit settle_max_steps).
+    """
+    from ftlab.sim.io import load_snapshot, save_snapshot
+    from ftlab.sim.scene import load_scene
+
+    scene = load_scene(scene_path)
+    cfg = FreezeThawConfig.from_table(scene.freeze_thaw, str(scene_path))
+    if scene.container.kind != "cylinder":
+        raise InputError(f"{scene_path}: table [container]: freeze_thaw needs kind = 'cylinder'")
+    threads = cfg.threads or None
+    out = Path(out_dir)
+    toml = resolved_toml(scene, cfg)
+    if out.exists() and any(out.iterdir()):
+        # a resumed run may ask for more (or fewer) cycles; anything else must match
+        if (out / "scene.toml").exists() and _same_but_cycles((out / "scene.toml").read_text()) != \
+                _same_but_cycles(toml):
+            raise InputError(f"{out}: holds a run of a different scene (scene.toml differs); choose another --out")
+        if not resume:
+            raise InputError(f"{out}: already holds a run; choose another --out or use --resume")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "snapshots").mkdir(exist_ok=True)
+    if cfg.write_cells:
+        (out / "voronoi").mkdir(exist_ok=True)
+    atomic_write_text(out / "scene.toml", toml)
+    csv_path = out / "cycles.csv"
+    rows = _read_rows(csv_path) if resume else []
+    # the last complete cycle: its row is written after its snapshot
+    while rows and not (out / "snapshots" / f"cycle_{int(rows[-1]['cycle']):03d}.npz").exists():
+        rows.pop()
+    man_path = out / "manifest.json"
+    man = json.loads(man_path.read_text()) if (resume and man_path.exists()) else {}
+    timings = man.get("timings_s", {})
+    wall_before = float(man.get("wall_s", 0.0)) if rows else 0.0
+    t_start = _time.perf_counter()
+    total_steps = sum(int(float(r["steps"])) for r in rows)
+
+    def manifest(done):
+        write_json(man_path, {
+            "kind": "freeze_thaw", "versions": versions(), "seed": scene.seed,
+            "scene": str(scene_path), "scene_resolved": toml, "cycles_done": done,
+            "cycles_planned": cfg.cycles, "steps": total_steps, "dt_s": scene.resolved_dt(),
+            "wall_s": wall_before + _time.perf_counter() - t_start, "timings_s": timings,
+            "threads": _threads(threads), "host": host(),
+            "complete": done >= cfg.cycles})
+
+    if not rows:
+        t0 = _time.perf_counter()
+        if cfg.pile:
+            p = Path(cfg.pile)
+            if not p.is_absolute():
+                p = Path(scene_path).parent / p
+            st, _ = load_snapshot(p)
+            st = st.select(st.kind == 0)
+            pile_steps = 0
+        else:
+            from ftlab.sim.pile import make_pile
+
+            st = make_pile(scene, out_dir=out / "pile", resume=resume, quiet=quiet)
+            pile_steps = int(st.step)
+        t_pile = _time.perf_counter() - t0
+        t1 = _time.perf_counter()
+        row, cells = measure(st, scene, cfg)
+        t_meas = _time.perf_counter() - t1
+        row.update(cycle=0, steps=pile_steps, wall_s=t_pile + t_meas, t_measure_s=t_meas,
+                   t_settle_s=t_pile)
+        save_snapshot(out / "snapshots" / "cycle_000.npz", st, extra={"cycle": 0})
+        if cfg.write_cells:
+            _write_cells(out / "voronoi" / "cells_000.csv", cells)
+        rows = [row]
+        total_steps = pile_steps
+        timings = {"pile": t_pile, "voids": 0.0, "freeze": 0.0, "thaw": 0.0, "settle": 0.0,
+                   "measure": t_meas}
+        _write_rows(csv_path, rows)
+        manifest(0)
+    done = int(rows[-1]["cycle"])
+    bar = None
+    if not quiet and done < cfg.cycles:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.cycles, initial=done, desc=f"freeze-thaw {scene.name}", unit="cycle",
+                   file=sys.stderr)
+    all_static = True
+    try:
+        for n in range(done + 1, cfg.cycles + 1):
+            tc = _time.perf_counter()
+            st, _ = load_snapshot(out / "snapshots" / f"cycle_{n - 1:03d}.npz")
+            st2, info = run_cycle(st, scene, cfg, threads=threads)
+            t1 = _time.perf_counter()
+            row, cells = measure(st2, scene, cfg)
+            info["t_measure_s"] = _time.perf_counter() - t1
+            row.update(info)
+            row["cycle"] = n
+            row["wall_s"] = _time.perf_counter() - tc
+            all_static &= bool(info["static"])
+            save_snapshot(out / "snapshots" / f"cycle_{n:03d}.npz", st2, extra={"cycle": n})
+            if cfg.write_cells:
+                _write_cells(out / "voronoi" / f"cells_{n:03d}.csv", cells)
+            rows.append(row)
+            _write_rows(csv_path, rows)
+            total_steps += info["steps"]
+            for key in ("voids", "freeze", "thaw", "settle", "measure"):
+                timings[key] = timings.get(key, 0.0) + info[f"t_{key}_s"]
+            manifest(n)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix_str(f"eta_bulk={row['eta_bulk']:.4f} rise={row['rise_mm']:.3f}mm "
+                                    f"{row['wall_s']:.0f}s/cycle", refresh=True)
+    finally:
+        if bar is not None:
+            bar.close()
+    manifest(max(done, cfg.cycles))
+    return 0 if all_static else 1
+
+
+def _same_but_cycles(text):
+    import tomllib
+
+    d = tomllib.loads(text)
+    d.get("freeze_thaw", {}).pop("cycles", None)
+    return d
+
+
+def _threads(threads):
+    import numba
+
+    return int(threads or numba.get_num_threads())
+
+
+def _write_cells(path, cells):
+    atomic_write_text(path, cells.to_csv(index=False, float_format="%.10g"))

@@ -1,0 +1,378 @@
+"""Validation of the DEM engine against analytic results and conservation laws.
+
+Units SI. Grains of d = 1 mm, glass (2500 kg/m^3), kn = 5000 N/m unless stated
+(the LAMMPS reference scene's contact).
+"""
+import math
+
+import numpy as np
+import pytest
+
+from ftlab.errors import InputError, NumericalError
+from ftlab.sim.engine import Container, Engine, Params, collision_time, zeta_from_restitution
+from ftlab.sim.state import State
+
+D = 1e-3
+RHO = 2500.0
+M = RHO * math.pi / 6 * D**3
+KN = 5000.0
+FREE = Container(kind="none")
+
+
+@pytest.fixture(autouse=True)
+def _raise_on_fp():
+    old = np.seterr(all="raise")
+    yield
+    np.seterr(**old)
+
+
+def params(dt_div=50, e=0.5, container=FREE, meff=M / 2, g=(0, 0, 0), **kw):
+    tc = float(collision_time(kw.get("kn", KN), meff, e))
+    return Params.make(container=container, dt=tc / dt_div, skin=0.15 * D, restitution=e,
+                       gravity=g, **kw)
+
+
+def head_on(e, dt_div, v=0.1, **kw):
+    """Two grains approaching at +-v, starting just apart; returns the
+    measured restitution (separation speed / approach speed)."""
+    st = State.spheres([[0, 0, 0], [D * 1.00001, 0, 0]], D / 2, RHO, vel=[[v, 0, 0], [-v, 0, 0]])
+    eng = Engine(st, params(dt_div, e, **kw))
+    eng.run(4 * dt_div)
+    return (st.vel[1, 0] - st.vel[0, 0]) / (2 * v)
+
+
+@pytest.mark.parametrize("e", [0.05, 0.5, 0.99])
+def test_pair_restitution_converges_to_linear_model(e):
+    # Reference: a linear spring-dashpot with damping ratio zeta gives
+    # e = exp(-pi zeta / sqrt(1 - zeta^2)) exactly in continuous time; the
+    # integration error must shrink as dt does (the measured curve is in docs/sim.md).
+    errs = [abs(head_on(e, div) - e) for div in (10, 50, 200)]
+    assert errs[2] < errs[0]
+    assert errs[1] < 0.015   # dt = t_c/50: measured 0.0035 (e=0.05), 0.0072 (0.5), 3e-4 (0.99)
+    assert errs[2] < 0.004   # dt = t_c/200
+
+
+def test_wall_restitution_converges():
+    # Same law against a wall (m* = m): e from zeta, error shrinking with dt.
+    errs = []
+    for div in (10, 50, 200):
+        st = State.spheres([[0, 0, 0.50001 * D]], D / 2, RHO, vel=[[0, 0, -0.1]])
+        cont = Container(kind="cylinder", radius=5 * D, bottom=0.0)
+        eng = Engine(st, params(div, 0.5, container=cont, meff=M))
+        eng.run(4 * div)
+        errs.append(abs(st.vel[0, 2] / 0.1 - 0.5))
+    assert errs[2] < errs[1] < errs[0]
+    assert errs[2] < 3e-3
+
+
+def test_zeta_formula_inverse():
+    # e = exp(-pi z / sqrt(1 - z^2)) inverted in closed form.
+    for e in (0.1, 0.5, 0.9):
+        z = float(zeta_from_restitution(e))
+        assert math.exp(-math.pi * z / math.sqrt(1 - z * z)) == pytest.approx(e, rel=1e-12)
+
+
+def _gas(n_side=3, spacing=1.3, vscale=0.2, seed=0):
+    rng = np.random.default_rng(seed)
+    g = np.arange(n_side) * spacing * D
+    pos = np.array(np.meshgrid(g, g, g)).reshape(3, -1).T + 0.5 * spacing * D
+    vel = vscale * rng.standard_normal(pos.shape)
+    vel -= vel.mean(0)
+    om = 200 * rng.standard_normal(pos.shape)
+    return pos, vel, om
+
+
+def test_energy_error_scales_as_dt_squared_without_damping():
+    # Reference: velocity Verlet is second order: with e = 1, mu = 0 the
+    # largest energy error over a run of colliding grains shrinks ~ 4x per
+    # halving of dt (and stays bounded, no drift).
+    box = Container(kind="box", size=(3.9 * D,) * 3, periodic=(True, True, True))
+    errs = []
+    for div in (20, 40):
+        pos, vel, _ = _gas()
+        st = State.spheres(pos, D / 2, RHO, vel=vel)
+        eng = Engine(st, params(div, 1.0, container=box, mu=0.0))
+        E0 = eng.mechanical_energy()
+        dev = []
+        eng.run(40 * div * 20, callback=lambda en: dev.append(abs(en.mechanical_energy() - E0)), every=10)
+        errs.append(max(dev) / E0)
+    assert errs[0] < 0.05
+    assert 2.8 < errs[0] / errs[1] < 5.5
+
+
+def test_momentum_and_angular_momentum_conserved_in_free_collisions():
+    # Reference: pair forces are equal and opposite and the torques use lever
+    # arms adding up to the centre distance, so P and L (orbital + spin) are
+    # conserved to round-off with friction, damping and rolling friction on.
+    pos, vel, om = _gas(spacing=1.05, vscale=0.3, seed=3)
+    vel -= 0.2 * (pos - pos.mean(0)) / D  # converge on the centre: many collisions
+    st = State.spheres(pos, D / 2, RHO, vel=vel, omega=om)
+
+    def PL(s):
+        P = (s.mass[:, None] * s.vel).sum(0)
+        L = (np.cross(s.pos, s.mass[:, None] * s.vel) + s.inertia[:, None] * s.omega).sum(0)
+        return P, L
+
+    P0, L0 = PL(st)
+    eng = Engine(st, params(50, 0.5, mu=0.5, mu_roll=0.05))
+    eng.run(3000)
+    assert len(eng.contacts()[0]) >= 0
+    P1, L1 = PL(st)
+    pscale = (st.mass[:, None] * np.abs(st.vel)).sum()
+    lscale = np.abs(np.cross(st.pos, st.mass[:, None] * st.vel)).sum() + np.abs(st.inertia[:, None] * st.omega).sum()
+    assert np.abs(P1 - P0).max() < 1e-12 * pscale
+    assert np.abs(L1 - L0).max() < 1e-11 * lscale
+    assert eng.kinetic_energy() < 0.95 * 0.5 * (M * (vel**2).sum() + 0.4 * M * (D / 2) ** 2 * (om**2).sum())
+
+
+FLOOR = Container(kind="box", size=(0.05, 0.05, 0.05), periodic=(True, True, False))
+
+
+def _on_floor(vx=0.0, mu=0.3, g=9.81, **kw):
+    r = D / 2
+    dz = M * g / KN
+    st = State.spheres([[0.025, 0.025, r - dz]], r, RHO, vel=[[vx, 0, 0]])
+    p = params(50, 0.5, container=FLOOR, meff=M, g=(0, 0, -g), mu=mu, **kw)
+    return st, Engine(st, p)
+
+
+def test_sliding_sphere_ends_rolling_at_five_sevenths():
+    # Reference: a sphere launched sliding (v0, no spin) on a plane with
+    # Coulomb friction mu rolls without slip from t = 2 v0 / (7 mu g) on, at
+    # v = 5/7 v0 (angular momentum about the contact point is conserved).
+    v0, mu, g = 0.1, 0.3, 9.81
+    st, eng = _on_floor(v0, mu, g)
+    t_roll = 2 * v0 / (7 * mu * g)
+    times, slip = [], []
+
+    def rec(en):
+        s = en.state
+        h = s.pos[0, 2]
+        times.append(s.time)
+        slip.append(s.vel[0, 0] - s.omega[0, 1] * h)  # contact-point speed (w_y > 0 rolls +x)
+        return False
+
+    eng.run(int(2 * t_roll / eng.params.dt), callback=rec, every=20)
+    slip = np.array(slip)
+    k = np.argmax(np.abs(slip) < 0.01 * v0)
+    assert abs(times[k] - t_roll) < 0.02 * t_roll
+    assert st.vel[0, 0] == pytest.approx(5 / 7 * v0, rel=0.005)
+
+
+def test_tangential_force_never_exceeds_coulomb_limit():
+    # Reference: Coulomb's law |F_t| <= mu |F_n| for the wall force on a
+    # sliding sphere (F_wall = F_total - m g), checked at every step.
+    mu = 0.3
+    st, eng = _on_floor(0.2, mu)
+    worst = []
+
+    def rec(en):
+        f = en.forces[0] - M * np.array([0, 0, -9.81])
+        worst.append(math.hypot(f[0], f[1]) - mu * abs(f[2]) * (1 + 1e-9))
+        return False
+
+    eng.run(3000, callback=rec, every=1)
+    assert max(worst) <= 0.0
+
+
+def test_rolling_friction_decelerates_at_five_sevenths_mu_r_g():
+    # Reference: a sphere rolling without slip against a constant rolling
+    # torque mu_r r m g decelerates at a = mu_r g r^2 / (r^2 + I/m) = 5/7 mu_r g.
+    mur, g, v0 = 0.02, 9.81, 0.05
+    st, eng = _on_floor(v0, 0.5, g, mu_roll=mur)
+    st.omega[0, 1] = v0 / st.pos[0, 2]
+    t = 0.1
+    eng.run(int(t / eng.params.dt))
+    a = (v0 - st.vel[0, 0]) / st.time
+    assert a == pytest.approx(5 / 7 * mur * g, rel=0.02)
+
+
+def test_drag_and_bond_and_kind_gravity():
+    # Reference: F = -c m v gives v(t) = v0 exp(-c t); a harmonic bond of
+    # stiffness k between equal masses oscillates at omega = sqrt(2 k / m);
+    # a kind with zero gravity does not fall.
+    st = State.spheres([[0, 0, 0], [5 * D, 0, 0], [0, 5 * D, 0]], D / 2, RHO,
+                       vel=[[0.1, 0, 0], [0, 0, 0], [0, 0, 0]], kind=[0, 1, 1])
+    c = 50.0
+    p = Params.make(container=FREE, dt=1e-6, skin=0.15 * D, n_kinds=2, mu=0.0,
+                    gravity=[[0, 0, 0], [0, 0, 0]], drag=np.array([c, 0.0, 0.0]))
+    eng = Engine(st, p)
+    eng.run(2000)
+    assert st.vel[0, 0] == pytest.approx(0.1 * math.exp(-c * st.time), rel=1e-5)
+    # bond between rows 1 and 2, stretched by 10 %, kind 1 weightless, kind 0 falls
+    k = 1.0
+    r0 = 5 * D * math.sqrt(2)
+    st2 = State.spheres([[0, 0, 0], [5 * D, 0, 0], [0, 5 * D, 0]], D / 2, RHO, kind=[0, 1, 1])
+    st2.pos[2, 1] += 0.1 * r0 / math.sqrt(2)
+    st2.pos[2, 0] -= 0.1 * r0 / math.sqrt(2)
+    p2 = p.with_(drag=None, gravity=[[0, 0, -9.81], [0, 0, 0]], bonds=([1], [2], [k], [r0]))
+    eng2 = Engine(st2, p2)
+    period = 2 * math.pi / math.sqrt(2 * k / M)
+    ext = []
+    eng2.run(int(period / p2.dt), callback=lambda en: ext.append(
+        np.linalg.norm(en.state.pos[1] - en.state.pos[2]) - r0), every=10)
+    ext = np.array(ext)
+    crossings = np.nonzero(np.diff(np.sign(ext)) != 0)[0]
+    assert len(crossings) == 2  # two zero crossings per period
+    assert ext[-1] == pytest.approx(0.1 * r0, rel=0.01)
+    assert st2.pos[1, 2] == 0.0 and st2.pos[0, 2] == pytest.approx(-0.5 * 9.81 * st2.time**2, rel=1e-6)
+
+
+def test_history_survives_list_rebuilds():
+    # Reference: the same motion with a list rebuilt almost every step (tiny
+    # skin) and rarely (large skin): the shear histories carried across
+    # rebuilds must give the same trajectory (to round-off).
+    out = []
+    for skin in (1e-4 * D, 0.4 * D):
+        st, eng = _on_floor(0.1, 0.3)
+        extra = State.spheres([[0.025 + D, 0.025, 0.5 * D]], D / 2, RHO, vel=[[-0.05, 0, 0]])
+        st = st.concat(extra)
+        eng = Engine(st, eng.params.with_(skin=skin))
+        eng.run(4000)
+        out.append((st.pos.copy(), st.omega.copy(), eng.stats["list_builds"]))
+    assert out[0][2] > 20 * out[1][2]
+    assert np.allclose(out[0][0], out[1][0], rtol=0, atol=1e-12)
+    assert np.allclose(out[0][1], out[1][1], rtol=1e-9, atol=1e-9)
+
+
+def test_split_runs_are_bit_identical_and_deterministic():
+    # Reference: run(a) + run(b) is the same computation as run(a + b); the
+    # same input and thread count give the same bits.
+    def go(split):
+        pos, vel, om = _gas(spacing=1.05, vscale=0.3, seed=5)
+        st = State.spheres(pos, D / 2, RHO, vel=vel, omega=om)
+        eng = Engine(st, params(50, 0.5, mu=0.5), threads=2)
+        for n in split:
+            eng.run(n)
+        return st.pos.copy(), st.vel.copy()
+
+    a, b, c = go([3000]), go([1000, 2000]), go([3000])
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    assert np.array_equal(a[0], c[0])
+
+
+def test_set_radii_growth_beyond_skin_keeps_list_valid():
+    # Reference: two grains 1.5 skin apart; growing both radii by a skin
+    # makes them overlap by 0.5 skin; the force must be kn * overlap.
+    skin = 0.15 * D
+    st = State.spheres([[0, 0, 0], [D + 1.5 * skin, 0, 0]], D / 2, RHO)
+    eng = Engine(st, params(50, 0.5, mu=0.0))
+    eng.run(1)
+    assert np.abs(eng.forces).max() == 0.0
+    eng.set_radii(st.radius + skin)
+    f = eng.forces
+    assert f[0, 0] == pytest.approx(-KN * 0.5 * skin, rel=1e-9)
+
+
+def test_periodic_collision_across_the_boundary():
+    # Reference: restitution and momentum conservation hold for a pair that
+    # touches through a periodic face (minimum image).
+    L = 6 * D
+    box = Container(kind="box", size=(L, L, L), periodic=(True, True, True))
+    st = State.spheres([[0.2 * D, L / 2, L / 2], [L - 0.80001 * D, L / 2, L / 2]], D / 2, RHO,
+                       vel=[[-0.1, 0, 0], [0.1, 0, 0]])
+    eng = Engine(st, params(200, 0.5, container=box))
+    eng.run(800)
+    assert (st.vel[0, 0] - st.vel[1, 0]) / 0.2 == pytest.approx(0.5, abs=5e-3)
+    assert abs(st.vel[:, 0].sum()) < 1e-15
+
+
+def test_hertz_restitution_nearly_speed_independent():
+    # Reference: with the Hertz-Mindlin (Tsuji-type) damping c ~ delta^1/4
+    # the restitution does not depend on the impact speed (Tsuji et al. 1992).
+    es = []
+    for v in (0.02, 0.5):
+        st = State.spheres([[0, 0, 0], [D * 1.00001, 0, 0]], D / 2, RHO, vel=[[v, 0, 0], [-v, 0, 0]])
+        p = Params.make(container=FREE, dt=2e-8, skin=0.15 * D, model="hertz", kn=1e8,
+                        restitution=0.5, mu=0.0, gravity=(0, 0, 0))
+        eng = Engine(st, p)
+        eng.run(6000)
+        es.append((st.vel[1, 0] - st.vel[0, 0]) / (2 * v))
+    assert es[0] == pytest.approx(es[1], rel=0.01)
+    assert es[0] == pytest.approx(0.5, abs=0.06)
+
+
+# ------------------------------------------------------------ stability
+
+
+def test_time_step_above_limit_is_refused_with_safe_value():
+    st = State.spheres([[0, 0, 0]], D / 2, RHO)
+    tc = float(collision_time(KN, M / 2, 0.5))
+    with pytest.raises(NumericalError, match=r"time\.dt.*safe value"):
+        Engine(st, Params.make(container=FREE, dt=tc / 3, skin=0.15 * D))
+
+
+def test_unstable_bond_detected_by_energy_growth():
+    # A bond far stiffer than the time step allows (omega dt = 4 > 2) blows
+    # up; the energy check must stop it within a few check intervals, before NaN.
+    st = State.spheres([[0, 0, 0], [3 * D, 0, 0]], D / 2, RHO)
+    st.pos[1, 0] += 1e-6
+    dt = 1e-6
+    k = (4 / dt) ** 2 * M / 2
+    p = Params.make(container=FREE, dt=dt, skin=0.15 * D, mu=0.0, gravity=(0, 0, 0),
+                    bonds=([0], [1], [k], [3 * D]), check_every=20)
+    eng = Engine(st, p)
+    with pytest.raises(NumericalError, match="energy grew"):
+        eng.run(2000)
+    assert st.step <= 200 and np.isfinite(st.pos).all()
+
+
+def test_soft_springs_overlap_limit_named():
+    # Very soft contact (kn = 0.05 N/m): a grain dropped on the floor sinks
+    # beyond max_overlap: the error names the setting.
+    st = State.spheres([[0.025, 0.025, 0.6 * D]], D / 2, RHO, vel=[[0, 0, -0.3]])
+    p = Params.make(container=FLOOR, dt=1e-4, skin=0.15 * D, kn=0.05, gravity=(0, 0, -9.81))
+    eng = Engine(st, p)
+    with pytest.raises(NumericalError, match="max_overlap"):
+        eng.run(200000)
+    assert np.isfinite(st.pos).all()
+
+
+def test_very_stiff_springs_and_extreme_friction_stay_finite():
+    # kn = 5e7 N/m (1e4 x the reference) with dt = t_c/50, mu = 0 and mu = 1e6:
+    # e still matches, and a huge mu makes a sliding sphere stick (no NaN).
+    assert head_on(0.5, 200, kn=5e7) == pytest.approx(0.5, abs=3e-3)
+    st, eng = _on_floor(0.1, 1e6)
+    eng.run(3000)
+    assert np.isfinite(st.pos).all()
+    assert abs(st.vel[0, 0] - st.omega[0, 1] * st.pos[0, 2]) < 1e-3
+    st0, eng0 = _on_floor(0.1, 0.0)
+    eng0.run(3000)
+    assert st0.vel[0, 0] == pytest.approx(0.1, rel=1e-9) and np.abs(st0.omega).max() == 0.0
+
+
+def test_overlapping_creation_refused_and_moderate_overlap_relaxes():
+    st = State.spheres([[0, 0, 0], [0.5 * D, 0, 0]], D / 2, RHO)
+    with pytest.raises(NumericalError, match="created overlapping"):
+        Engine(st, params(50, 0.5)).run(1)
+    # 5 % overlap (below the 10 % limit): the grains pop apart, energy from the spring
+    st = State.spheres([[0, 0, 0], [0.95 * D, 0, 0]], D / 2, RHO)
+    eng = Engine(st, params(50, 1.0, mu=0.0))
+    E0 = eng.mechanical_energy()
+    eng.run(500)
+    assert st.vel[1, 0] > 0 and eng.max_overlap() == 0.0
+    assert eng.kinetic_energy() == pytest.approx(E0, rel=5e-3)
+
+
+def test_one_grain_and_grains_at_the_wall():
+    # One grain falling freely in a tube: z(t) = z0 - g t^2 / 2 exactly
+    # (velocity Verlet is exact for constant force).
+    cyl = Container(kind="cylinder", radius=5 * D, bottom=0.0)
+    st = State.spheres([[0, 0, 20 * D]], D / 2, RHO)
+    eng = Engine(st, params(50, 0.5, container=cyl, g=(0, 0, -9.81)))
+    eng.run(1000)
+    assert st.pos[0, 2] == pytest.approx(20 * D - 0.5 * 9.81 * st.time**2, rel=1e-12)
+    # grains created touching the cylinder wall (overlap 1 % d) are pushed in
+    R = 5 * D
+    st = State.spheres([[R - 0.49 * D, 0, 2 * D], [0, -(R - 0.49 * D), 4 * D]], D / 2, RHO)
+    eng = Engine(st, params(50, 0.5, container=cyl, meff=M))
+    eng.run(400)
+    rho = np.hypot(st.pos[:, 0], st.pos[:, 1])
+    assert (rho + D / 2 <= R).all() and (np.abs(st.vel[:, :2]).max() > 0)
+
+
+def test_params_validation_messages():
+    with pytest.raises(InputError, match="restitution"):
+        Params.make(container=FREE, dt=1e-6, skin=1e-4, restitution=1.5)
+    with pytest.raises(InputError, match="shape"):
+        Params.make(container=FREE, dt=1e-6, skin=1e-4, n_kinds=2, kn=np.ones((3, 3)))
