@@ -54,3 +54,23 @@ def test_report_renders_in_chromium(tmp_path):
     assert ((r2 > 230) & (g2 > 100) & (g2 < 160) & (b2 < 60)).sum() < 20  # no C1 orange without the figures
     # the text is laid out: dark pixels (the headings, tables) cover some of the page
     assert np.mean(img.mean(axis=2) < 100) > 0.002
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed")
+def test_report_prints_to_pdf(tmp_path):
+    import re
+
+    e1 = write_eta(tmp_path / "eta_loose.csv", LOOSE, seed=1)
+    res = build_report([ExperimentInput(e1)], [], tmp_path / "r")
+    pdf = tmp_path / "print.pdf"
+    with tempfile.TemporaryDirectory() as profile:
+        subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={profile}", f"--print-to-pdf={pdf}",
+                        "--no-pdf-header-footer", res["html"].resolve().as_uri()],
+                       check=True, capture_output=True, timeout=120)
+    data = pdf.read_bytes()
+    assert data[:5] == b"%PDF-"
+    # the print stylesheet lays the page out on A4 (595 x 842 pt) and it takes more than one sheet
+    pages = re.findall(rb"/Type\s*/Page[^s]", data)
+    assert len(pages) >= 2
+    box = re.search(rb"/MediaBox\s*\[\s*0\s+0\s+([\d.]+)\s+([\d.]+)", data)
+    assert box and abs(float(box.group(1)) - 595) < 2 and abs(float(box.group(2)) - 842) < 2
