@@ -1,6 +1,6 @@
 """Imaging benchmark: frames/s and the speed/accuracy of the detector's options.
 
-    nice -n 10 .venv/bin/python benchmarks/bench_imaging.py [--frames 8] [--repeats 3]
+    nice -n 10 .venv/bin/python benchmarks/bench_imaging.py [--frames 24] [--repeats 3] [--styles-only]
 
 Prints markdown tables (copied into docs/imaging.md):
 1. frames/s for 1280x1024 8- and 16-bit PNG frames: decode only, detection
@@ -10,6 +10,10 @@ Prints markdown tables (copied into docs/imaging.md):
    time per frame and the error against the renderer's truth (mean absolute
    row error and frame-to-frame displacement RMS, both interfaces), at noise
    0.01 and 0.03.
+3. renderer styles (bead rim profiles, meniscus band shapes, light, beads,
+   tilt, JPEG): signed worst absolute error and displacement RMS against
+   truth, and the flags raised, at 1280x1024 -- how much the accuracy
+   depends on what the scene looks like.
 Times are medians over repeats; run on an otherwise idle machine.
 """
 from __future__ import annotations
@@ -36,7 +40,11 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=8)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--styles-only", action="store_true")
     a = ap.parse_args()
+    if a.styles_only:
+        styles()
+        return
     import cv2
 
     from ftlab.imaging import synth
@@ -102,6 +110,54 @@ def main():
             print(f"| {name} | {noise} | {t * 1e3:.1f} | {np.abs(eg).mean():.3f} | "
                   f"{np.sqrt(np.mean(np.diff(eg) ** 2)):.3f} | {np.abs(ew).mean():.3f} | "
                   f"{np.sqrt(np.mean(np.diff(ew) ** 2)):.3f} |")
+    styles()
+
+
+STYLES = {
+    "default": {},
+    "wide dark rim (power 1.5)": dict(bead_rim_power=1.5),
+    "soft rim (rim 0.35, centre 0.8)": dict(bead_t_rim=0.35, bead_t_centre=0.8),
+    "thin rim, clear centre (power 6)": dict(bead_t_centre=1.0, bead_t_rim=0.1, bead_rim_power=6),
+    "meniscus as a 0.3 mm line": dict(band_style="line", band_mm=0.3),
+    "meniscus as a faint 0.12 mm line": dict(band_style="line", band_mm=0.12, band_t=0.4),
+    "dim light (30 %), noise 2 %": dict(panel_level=0.3, noise=0.02),
+    "strong light gradient + vignetting": dict(gradient=(0.4, 0.3), vignetting=0.4),
+    "tilt 1 deg": dict(tilt_deg=1.0),
+    "beads 0.9 mm": dict(bead_mm=0.9),
+    "beads 0.3 mm": dict(bead_mm=0.3),
+    "blur 2 px": dict(blur_px=2.0),
+    "axis 40 px off centre": dict(axis_offset_px=40),
+    "flat meniscus (rise 0.4 mm)": dict(meniscus_rise_mm=0.4),
+    "JPEG q60": dict(jpeg_quality=60),
+}
+
+
+def styles(size=(1280, 1024), n=5):
+    from ftlab.imaging import synth
+    from ftlab.imaging.interfaces import measure_interfaces
+    from ftlab.imaging.io import decode
+    from ftlab.imaging.tube import detect_tube
+
+    print(f"\n## renderer styles ({size[0]}x{size[1]}, {n} frames, shifts 0.4/0.3 px per frame)\n")
+    print("| style | grain worst err px | grain disp RMS px | water worst err px | water disp RMS px | flags |")
+    print("|---|---|---|---|---|---|")
+    for name, kw in STYLES.items():
+        cfg = synth.SceneConfig(image_size=size, **kw)
+        scene = synth.make_scene(cfg, seed=7, max_rise_px=5)
+        rng = np.random.default_rng(2)
+        geo, eg, ew, flags = None, [], [], set()
+        for k in range(n):
+            img, tr = synth.render_frame(scene, 0.4 * k, 0.3 * k, rng=rng)
+            g = decode(img)[0]
+            geo = geo or detect_tube(g)
+            m = measure_interfaces(g, geo)
+            eg.append(m["grain_row_px"] - tr["grain_row_px"])
+            ew.append(m["water_row_px"] - tr["water_row_px"])
+            flags |= {f for f in (m["grain_flag"], m["water_flag"]) if f}
+        eg, ew = np.array(eg), np.array(ew)
+        print(f"| {name} | {eg[np.argmax(np.abs(eg))]:+.3f} | {np.sqrt(np.mean(np.diff(eg) ** 2)):.3f} | "
+              f"{ew[np.argmax(np.abs(ew))]:+.3f} | {np.sqrt(np.mean(np.diff(ew) ** 2)):.3f} | "
+              f"{', '.join(sorted(flags)) or 'none'} |")
 
 
 if __name__ == "__main__":
