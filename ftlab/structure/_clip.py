@@ -238,7 +238,7 @@ def _volume(fa, fn, nf, rx, ry, rz):
 
 @njit(cache=True)
 def clip_cells(cells, P, nb_ptr, nb_idx, n_real, box, wall_kind, cx, cy, r_wall, n_facets,
-               eps, area_tol, max_faces, max_face_verts, out_vol, out_nface, out_flags, out_reach):
+               eps, area_tol, max_faces, max_face_verts, out_vol, out_nface, out_flags, out_zlo, out_zhi):
     """Voronoi cells of ``P[cells]`` among the real points ``P[:n_real]``,
     clipped by the box ``box = (x0, x1, y0, y1, z0, z1)`` and the wall.
 
@@ -261,10 +261,11 @@ def clip_cells(cells, P, nb_ptr, nb_idx, n_real, box, wall_kind, cx, cy, r_wall,
         Absolute tolerance of the inside test (length).
     area_tol : float
         Faces of smaller area are not counted in ``out_nface``.
-    out_vol, out_nface, out_flags, out_reach : (K,)
+    out_vol, out_nface, out_flags, out_zlo, out_zhi : (K,)
         Volume, number of faces (the curved wall counted once), bit flags
         (1 bottom, 2 top, 4 wall, 8 buffer overflow, 16 a side of the box), and
-        the distance from the point to the cell's farthest vertex.
+        the z-extent of the union of the balls centred on the cell's vertices
+        through the cell's point (only points inside it can cut the cell).
     """
     MF = max_faces
     MV = max_face_verts
@@ -338,16 +339,21 @@ def clip_cells(cells, P, nb_ptr, nb_idx, n_real, box, wall_kind, cx, cy, r_wall,
             out_vol[q] = 0.0
             out_nface[q] = 0
             out_flags[q] = FLAG_OVERFLOW
-            out_reach[q] = np.inf
+            out_zlo[q] = -np.inf
+            out_zhi[q] = np.inf
             continue
         out_vol[q] = _volume(fa, fn, nf, px, py, pz)
-        reach = 0.0
+        zlo = np.inf
+        zhi = -np.inf
         for f in range(nf):
             for k in range(fn[f]):
-                d2 = (fa[f, k, 0] - px) ** 2 + (fa[f, k, 1] - py) ** 2 + (fa[f, k, 2] - pz) ** 2
-                if d2 > reach:
-                    reach = d2
-        out_reach[q] = np.sqrt(reach)
+                rr = np.sqrt((fa[f, k, 0] - px) ** 2 + (fa[f, k, 1] - py) ** 2 + (fa[f, k, 2] - pz) ** 2)
+                if fa[f, k, 2] - rr < zlo:
+                    zlo = fa[f, k, 2] - rr
+                if fa[f, k, 2] + rr > zhi:
+                    zhi = fa[f, k, 2] + rr
+        out_zlo[q] = zlo
+        out_zhi[q] = zhi
         count = 0
         wall_seen = False
         for f in range(nf):

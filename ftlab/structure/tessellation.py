@@ -97,14 +97,15 @@ def _clip(cells, P, tri, n_real, box, wall_kind, cx, cy, r_wall, n_facets, scale
     vol = np.empty(K_.size)
     nface = np.empty(K_.size, np.int64)
     flags = np.empty(K_.size, np.int64)
-    reach = np.empty(K_.size)
+    zlo = np.empty(K_.size)
+    zhi = np.empty(K_.size)
     max_faces = 160 + (n_facets // 8 if wall_kind == K.WALL_PRISM else 0)
     for attempt in range(3):
         K.clip_cells(K_, P, ptr.astype(np.int64), idx.astype(np.int64), n_real,
                      np.asarray(box, dtype=float), wall_kind, cx, cy, r_wall, n_facets,
-                     1e-12 * scale, area_tol, max_faces, max_faces, vol, nface, flags, reach)
+                     1e-12 * scale, area_tol, max_faces, max_faces, vol, nface, flags, zlo, zhi)
         if not np.any(flags & K.FLAG_OVERFLOW):
-            return vol, nface, flags, reach
+            return vol, nface, flags, zlo, zhi
         max_faces *= 2
     raise NumericalError(f"Voronoi clipping: a cell needs more than {max_faces // 2} faces; "
                          f"lower wall_facets (now {n_facets}) or check the input for outliers")
@@ -249,6 +250,7 @@ def _cylinder(P, r, ids, cyl: Cylinder, d, bulk_margin, top, engine, wall, M, wh
     n_slab = int(max(1, min(np.ceil(n / SLAB_POINTS), (z1 - z0) // (4 * w0))))
     cuts = np.quantile(z, np.arange(1, n_slab) / n_slab) if n_slab > 1 else np.array([])
     bounds = np.concatenate([[-np.inf], cuts, [np.inf]])
+    retries = 0
     for s_ in range(n_slab):
         za, zb = bounds[s_], bounds[s_ + 1]
         core = np.nonzero((z >= za) & (z < zb))[0]
@@ -262,6 +264,7 @@ def _cylinder(P, r, ids, cyl: Cylinder, d, bulk_margin, top, engine, wall, M, wh
             v, f, fl, b, sure = _slab(P[sub], core.size, never[core], (cx, cy), lo, hi, geo)
             if sure.all():
                 break
+            retries += 1
             if lo <= z0 and hi >= z1:
                 bad = core[~sure][0]
                 raise NumericalError(f"Voronoi: cell of grain {ids[bad]} could not be certified "
@@ -299,7 +302,7 @@ def _cylinder(P, r, ids, cyl: Cylinder, d, bulk_margin, top, engine, wall, M, wh
         "at_bottom": flag(at_bottom), "at_top": flag(at_top),
     })
     df.attrs.update(container=repr(cyl), engine=engine, wall=wall, wall_facets=M if wall == "prism" else None,
-                    cells=which,
+                    cells=which, n_slabs=n_slab, slab_retries=retries,
                     z_top_plane=z1, open_top=open_top, z_surface=z_surface,
                     bulk_margin=float(bulk_margin), grain_diameter=d)
     return df
@@ -312,8 +315,8 @@ def _slab(Ps, nc, never, center, lo, hi, geo):
     A cell is certain when it cannot see past the halo: for a cell built from
     qhull's circumcentres, every tetrahedron around it has its circumsphere within
     lo <= z <= hi (then it is a Delaunay tetrahedron of the whole packing); for a
-    clipped cell, its farthest vertex is at distance D with z -+ 2 D within
-    [lo, hi] (no grain beyond can cut it). Returns vol, faces, flags, built, certain.
+    clipped cell, the balls centred on its vertices through its point (the only
+    places a grain cutting the cell can be) lie within lo <= z <= hi. Returns vol, faces, flags, built, certain.
     """
     from ftlab.structure import _clip as K
     from ftlab.structure._delaunay import circumcenters, delaunay_volumes
@@ -364,12 +367,11 @@ def _slab(Ps, nc, never, center, lo, hi, geo):
         sure[ok] = n_unsure[ok] == 0
         todo = np.nonzero(~ok & ~never)[0]
     if todo.size:
-        v, f, fl, reach = _clip(todo, QG, tri, ns, box, geo["wall_kind"], 0.0, 0.0, r_wall, geo["n_fac"],
-                                scale, geo["area_tol"])
+        v, f, fl, zlo, zhi = _clip(todo, QG, tri, ns, box, geo["wall_kind"], 0.0, 0.0, r_wall, geo["n_fac"],
+                                   scale, geo["area_tol"])
         vol[todo], nface[todo], flags[todo] = v, f, fl
         built[todo] = True
-        zt = Q[todo, 2]
-        sure[todo] = (zt - 2 * reach >= lo_) & (zt + 2 * reach <= hi_)
+        sure[todo] = (zlo >= lo_) & (zhi <= hi_)
     sure |= ~built  # nothing to certify where nothing was built
     return vol, nface, flags, built, sure
 
@@ -432,7 +434,7 @@ def _periodic(P, r, ids, box: PeriodicBox, engine):
     if engine == "clip":
         from ftlab.structure import _clip as K
         bx = (lo[0] - w, lo[0] + L[0] + w, lo[1] - w, lo[1] + L[1] + w, lo[2] - w, lo[2] + L[2] + w)
-        v, f, _, _ = _clip(np.arange(n), PG, tri, PG.shape[0], bx, K.WALL_NONE, 0.0, 0.0, 0.0, 0,
+        v, f, _, _, _ = _clip(np.arange(n), PG, tri, PG.shape[0], bx, K.WALL_NONE, 0.0, 0.0, 0.0, 0,
                         float(np.linalg.norm(L)), area_tol)
     else:
         v, f, _ = delaunay_volumes(PG, tri, C, n, area_tol=area_tol)
