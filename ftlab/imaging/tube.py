@@ -1,7 +1,8 @@
 """Finding the tube in a frame: outer and inner wall edges, axis, tilt, scale.
 
-Each wall edge is located in horizontal bands of rows as the extremum of the
-row-median of the horizontal intensity gradient (the median rejects the bead
+Each wall edge is located in horizontal bands of rows as a peak of the
+row-median of the horizontal intensity gradient (the outermost strong one
+for the outer edges, the innermost for the inner edges) (the median rejects the bead
 texture, whose gradients have random sign, and keeps the walls, whose edges
 run through every row), refined to sub-pixel by a parabola, and fitted with
 a straight line x = x0 + slope * (y - yc) across the bands. The axis is the
@@ -78,6 +79,19 @@ def _subpix_peak(p: np.ndarray, i: int) -> float:
     return float(i)
 
 
+def _first_peak(q: np.ndarray, lo: int, hi: int, step: int, frac: float = 0.5) -> int:
+    """Index of the first local maximum of q[lo:hi], scanning from ``lo``
+    (step +1) or from ``hi - 1`` (step -1), among values above ``frac`` times
+    the largest one."""
+    seg = q[lo:hi]
+    thr = frac * float(seg.max())
+    idx = np.flatnonzero(seg > thr)
+    i = lo + int(idx[0] if step > 0 else idx[-1])
+    while lo <= i + step < hi and q[i + step] >= q[i]:
+        i += step
+    return i
+
+
 def detect_tube(img: np.ndarray, *, n_bands: int = 16, name: str = "frame") -> TubeGeometry:
     """Find the tube walls in one grey frame (float, any scale).
 
@@ -108,17 +122,19 @@ def detect_tube(img: np.ndarray, *, n_bands: int = 16, name: str = "frame") -> T
     ol, orr, il, ir, strength = [], [], [], [], []
     for k in range(n_bands):
         p = prof[k]
-        i_l = int(np.argmin(p[:half]))
-        i_r = half + int(np.argmax(p[half:]))
+        # outer edges: the outermost strong edge of each half (a wall can hold
+        # further, even stronger, internal edges; the silhouette is the outermost)
+        i_l = _first_peak(-p, 0, half, +1)
+        i_r = _first_peak(p, half, W, -1)
         s = min(-p[i_l], p[i_r])
         ol.append(_subpix_peak(-p, i_l))
         orr.append(_subpix_peak(p, i_r))
         width = i_r - i_l
-        # inner edges: strongest opposite-sign edge inside each wall zone
+        # inner edges: the innermost strong opposite-sign edge of each wall zone
         a0, a1 = i_l + 2, i_l + max(int(0.3 * width), 4)
         b0, b1 = i_r - max(int(0.3 * width), 4), i_r - 1
-        j_l = a0 + int(np.argmax(p[a0:a1])) if a1 > a0 else i_l
-        j_r = b0 + int(np.argmin(p[b0:b1])) if b1 > b0 else i_r
+        j_l = _first_peak(p, a0, a1, -1) if a1 > a0 + 2 else i_l
+        j_r = _first_peak(-p, b0, b1, +1) if b1 > b0 + 2 else i_r
         il.append(_subpix_peak(p, j_l))
         ir.append(_subpix_peak(-p, j_r))
         strength.append(s)
