@@ -4,14 +4,31 @@ packing (positions, radii, container) -> ``voronoi_cells`` (one row per grain)
 -> ``bulk_summary`` (mu_v, sigma_v, eta, k, KS distance) -> ``plot_pdf`` /
 ``plot_sigma_eta``. ``read_packing`` reads ftlab snapshots, LAMMPS/LIGGGHTS
 dumps and plain CSV/npz files. See docs/structure.md.
-"""
-from ftlab.structure.containers import Cylinder, PeriodicBox
-from ftlab.structure.io import Packing, read_packing
-from ftlab.structure.pipeline import analyze
-from ftlab.structure.plot import aste_guide, plot_pdf, plot_sigma_eta
-from ftlab.structure.stats import bulk_summary, gamma_pdf_std, standardized
-from ftlab.structure.tessellation import prism_radius, voronoi_cells
 
-__all__ = ["Cylinder", "PeriodicBox", "Packing", "read_packing", "voronoi_cells", "bulk_summary",
-           "analyze", "plot_pdf", "plot_sigma_eta", "aste_guide", "gamma_pdf_std", "standardized",
-           "prism_radius"]
+The names are imported lazily (PEP 562), so that ``ftlab.structure.cli`` and
+``ftlab --help`` stay light.
+"""
+from importlib import import_module
+
+_WHERE = {
+    "Cylinder": "containers", "PeriodicBox": "containers",
+    "Packing": "io", "read_packing": "io",
+    "analyze": "pipeline",
+    "aste_guide": "plot", "plot_pdf": "plot", "plot_sigma_eta": "plot",
+    "bulk_summary": "stats", "gamma_pdf_std": "stats", "standardized": "stats",
+    "prism_radius": "tessellation", "voronoi_cells": "tessellation",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name):
+    if name in _WHERE:
+        value = getattr(import_module(f"ftlab.structure.{_WHERE[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'ftlab.structure' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + __all__)
