@@ -94,6 +94,19 @@ def test_demo_chain_reduced(tmp_path):
     assert all(not s["reused"] for s in res["stages"])
     fits = pd.read_csv(out / "report" / "tables" / "fits.csv")
     assert set(fits["kind"]) == {"experiment", "simulation"}
+    # each simulation ran its 3 cycles: 4 rows of eta(n) (cycle 0 = the pile), equal to its cycles.csv
+    series = pd.read_csv(out / "report" / "tables" / "eta_series.csv")
+    sims = series[series["kind"] == "simulation"]
+    labels = list(dict.fromkeys(sims["series"]))  # in the demo's order: loose, dense
+    assert len(labels) == 2
+    for start, label in zip(("loose", "dense"), labels):
+        cyc = pd.read_csv(out / "simulation" / start / "cycles.csv")
+        assert list(cyc["cycle"]) == [0, 1, 2, 3]
+        np.testing.assert_allclose(sims[sims["series"] == label]["eta"].to_numpy(), cyc["eta_bulk"].to_numpy(),
+                                   rtol=1e-12)
+    rep = json.loads((out / "report" / "report.json").read_text())
+    assert {"eta_experiment", "eta_simulation", "one_cycle", "frame_interfaces", "voronoi_pdf",
+            "sigma_eta"} <= set(rep["figures"])
     # closing the loop: eta_inf recovered from the pixels within 3e-3 of the rendered value
     # (the imaging chain's accuracy on tiny frames; rendered = the paper's experimental fits)
     for start in ("loose", "dense"):

@@ -321,3 +321,17 @@ def test_cli_from_frames_heights_and_temperature(tmp_path):
     np.testing.assert_allclose(got["eta"].to_numpy(), truth, atol=1e-3)
     roles = set(pd.read_csv(tmp_path / "r" / "tables" / "inputs.csv")["role"])
     assert {"heights table", "temperature log", "frame shown"} <= roles
+
+
+def test_colliding_default_labels_get_the_run_name(inputs, tmp_path):
+    import shutil
+
+    # two copies of one run: same eta0, so the same default label -> the folder name is added
+    a, b = tmp_path / "a", tmp_path / "b"
+    shutil.copytree(inputs["run_loose"], a)
+    shutil.copytree(inputs["run_loose"], b)
+    res = build_report([], [SimulationInput(a), SimulationInput(b)], tmp_path / "r")
+    labels = sorted(res["fits"])
+    assert len(labels) == 2 and labels[0].endswith("[a]") and labels[1].endswith("[b]")
+    with pytest.raises(InputError, match="share the label"):  # labels the user chose are not changed
+        build_report([], [SimulationInput(a, label="x"), SimulationInput(b, label="x")], tmp_path / "r2")

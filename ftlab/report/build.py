@@ -521,6 +521,19 @@ def _provenance_section(R: _Report, exps, sims, record) -> str:
     return "".join(parts)
 
 
+def _disambiguate(given, loaded, tag) -> None:
+    """Default labels (from eta0) that collide get the file or run name added."""
+    auto = [s for g, s in zip(given, loaded) if getattr(g, "label", None) is None]
+    clash = {s.label for s in auto if sum(o.label == s.label for o in loaded) > 1}
+    for s in auto:
+        if s.label in clash:
+            s.label = f"{s.label} [{tag(s)}]"
+    # a second pass in case the tags collide too
+    for i, s in enumerate(auto):
+        if sum(o.label == s.label for o in loaded) > 1:
+            s.label = f"{s.label} #{i + 1}"
+
+
 # --------------------------------------------------------------------------- entry point
 def build_report(experiments=(), simulations=(), out=".", *, paper_reference: bool = False,
                  cycle: int | None = None, title: str = "Freeze–thaw compaction: experiment and simulation",
@@ -552,6 +565,8 @@ def build_report(experiments=(), simulations=(), out=".", *, paper_reference: bo
             for s in simulations]
     if not exps and not sims:
         raise InputError("ftlab report: nothing to report; give --experiment and/or --simulation")
+    _disambiguate(experiments, exps, lambda s: f"{s.files[0].path.parent.name}/{s.files[0].path.name}")
+    _disambiguate(simulations, sims, lambda s: s.run_dir.name)
     labels = [s.label for s in [*exps, *sims]]
     if len(set(labels)) != len(labels):
         dup = next(lb for lb in labels if labels.count(lb) > 1)

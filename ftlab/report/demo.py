@@ -89,8 +89,8 @@ RENDER = {"image_size": (640, 512)}
 QUICK_RENDER = {"image_size": (480, 384)}
 REDUCED_RENDER = {"image_size": (320, 256)}
 QUICK_SCENE: dict = {"freeze_thaw.cycles": 10}
-#: the reduced setting (tests): a tiny scene written by the demo itself, one
-#: short cycle on a pile built geometrically (a pour costs ~1e5 DEM steps)
+#: the reduced setting (tests): a tiny scene written by the demo itself, three
+#: short cycles on a pile built geometrically (a pour costs ~1e5 DEM steps)
 TINY = "tiny:"
 TINY_SCENE = """name = "{name}"
 seed = {seed}
@@ -102,7 +102,7 @@ count = {n}
 diameter = {d}
 [freeze_thaw]
 pile = "{pile}"
-cycles = 1
+cycles = 3
 freeze_steps = 1000
 hold_steps = 100
 thaw_steps = 800
