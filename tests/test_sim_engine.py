@@ -376,3 +376,33 @@ def test_params_validation_messages():
         Params.make(container=FREE, dt=1e-6, skin=1e-4, restitution=1.5)
     with pytest.raises(InputError, match="shape"):
         Params.make(container=FREE, dt=1e-6, skin=1e-4, n_kinds=2, kn=np.ones((3, 3)))
+
+
+def test_from_state_with_added_particles_keeps_contact_histories():
+    # Reference: exporting the state (histories keyed by particle ids), adding
+    # a far-away particle of another kind and rebuilding the engine must
+    # continue the sliding/rolling grain pair exactly as the uninterrupted run
+    # (to round-off: the new list orders pairs differently).
+    def setup():
+        st, eng = _on_floor(0.0, 0.3)
+        # a second grain resting on top of the first, slightly off-centre:
+        # a lasting frictional contact while it rolls off
+        dx = 0.3 * D
+        other = State.spheres([[0.025 + dx, 0.025, st.pos[0, 2] + 0.99999 * math.sqrt(D * D - dx * dx)]],
+                              D / 2, RHO)
+        return st.concat(other), eng.params
+
+    st, p = setup()
+    ref = Engine(st, p)
+    ref.run(3000)
+    ref_pos = st.pos.copy()
+    st2, p2 = setup()
+    e2 = Engine(st2, p2)
+    e2.run(1500)
+    exported = e2.state
+    assert len(exported.pair_ids) >= 1  # the two grains touch, with friction
+    far = State.spheres([[0.01, 0.01, 0.03]], D / 4, 1000.0, kind=0)
+    bigger = exported.concat(far)
+    e3 = Engine.from_state(bigger, p2)
+    e3.run(1500)
+    assert np.abs(bigger.pos[:2] - ref_pos).max() < 1e-12

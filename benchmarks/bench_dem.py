@@ -1,0 +1,201 @@
+"""ftlab's DEM against LAMMPS on the reference pour scene, side by side.
+
+Usage (from the repository root; LAMMPS from `pip install lammps mpich` in the venv):
+
+    .venv/bin/python benchmarks/bench_dem.py --work /tmp/bench_dem [--steps 20000]
+        [--repeats 3] [--skip-pour] [--scaling 500,1850,5000,20000] [--json out.json]
+
+What it does, in one go:
+1. pour: LAMMPS ``pour.in`` (1 core) and ``ftlab sim pile scenes/bench_pour.toml``
+   (1 thread) each pour and settle the 1850-grain pile; time per
+   particle-step = wall / (N x steps) (LAMMPS: its own "Loop time");
+   both settled piles analysed with the LAMMPS folder's ``analyze.py``
+   (same definitions, same code).
+2. settled pile: both codes run ``--steps`` steps on LAMMPS's settled pile
+   (LAMMPS ``bench.in``; ftlab loads the same dump), 1 and 2 cores
+   (LAMMPS: serial and 2 MPI ranks; ftlab: 1 and 2 numba threads),
+   interleaved, ``--repeats`` times; medians.
+3. scaling: ftlab on piles of 500 ... 20 000 grains made by cutting or
+   stacking copies of the settled pile in the same tube (same local
+   structure), 1 thread.
+
+The machine may be shared: every comparison is made side by side in the same
+run, interleaved, and the load average is recorded with each timing.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics as stt
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+LMP_DIR = REPO.parent / "shared" / "bench" / "lammps"
+sys.path.insert(0, str(HERE))
+
+from lammps_io import read_dump  # noqa: E402
+
+
+def load1():
+    return float(open("/proc/loadavg").read().split()[0])
+
+
+def venv_bin(name):
+    return str(Path(sys.executable).parent / name)
+
+
+def lammps(work: Path, args, np_=1):
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    cmd = [venv_bin("lmp")] + args
+    if np_ > 1:
+        cmd = [venv_bin("mpiexec"), "-np", str(np_)] + cmd
+    subprocess.run(cmd, cwd=work, env=env, check=True, stdout=subprocess.DEVNULL)
+
+
+def loop_time(log: Path) -> float:
+    return sum(float(line.split()[3]) for line in log.read_text().splitlines()
+               if line.startswith("Loop time of"))
+
+
+def analyze(work: Path, dump: Path) -> dict:
+    out = work / (dump.stem + ".json")
+    subprocess.run([sys.executable, str(work / "analyze.py"), str(dump), "0.010", "--json", str(out)],
+                   check=True, stdout=subprocess.DEVNULL)
+    d = json.loads(out.read_text())
+    return {k: d[k] for k in ("H_top_over_d", "phi_pile", "phi_slab", "phi_core", "phi_core_err",
+                              "z_mean_gg_contacts_per_grain", "overlap_gg_max_over_d",
+                              "overlap_gg_mean_over_d")}
+
+
+def ftlab_run_on(state_path: Path, nsteps: int, threads: int, base=None) -> float:
+    """Seconds per particle-step of ftlab on a dump, in a fresh process
+    (numba thread count fixed at start, cache warm)."""
+    code = f"""
+import sys, time
+sys.path.insert(0, {str(HERE)!r})
+from lammps_io import read_dump
+from ftlab.sim.scene import load_scene
+from ftlab.sim.engine import Engine
+st = read_dump({str(state_path)!r})
+sc = load_scene({str(REPO / 'scenes' / 'bench_pour.toml')!r})
+e = Engine(st, sc.engine_params(), threads={threads})
+e.run(200)
+t0 = time.perf_counter(); e.run({nsteps}); w = time.perf_counter() - t0
+print(w / ({nsteps} * st.n))
+"""
+    env = dict(os.environ, NUMBA_NUM_THREADS=str(max(threads, 1)))
+    out = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True,
+                         text=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def make_scaled(dump: Path, n: int, out: Path) -> Path:
+    """A pile of n grains in the same tube: the lowest n grains of the
+    settled pile, or copies of it stacked (shifted up by its height)."""
+    st = read_dump(dump)
+    z = st.pos[:, 2]
+    H = float((z + st.radius).max())
+    reps = int(np.ceil(n / st.n))
+    pos = np.concatenate([st.pos + [0, 0, k * (H + 1e-5)] for k in range(reps)])
+    rad = np.concatenate([st.radius] * reps)
+    order = np.argsort(pos[:, 2], kind="stable")[:n]
+    lines = ["ITEM: TIMESTEP", "0", "ITEM: NUMBER OF ATOMS", str(n), "ITEM: BOX BOUNDS ff ff ff",
+             "-0.0055 0.0055", "-0.0055 0.0055", f"-0.0005 {reps * H + 0.002}",
+             "ITEM: ATOMS id x y z radius"]
+    lines += [f"{i + 1} {p[0]:.10g} {p[1]:.10g} {p[2]:.10g} {r:.10g}" for i, (p, r) in
+              enumerate(zip(pos[order], rad[order]))]
+    out.write_text("\n".join(lines) + "\n")
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--work", default="/tmp/bench_dem")
+    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--skip-pour", action="store_true", help="reuse the pours already in --work")
+    ap.add_argument("--scaling", default="500,1850,5000,20000")
+    ap.add_argument("--scaling-steps", type=int, default=4000)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    work = Path(a.work)
+    work.mkdir(parents=True, exist_ok=True)
+    for f in ("pour.in", "scene.in", "bench.in", "analyze.py"):
+        shutil.copy(LMP_DIR / f, work / f)
+    res = {"load1_start": load1(), "nproc": os.cpu_count()}
+
+    # ---- 1. pour and settle ----
+    lmp_dump = work / "settled_N1850.dump"
+    if not (a.skip_pour and lmp_dump.exists()):
+        t = time.perf_counter()
+        lammps(work, ["-in", "pour.in", "-var", "out", "settled_N1850", "-log", "pour_N1850.log",
+                      "-screen", "none"])
+        res["lammps_pour_wall_s"] = time.perf_counter() - t
+    log = (work / "pour_N1850.log").read_text()
+    settled = [line for line in log.splitlines() if line.startswith("SETTLED:")][-1]
+    lsteps = int(settled.split("step=")[1].split()[0])
+    lt = loop_time(work / "pour_N1850.log")
+    res["lammps_pour"] = {"steps": lsteps, "loop_s": lt, "us_per_pstep": 1e6 * lt / (lsteps * 1850),
+                          **analyze(work, lmp_dump)}
+    frun = work / "ftlab_pour"
+    if not (a.skip_pour and (frun / "manifest.json").exists()):
+        if frun.exists():
+            shutil.rmtree(frun)
+        env = dict(os.environ, NUMBA_NUM_THREADS="1")
+        subprocess.run([sys.executable, "-m", "ftlab", "sim", "pile", str(REPO / "scenes" / "bench_pour.toml"),
+                        "--out", str(frun), "--quiet"], env=env, check=True, stdout=subprocess.DEVNULL)
+    man = json.loads((frun / "manifest.json").read_text())
+    res["ftlab_pour"] = {"steps": man["steps"], "wall_s": man["wall_s"],
+                         "us_per_pstep": 1e6 * man["wall_s"] / (man["steps"] * 1850),
+                         "static": man["static"], **analyze(work, frun / "pile.dump")}
+    print(json.dumps({"pour": {k: res[k] for k in ("lammps_pour", "ftlab_pour")}}, indent=1), flush=True)
+
+    # ---- 2. settled pile, 1 and 2 cores, interleaved ----
+    times = {k: [] for k in ("lammps_1", "lammps_2", "ftlab_1", "ftlab_2")}
+    loads = []
+    for rep in range(a.repeats):
+        for k in times:
+            loads.append(load1())
+            if k.startswith("lammps"):
+                npr = int(k[-1])
+                logf = work / f"bench_{k}_{rep}.log"
+                lammps(work, ["-in", "bench.in", "-var", "rst", "settled_N1850.restart", "-var", "D", "0.010",
+                              "-var", "nsteps", str(a.steps), "-log", logf.name, "-screen", "none"], np_=npr)
+                times[k].append(loop_time(logf) / (a.steps * 1850))
+            else:
+                times[k].append(ftlab_run_on(lmp_dump, a.steps, int(k[-1])))
+            print(k, rep, f"{1e6 * times[k][-1]:.4f} us/pstep (load {loads[-1]})", flush=True)
+    med = {k: stt.median(v) for k, v in times.items()}
+    res["settled"] = {"steps": a.steps, "repeats": a.repeats, "load1": loads,
+                      "us_per_pstep_median": {k: 1e6 * v for k, v in med.items()},
+                      "us_per_pstep_all": {k: [1e6 * x for x in v] for k, v in times.items()},
+                      "ratio_ftlab_over_lammps_1core": med["ftlab_1"] / med["lammps_1"],
+                      "ratio_ftlab_over_lammps_2core": med["ftlab_2"] / med["lammps_2"],
+                      "speedup_2_over_1_ftlab": med["ftlab_1"] / med["ftlab_2"],
+                      "speedup_2_over_1_lammps": med["lammps_1"] / med["lammps_2"]}
+    print(json.dumps(res["settled"], indent=1), flush=True)
+
+    # ---- 3. scaling ----
+    sc = {}
+    for n in [int(x) for x in a.scaling.split(",") if x]:
+        d = make_scaled(lmp_dump, n, work / f"scaled_{n}.dump")
+        sc[n] = {"us_per_pstep_1thread": 1e6 * ftlab_run_on(d, a.scaling_steps, 1),
+                 "load1": load1()}
+        print("scaling", n, sc[n], flush=True)
+    res["scaling"] = sc
+    res["load1_end"] = load1()
+    if a.json:
+        Path(a.json).write_text(json.dumps(res, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
