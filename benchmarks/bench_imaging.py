@@ -129,6 +129,8 @@ STYLES = {
     "axis 40 px off centre": dict(axis_offset_px=40),
     "flat meniscus (rise 0.4 mm)": dict(meniscus_rise_mm=0.4),
     "JPEG q60": dict(jpeg_quality=60),
+    "plain walls": dict(wall_style="plain"),
+    "graded walls": dict(wall_style="soft"),
 }
 
 

@@ -411,3 +411,25 @@ def test_segmentation_follows_the_protocol(series):
     assert (df.phase[w] == "warm").all() and (df.cycle[w] == truth.cycle[w]).all()
     # frozen frames (cold ramp) are never taken as plateau
     assert not (df.phase[truth.phase == "cold"] == "warm").any()
+
+
+# ---------------------------------------------------------------- other looks of the same scene
+@pytest.mark.parametrize("kw", [
+    dict(wall_style="plain"), dict(wall_style="soft"),
+    dict(bead_rim_power=1.5), dict(bead_t_rim=0.35, bead_t_centre=0.8),
+    dict(bead_t_centre=1.0, bead_t_rim=0.1, bead_rim_power=6),
+    dict(band_style="line", band_mm=0.3), dict(panel_level=0.3, noise=0.02),
+    dict(bead_mm=0.9), dict(meniscus_rise_mm=0.4), dict(axis_offset_px=30),
+])
+def test_other_renderer_styles(kw):
+    # the detector must not depend on one look of the scene: walls, bead rims, band shape, light,
+    # bead size. Displacements keep the 0.05 px RMS budget; the absolute bed row depends on how
+    # thin a bead's dark rim is (docs/imaging.md, styles table), so 0.5 px here.
+    m, t, geo = _measure_series(**kw)
+    assert m.grain_ok.all() and m.water_ok.all(), (m.grain_flag.tolist(), m.water_flag.tolist())
+    eg = m.grain_row_px - t.grain_row_px
+    ew = m.water_row_px - t.water_row_px
+    assert eg.abs().max() <= 0.5 and ew.abs().max() <= 0.3
+    assert math.sqrt((eg.diff().dropna() ** 2).mean()) <= 0.05
+    assert math.sqrt((ew.diff().dropna() ** 2).mean()) <= 0.05
+    assert float(geo.axis(t.grain_row_px[0])) == pytest.approx(t.axis_col_px[0], abs=0.3)

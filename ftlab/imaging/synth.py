@@ -78,6 +78,7 @@ class SceneConfig:
     band_style: str = "filled"  #: 'filled' (surface curve to flat contact line) or 'line' (band_mm thick)
     band_mm: float = 0.3  #: thickness of a 'line' meniscus band
     band_t: float = 0.22  #: darkest transmission of the meniscus band
+    wall_style: str = "bands"  #: 'bands' (dark outer and inner lines), 'plain' (uniform), 'soft' (graded)
 
     def resolved_mm_per_px(self) -> float:
         return float(self.mm_per_px) if self.mm_per_px else 0.025 * 1280.0 / self.image_size[0]
@@ -132,6 +133,8 @@ def make_scene(cfg: SceneConfig = SceneConfig(), seed: int = 0, max_rise_px: flo
         raise InputError(f"image_size={cfg.image_size}: frames must be at least 64x64 px")
     if cfg.bit_depth not in (8, 16):
         raise InputError(f"bit_depth={cfg.bit_depth}: expected 8 or 16")
+    if cfg.wall_style not in ("bands", "plain", "soft"):
+        raise InputError(f"wall_style={cfg.wall_style!r}: expected 'bands', 'plain' or 'soft'")
     if cfg.band_style not in ("filled", "line"):
         raise InputError(f"band_style={cfg.band_style!r}: expected 'filled' or 'line'")
     mpp = cfg.resolved_mm_per_px()
@@ -196,7 +199,12 @@ def _static(scene: Scene) -> dict:
     # walls and panel: transmission as a function of |u|
     inside = _cov(scene.r_in - a)  # 1 inside the bore
     in_wall = _cov(scene.r_out - a) - inside
-    wall_t = 0.6 - 0.4 * _cov(a - (scene.r_out - 0.3 * w)) - 0.25 * _cov((scene.r_in + 0.2 * w) - a)
+    if geo.wall_style == "plain":
+        wall_t = np.full_like(a, 0.45)
+    elif geo.wall_style == "soft":  # darkest at the outer silhouette, lighter towards the bore
+        wall_t = 0.25 + 0.45 * np.clip((scene.r_out - a) / w, 0.0, 1.0)
+    else:
+        wall_t = 0.6 - 0.4 * _cov(a - (scene.r_out - 0.3 * w)) - 0.25 * _cov((scene.r_in + 0.2 * w) - a)
     base = (1.0 - inside - in_wall) + in_wall * wall_t + inside
     rise = geo.meniscus_rise_mm / scene.mpp
     lc = geo.capillary_length_mm / scene.mpp
