@@ -169,7 +169,7 @@ def void_params(scene, cfg, *, drag=None, void_gravity=0.0):
     ``void_rolling_friction``.  Void–void: no contact (stiffness 1e-9 of the
     grains', no friction, overlap unchecked): the links hold the ice.
     """
-    base = scene.engine_params()
+    base = scene.engine_params(n_kinds=2)
     kn = float(base.kn[0, 0])
     mu, mur = float(base.mu[0, 0]), float(base.mu_roll[0, 0])
     muv, murv = float(cfg.void_friction), float(cfg.void_rolling_friction)
