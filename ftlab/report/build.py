@@ -456,16 +456,18 @@ def _structure_section(R: _Report, sims) -> str:
                 b = structure.bulk_summary(df)
             except InputError as exc:
                 raise InputError(f"{s.cells[c]}: {exc}") from None
+            d3 = (2.0 * float(df["radius"].mean())) ** 3  # bulk_summary needs radius: d = 2 <r>
             summary.append({"series": s.label, "cycle": c, **{k: b.get(k) for k in
-                            ("n_bulk", "mu_v", "sigma_v", "eta", "k", "ks")}})
+                            ("n_bulk", "mu_v", "sigma_v", "eta", "k", "ks")},
+                            "mu_v_d3": b.get("mu_v") / d3, "sigma_v_d3": b.get("sigma_v") / d3})
     if cells:
         parts.append(R.fig(F.voronoi_pdfs(structure, cells, labels), "voronoi_pdf",
                            "Fig. 5: PDF of the Voronoi volumes of the bulk cells, normalised as (V − μ_v)/σ_v, "
                            "initial piles and after cycling; the line is the Gamma distribution."))
         df = pd.DataFrame(summary)
         R.table(df, "voronoi_summary")
-        parts.append(H.table(["series", "cycle", "bulk cells", "μ_v", "σ_v", "η = V_grain/μ_v", "Gamma k"],
-                             [[r["series"], r["cycle"], r["n_bulk"], H.fmt_num(r["mu_v"]), H.fmt_num(r["sigma_v"]),
+        parts.append(H.table(["series", "cycle", "bulk cells", "μ_v / d³", "σ_v / d³", "η = V_grain/μ_v", "Gamma k"],
+                             [[r["series"], r["cycle"], r["n_bulk"], H.fmt_num(r["mu_v_d3"]), H.fmt_num(r["sigma_v_d3"]),
                                H.fmt_num(r["eta"]), H.fmt_num(r["k"])] for r in summary],
                              num_cols={1, 2, 3, 4, 5, 6}))
         R.computed_from.append(("tables/voronoi_summary.csv",
@@ -497,7 +499,8 @@ def _flat_toml(d: dict, prefix="") -> list[list]:
 
 def _provenance_section(R: _Report, exps, sims, record) -> str:
     parts = ["<h3>Inputs</h3>"]
-    rows = [[f["series"], f["role"], f["path"], H.Raw(f"<code>{f['sha256']}</code>"), f["bytes"]]
+    rows = [[f["series"], f["role"], H.Raw(f'<span class="path">{escape(f["path"])}</span>'),
+             H.Raw(f"<code>{f['sha256']}</code>"), f["bytes"]]
             for f in record["files"]]
     parts.append(H.table(["series", "role", "path", "sha256", "bytes"], rows, num_cols={4}))
     R.table(pd.DataFrame(record["files"]), "inputs")

@@ -26,6 +26,8 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: now
 .scroll { overflow-x: auto; }
 .note { background: #fff8e1; border-left: 4px solid #f0b400; padding: .4rem .7rem; margin: .5rem 0; font-size: .9rem; }
 .flag-bad { color: var(--bad); font-weight: 600; }
+td code { word-break: break-all; font-size: .75rem; }
+span.path { word-break: break-all; }
 code, pre { font-family: ui-monospace, "DejaVu Sans Mono", monospace; font-size: .82rem; }
 pre { background: var(--bg2); padding: .6rem; overflow-x: auto; white-space: pre-wrap; word-break: break-all; }
 details { margin: .4rem 0; }
