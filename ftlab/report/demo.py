@@ -88,7 +88,7 @@ def config_for(quick: bool = False, reduced: bool = False) -> DemoConfig:
 RENDER = {"image_size": (640, 512)}
 QUICK_RENDER = {"image_size": (480, 384)}
 REDUCED_RENDER = {"image_size": (320, 256)}
-QUICK_SCENE: dict = {"freeze_thaw.cycles": 10}
+QUICK_SCENE: dict = {"freeze_thaw.cycles": 6}
 #: the reduced setting (tests): a tiny scene written by the demo itself, three
 #: short cycles on a pile built geometrically (a pour costs ~1e5 DEM steps)
 TINY = "tiny:"
