@@ -232,6 +232,7 @@ def cycles_from_heights(heights_df, *, eta0: float | None = None, grain_mass_g: 
     dhw = out["h_water_mm"] - out["h_water_mm"].iloc[0]
     step = out["h_water_mm"].diff()
     flag = np.where(step < -water_tol_mm, "water_loss", np.where(step > water_tol_mm, "water_gain", ""))
+    flag = np.where(out["h_water_mm"].isna(), "no_water_signal", flag)
     res = pd.DataFrame({"cycle": out["cycle"], "time_s": out["time_s"], "h_grain_mm": H, "eta": eta,
                         "eta_err": err, "n_frames": out["n_frames"], "T_pile_C": out["T_pile_C"],
                         "h_water_mm": out["h_water_mm"], "water_dV_uL": area * dhw, "water_flag": flag})
