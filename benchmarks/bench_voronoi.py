@@ -61,6 +61,8 @@ def main(argv=None):
     ap.add_argument("--n", type=int, nargs="+", default=[2000, 10000, 100000])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", help="write the results here")
+    ap.add_argument("--fast-path", action="store_true",
+                    help="only the per-cycle path (qhull, cells='bulk') and qhull with every cell")
     a = ap.parse_args(argv)
     # warm the numba cache and imports
     P, cyl = rsa_tube(500)
@@ -68,10 +70,13 @@ def main(argv=None):
     rows = []
     for n in a.n:
         P, cyl = rsa_tube(n)
-        rep = a.repeat if n <= 20000 else 1
+        rep = a.repeat if n <= 20000 else min(a.repeat, 2)
         res = {}
-        for eng, wall, which in (("qhull", "prism", "bulk"), ("qhull", "prism", "all"), ("qhull", "tangent", "all"),
-                                 ("clip", "prism", "all"), ("voro++", "prism", "all")):
+        cases = (("qhull", "prism", "bulk"), ("qhull", "prism", "all"), ("qhull", "tangent", "all"),
+                 ("clip", "prism", "all"), ("voro++", "prism", "all"))
+        if a.fast_path:
+            cases = cases[:2]
+        for eng, wall, which in cases:
             t, df = timed(lambda: voronoi_cells(P, 0.5, cyl, engine=eng, wall=wall, cells=which), rep)
             if which == "bulk":
                 print(f"tube  N={n:>6} {eng:>6}/bulk-only {t:7.3f} s  {n / t:9.0f} cells/s  "
@@ -92,6 +97,8 @@ def main(argv=None):
                   f"all cells max rel {rel.max():.1e}")
             rows.append({"case": "agreement", "n": n, "engine": key[0], "wall": key[1],
                          "interior_max_rel": float(rel[inner].max()), "all_max_rel": float(rel.max())})
+        if a.fast_path:
+            continue
         L = n ** (1 / 3)
         pts = np.random.default_rng(1).random((n, 3)) * L
         for eng in ("qhull", "voro++"):
