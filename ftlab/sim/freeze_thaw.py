@@ -316,7 +316,9 @@ def run_cycle(state, scene, cfg, *, threads=None):
         "void_radius_median_d": float(np.median(r0) / d), "min_gap_d": float(vd.min_gap / d),
         "settle_steps": int(nset), "static": bool(static), "ke_end_mgd": float(ke),
         "steps": int(steps_void + nset), "t_voids_s": t_voids, "t_freeze_s": t_freeze,
-        "t_thaw_s": t_thaw, "t_settle_s": t_settle,
+        "t_thaw_s": t_thaw, "t_settle_s": t_settle, "steps_void": int(steps_void),
+        "list_builds_void": int(eng.stats["list_builds"]),
+        "list_builds_settle": int(eng2.stats["list_builds"]),
     }
     return out, info
 
