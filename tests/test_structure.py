@@ -441,3 +441,16 @@ def test_slabs_match_one_tessellation(monkeypatch, engine):
     np.testing.assert_allclose(slabs.volume, one.volume, rtol=1e-12)
     for c in ("faces", "bulk", "at_wall", "at_bottom", "at_top", "volume_ok"):
         assert (slabs[c] == one[c]).all(), c
+
+
+def test_scipy_voronoi_convexhull_route(pile):
+    # a third construction, the one the LAMMPS peer's measure.py uses: scipy.spatial.Voronoi
+    # regions of the grain centres, each interior cell's volume = ConvexHull(vertices)
+    from scipy.spatial import ConvexHull, Voronoi
+    P, r, cyl = pile
+    df = voronoi_cells(P, r, cyl)
+    vor = Voronoi(P)
+    inner = np.nonzero(((df.at_wall + df.at_bottom + df.at_top) == 0).to_numpy())[0]
+    assert inner.size > 100
+    ref = np.array([ConvexHull(vor.vertices[vor.regions[vor.point_region[i]]]).volume for i in inner])
+    np.testing.assert_allclose(df.volume.to_numpy()[inner], ref, rtol=1e-11)
