@@ -454,3 +454,23 @@ def test_scipy_voronoi_convexhull_route(pile):
     assert inner.size > 100
     ref = np.array([ConvexHull(vor.vertices[vor.regions[vor.point_region[i]]]).volume for i in inner])
     np.testing.assert_allclose(df.volume.to_numpy()[inner], ref, rtol=1e-11)
+
+
+@pytest.mark.slow
+def test_poisson_voronoi_statistics_large():
+    # the same moments with 150 000 Poisson points in a tube (cells="all", prism wall):
+    # the 30 000-odd interior cells are unaffected by the walls; SE of var/mean^2 with
+    # n cells is 0.179 sqrt((2 + 6/5.59)/n); allow 4 SE. Every cell together fills the tube.
+    rng = np.random.default_rng(2024)
+    R, H, N = 10.0, 477.0, 150000
+    r = R * np.sqrt(rng.random(N))
+    a = 2 * np.pi * rng.random(N)
+    P = np.column_stack([r * np.cos(a), r * np.sin(a), H * rng.random(N)])
+    df = voronoi_cells(P, 0.01, Cylinder(R, 0.0, H))
+    assert df.volume.sum() == pytest.approx(np.pi * R * R * H, rel=1e-12)
+    inner = ((df.at_wall + df.at_bottom + df.at_top) == 0) & (np.hypot(df.x, df.y) < R - 3.0) \
+        & (df.z > 3.0) & (df.z < H - 3.0)
+    v = df.volume.to_numpy()[inner.to_numpy()]
+    se = 0.179 * np.sqrt((2 + 6 / 5.586) / v.size)
+    assert v.size > 30000
+    assert v.var(ddof=1) / v.mean() ** 2 == pytest.approx(0.1790, abs=4 * se)
