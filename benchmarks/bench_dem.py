@@ -116,6 +116,52 @@ def make_scaled(dump: Path, n: int, out: Path) -> Path:
     return out
 
 
+def accuracy() -> dict:
+    """The speed/accuracy trade at its simplest: measured restitution of a
+    head-on grain-grain and grain-wall impact (v = 0.1 m/s, kn = 5000 N/m)
+    against e of the linear model, for dt = t_c / div; and the largest
+    relative energy error of an undamped (e = 1, mu = 0) periodic gas of 27 grains."""
+    from ftlab.sim.engine import Container, Engine, Params, collision_time
+    from ftlab.sim.state import State
+
+    d, rho = 1e-3, 2500.0
+    m = rho * np.pi / 6 * d**3
+    out = {"restitution": [], "energy": []}
+    for e in (0.1, 0.5, 0.9):
+        for div in (10, 20, 50, 100, 200, 500):
+            row = {"e": e, "dt_over_tc": 1 / div}
+            for what, meff in (("pair", m / 2), ("wall", m)):
+                tc = float(collision_time(5000.0, meff, e))
+                if what == "pair":
+                    st = State.spheres([[0, 0, 0], [d * 1.00001, 0, 0]], d / 2, rho, vel=[[0.1, 0, 0], [-0.1, 0, 0]])
+                    cont = Container(kind="none")
+                else:
+                    st = State.spheres([[0, 0, 0.50001 * d]], d / 2, rho, vel=[[0, 0, -0.1]])
+                    cont = Container(kind="cylinder", radius=5 * d, bottom=0.0)
+                p = Params.make(container=cont, dt=tc / div, skin=0.15 * d, restitution=e, gravity=(0, 0, 0))
+                eng = Engine(st, p)
+                eng.run(4 * div)
+                meas = (st.vel[1, 0] - st.vel[0, 0]) / 0.2 if what == "pair" else st.vel[0, 2] / 0.1
+                row[what] = float(meas)
+            out["restitution"].append(row)
+    rng = np.random.default_rng(0)
+    g = np.arange(3) * 1.3 * d + 0.65 * d
+    pos = np.array(np.meshgrid(g, g, g)).reshape(3, -1).T
+    vel0 = 0.2 * rng.standard_normal(pos.shape)
+    vel0 -= vel0.mean(0)
+    box = Container(kind="box", size=(3.9 * d,) * 3, periodic=(True, True, True))
+    for div in (10, 20, 40, 80):
+        st = State.spheres(pos, d / 2, rho, vel=vel0)
+        tc = float(collision_time(5000.0, m / 2, 1.0))
+        eng = Engine(st, Params.make(container=box, dt=tc / div, skin=0.15 * d, restitution=1.0, mu=0.0,
+                                     gravity=(0, 0, 0)))
+        E0 = eng.mechanical_energy()
+        dev = []
+        eng.run(16000 * div // 20, callback=lambda en: dev.append(abs(en.mechanical_energy() - E0)), every=10)
+        out["energy"].append({"dt_over_tc": 1 / div, "max_rel_energy_error": max(dev) / E0})
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", default="/tmp/bench_dem")
@@ -125,7 +171,14 @@ def main(argv=None):
     ap.add_argument("--scaling", default="500,1850,5000,20000")
     ap.add_argument("--scaling-steps", type=int, default=4000)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--accuracy", action="store_true", help="only the restitution / energy-error curves")
     a = ap.parse_args(argv)
+    if a.accuracy:
+        res = accuracy()
+        print(json.dumps(res, indent=1))
+        if a.json:
+            Path(a.json).write_text(json.dumps(res, indent=1))
+        return 0
     work = Path(a.work)
     work.mkdir(parents=True, exist_ok=True)
     for f in ("pour.in", "scene.in", "bench.in", "analyze.py"):

@@ -173,6 +173,7 @@ def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, 
     T = chunk_a.shape[0] - 1
     P = planes.shape[0]
     anyper = periodic[0] != 0 or periodic[1] != 0 or periodic[2] != 0
+    need_reff = model != 0 or use_r
     for t in prange(T):
         fb = fbuf[t]
         tb = tbuf[t]
@@ -225,7 +226,7 @@ def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, 
                 kj = kind[j]
                 mj = mass[j]
                 meff = mi * mj / (mi + mj)
-                reff = radi * radj / radsum
+                reff = radi * radj / radsum if need_reff else 0.0
                 (fx, fy, fz, ti1, ti2, ti3, tj1, tj2, tj3, s0, s1, s2, fel) = _contact(
                     model, ptab[ki, kj, P_KN], ptab[ki, kj, P_ZETA], ptab[ki, kj, P_KT],
                     ptab[ki, kj, P_GT], ptab[ki, kj, P_MU], ptab[ki, kj, P_MUR],
@@ -249,16 +250,16 @@ def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, 
                 tb[j, 0] += tj1
                 tb[j, 1] += tj2
                 tb[j, 2] += tj3
-                ovi = ptab[ki, kj, P_OVINV]
-                if ovi > 0.0:
-                    ov = delta * ovi / (2.0 * min(radi, radj))
-                    if ov > omx:
-                        omx = ov
+                # overlap / allowed overlap, without a division unless it is a new maximum
+                dov = delta * ptab[ki, kj, P_OVINV]
+                dmin = 2.0 * min(radi, radj)
+                if dov > omx * dmin:
+                    omx = dov / dmin
                 if want_energy:
                     if model == 0:
                         en += 0.5 * ptab[ki, kj, P_KN] * delta * delta
                     else:
-                        en += 0.4 * ptab[ki, kj, P_KN] * math.sqrt(reff) * delta ** 2.5
+                        en += 0.4 * ptab[ki, kj, P_KN] * math.sqrt(radi * radj / radsum) * delta ** 2.5
             # ---- walls: planes ----
             for p in range(P):
                 h = planes[p, 0] * xi + planes[p, 1] * yi + planes[p, 2] * zi - planes[p, 3]

@@ -5,6 +5,7 @@ Contact law, integrator and parallel scheme: see `ftlab.sim._kernels`.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time as _time
 from dataclasses import dataclass, field, replace
@@ -477,16 +478,20 @@ class Engine:
 
     # ------------------------------------------------------------ histories
     def _rebuild_now(self):
-        s = self._s
         while True:
-            need = K.rebuild(s.pos, s.radius, self.params.skin, self._per, self._box, self._nbr,
-                             self._nn, self._shear, self._use_t, self._chunk_a, self._chunk_b,
-                             self._disp, self._scal, self._radius_at_build)
+            with self._threads_set():
+                need = self._rebuild_kernel()
             if need <= self._M:
                 break
             self._grow(need)
         self._dmax[:] = 0.0
         self.stats["list_builds"] += 1
+
+    def _rebuild_kernel(self):
+        s = self._s
+        return K.rebuild(s.pos, s.radius, self.params.skin, self._per, self._box, self._nbr,
+                         self._nn, self._shear, self._use_t, self._chunk_a, self._chunk_b,
+                         self._disp, self._scal, self._radius_at_build)
 
     def _grow(self, need):
         M = int(need * 1.25) + 4
@@ -544,11 +549,16 @@ class Engine:
         self._fbuf[:] = 0
         self._tbuf[:] = 0
         self._pair_pass(update=False, energy=True)
-        K.reduce_kick(False, self.params.dt, s.vel, s.omega, s.force, s.torque, self._fbuf,
-                      self._tbuf, self._inv_mass, self._inv_inertia, self._chunk_b)
+        with self._threads_set():
+            K.reduce_kick(False, self.params.dt, s.vel, s.omega, s.force, s.torque, self._fbuf,
+                          self._tbuf, self._inv_mass, self._inv_inertia, self._chunk_b)
         self._forces_ok = True
 
     def _pair_pass(self, update, energy):
+        with self._threads_set():
+            self._pair_pass_inner(update, energy)
+
+    def _pair_pass_inner(self, update, energy):
         s, p = self._s, self.params
         self._ovmax[:] = 0
         K.pair_and_body_forces(s.pos, s.vel, s.omega, s.radius, s.mass, s.inertia, s.kind, self._nbr, self._nn,
@@ -559,12 +569,18 @@ class Engine:
                                self._fbuf, self._tbuf, self._ovmax, self._energy, energy)
 
     def _advance(self, nsteps):
+        with self._threads_set():
+            return self._advance_inner(nsteps)
+
+    @contextlib.contextmanager
+    def _threads_set(self):
+        """Run numba's parallel regions on this engine's T threads."""
         import numba
 
         prev = numba.get_num_threads()
         numba.set_num_threads(min(self._T, numba.config.NUMBA_NUM_THREADS))
         try:
-            return self._advance_inner(nsteps)
+            yield
         finally:
             numba.set_num_threads(prev)
 

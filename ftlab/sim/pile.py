@@ -230,7 +230,8 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
     summary = pile_summary(st, scene.tube_radius) if scene.container.kind == "cylinder" else {}
     if out is not None:
         save_snapshot(out / "pile.npz", st, extra={"phase": "done"})
-        write_xyz(out / "pile.dump", st)
+        if scene.output.dump:
+            write_xyz(out / "pile.dump", st)
         write_json(out / "manifest.json", {
             "kind": "pile", "versions": versions(), "seed": scene.seed,
             "scene": scene.source, "scene_resolved": toml, "dt_s": eng.params.dt,
