@@ -10,8 +10,6 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
-import math
-from dataclasses import asdict
 from html import escape
 from pathlib import Path
 
@@ -337,19 +335,6 @@ def _global_block(R: _Report, kind: str, g: dict) -> str:
                             f"ftlab.fit.fit_global(law='mehta', share=('eta_inf',)) over the {kind} series; "
                             "F-test and AIC of shared against separate η∞"))
     return "".join(parts)
-
-
-def _dict_table(d: dict) -> str:
-    """A JSON-like result as a two-column table (nested keys joined by dots)."""
-    flat = pd.json_normalize(d, sep=".").iloc[0].to_dict()
-    rows = []
-    for k, v in flat.items():
-        if isinstance(v, float):
-            v = H.fmt_num(v, 5)
-        elif isinstance(v, (list, tuple)):
-            v = ", ".join(map(str, v)) or "—"
-        rows.append([k, v])
-    return H.table(["quantity", "value"], rows)
 
 
 def _pick_cycle(heights: pd.DataFrame, cycle):

@@ -29,7 +29,7 @@ import shutil
 import sys
 import time
 import tomllib
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +38,7 @@ import ftlab
 from ftlab.errors import FtlabError, InputError
 from ftlab.provenance import atomic_write_text, sha256, versions, write_json
 from ftlab.reference import MEHTA_FITS
-from ftlab.report.inputs import MissingStage, need
+from ftlab.report.inputs import need
 
 REPO = Path(__file__).resolve().parents[2]
 SEED = 20130601  # the recorded seed of the sample frame series
