@@ -8,6 +8,8 @@ machine is shared: compare ratios within one run).
 
     .venv/bin/python benchmarks/bench_voronoi.py            # 2k, 10k, 100k
     .venv/bin/python benchmarks/bench_voronoi.py --n 2000 10000 --repeat 5
+    .venv/bin/python benchmarks/bench_voronoi.py --fast-path --repeat 5   # per-cycle path only
+    .venv/bin/python benchmarks/bench_voronoi.py --wall-study               # prism M, tangent plane
 """
 from __future__ import annotations
 
@@ -63,7 +65,11 @@ def main(argv=None):
     ap.add_argument("--json", help="write the results here")
     ap.add_argument("--fast-path", action="store_true",
                     help="only the per-cycle path (qhull, cells='bulk') and qhull with every cell")
+    ap.add_argument("--wall-study", action="store_true",
+                    help="prism facets M against M = 16384, and the tangent plane on the LAMMPS peer's pour")
     a = ap.parse_args(argv)
+    if a.wall_study:
+        return wall_study(a.repeat)
     # warm the numba cache and imports
     P, cyl = rsa_tube(500)
     voronoi_cells(P, 0.5, cyl)
@@ -108,6 +114,35 @@ def main(argv=None):
     if a.json:
         with open(a.json, "w") as f:
             json.dump(rows, f, indent=1)
+
+
+def wall_study(repeat):
+    """Per-cell change of the prism wall with M, and the tangent-plane model's overhang."""
+    from pathlib import Path
+    from ftlab.structure import bulk_summary, read_packing
+    P, cyl = rsa_tube(2000)
+    voronoi_cells(P[:300], 0.5, cyl)
+    ref = voronoi_cells(P, 0.5, cyl, wall_facets=16384).volume.to_numpy()
+    for M in (128, 256, 512, 1024, 2048, 4096):
+        t, df = timed(lambda: voronoi_cells(P, 0.5, cyl, wall_facets=M), repeat)
+        v = df.volume.to_numpy()
+        print(f"M = {M:5d}: max per-cell rel change vs M = 16384 {np.max(np.abs(v - ref) / ref):.1e}, "
+              f"bound (pi^2/3M^2) R = {np.pi**2 / (3 * M * M) * cyl.radius:.1e} d, {t:.2f} s for 2000 grains")
+    dump = Path(__file__).resolve().parents[2] / "shared/bench/freeze_thaw_lammps/dense_pour/settled_mu0_N1850.dump"
+    if not dump.is_file():
+        print(f"{dump} not found: tangent-plane study skipped")
+        return
+    pk = read_packing(dump, cylinder_radius=0.005, z_bottom=0.0)
+    sel = pk.positions[:, 2] <= 0.0195
+    a = voronoi_cells(pk.positions[sel], pk.radii[sel], pk.container, top=0.0195)
+    b = voronoi_cells(pk.positions[sel], pk.radii[sel], pk.container, top=0.0195, wall="tangent")
+    V = np.pi * 0.005**2 * 0.0195
+    w = (a.at_wall == 1).to_numpy()
+    rel = (b.volume.to_numpy() - a.volume.to_numpy()) / a.volume.to_numpy()
+    print(f"LAMMPS pour, {sel.sum()} grains below 19.5 mm: sum/tube - 1: prism {a.volume.sum() / V - 1:.1e}, "
+          f"tangent {b.volume.sum() / V - 1:.2e}; {w.sum()} wall cells tangent/exact - 1: mean {rel[w].mean():.2e}, "
+          f"max {rel[w].max():.2e}; others max |rel| {np.abs(rel[~w]).max():.0e}; bulk eta "
+          f"{bulk_summary(a)['eta']:.6f} / {bulk_summary(b)['eta']:.6f}")
 
 
 if __name__ == "__main__":
