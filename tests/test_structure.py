@@ -425,12 +425,14 @@ def test_snapshot_container_from_scene(tmp_path, pile):
     assert pk.container.radius == 5.0 and pk.container.z_bottom == 0.0 and pk.container.z_top is None
 
 
-@pytest.mark.parametrize("engine", ["qhull", "clip"])
+@pytest.mark.parametrize("engine", ["qhull", "clip", "voro++"])
 def test_slabs_match_one_tessellation(monkeypatch, engine):
     # long tubes are tessellated in overlapping slabs (linear cost); the cells kept from
     # each slab are certified, so they equal the cells of one tessellation of the
     # whole tube to round-off
     import ftlab.structure.tessellation as T
+    if engine == "voro++":
+        pytest.importorskip("pyvoro2")
     P = rsa_cylinder(6000, 3.0, 40.0, 1.0, seed=11)
     cyl = Cylinder(3.0, 0.0, None)
     monkeypatch.setattr(T, "SLAB_POINTS", 10**9)

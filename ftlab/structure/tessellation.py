@@ -327,7 +327,9 @@ def _slab(Ps, nc, never, center, lo, hi, geo):
     zm = 0.5 * (za + zb)
     shift = np.array([center[0], center[1], zm])
     Q = Ps - shift
-    lo_, hi_ = lo - zm, hi - zm
+    # no grain lies below the floor or above the top plane: past them the slab is complete
+    lo_ = -np.inf if lo <= z0 else lo - zm
+    hi_ = np.inf if hi >= z1 else hi - zm
     z0_, z1_ = z0 - zm, z1 - zm
     r_wall, r_safe = geo["r_wall"], geo["r_safe"]
     scale = float(np.hypot(2 * r_wall, zb - za))
@@ -359,7 +361,7 @@ def _slab(Ps, nc, never, center, lo, hi, geo):
         if engine == "qhull":
             v, f, _ = delaunay_volumes(QG, tri, C, nc, area_tol=geo["area_tol"])
         else:
-            v, f, _ = _voro_box(Q, (-r_wall, r_wall, -r_wall, r_wall, max(z0_, lo_), min(z1_, hi_)))
+            v, f, _ = _voro_box(Q, (-r_wall, r_wall, -r_wall, r_wall, max(z0_, lo - zm), min(z1_, hi - zm)))
             v, f = v[:nc], f[:nc]
         vol[ok] = v[ok]
         nface[ok] = f[ok]
