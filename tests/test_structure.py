@@ -328,6 +328,20 @@ def test_csv_reader(tmp_path, pile):
 
 # ---- bad input: one clear line -------------------------------------------------------
 
+def test_dump_types(tmp_path, pile):
+    # an ftlab LAMMPS export writes type = kind + 1: keep type 1 (grains), drop 2 (voids)
+    P, r, cyl = pile
+    write_dump(tmp_path / "t.dump", np.arange(len(P)), P, np.full(len(P), r))
+    txt = (tmp_path / "t.dump").read_text().splitlines()
+    head, body = txt[:9], txt[9:]
+    body = [" ".join([f.split()[0], "2" if k % 4 == 0 else "1"] + f.split()[2:]) for k, f in enumerate(body)]
+    (tmp_path / "t.dump").write_text("\n".join(head + body) + "\n")
+    pk = read_packing(tmp_path / "t.dump", cylinder_radius=5.0, types=[1])
+    assert len(pk.ids) == len(P) - len(P[::4]) and (pk.ids % 4 != 0).all()
+    with pytest.raises(InputError, match="no atom of type"):
+        read_packing(tmp_path / "t.dump", cylinder_radius=5.0, types=[3])
+
+
 def test_dump_without_radius(tmp_path, pile):
     P, r, cyl = pile
     write_dump(tmp_path / "n.dump", np.arange(len(P)), P, np.full(len(P), r), cols=("id", "type", "x", "y", "z"))

@@ -25,6 +25,8 @@ def register(subparsers) -> None:
     p.add_argument("--bulk-margin", type=float, default=2.0, metavar="M",
                    help="bulk grains are M grain diameters from wall, bottom and top (default 2)")
     p.add_argument("--periodic", action="store_true", help="the file's box is periodic (dumps only)")
+    p.add_argument("--types", type=int, nargs="+", metavar="T",
+                   help="dumps: keep only atoms of these types (an ftlab export has voids as type 2)")
     p.add_argument("--engine", choices=("qhull", "clip", "voro++"), default="qhull", help="tessellation route")
     p.add_argument("--wall", choices=("prism", "tangent"), default="prism",
                    help="curved wall: exact M-gon prism (default) or voro++'s tangent plane")
@@ -64,7 +66,7 @@ def _run(args: argparse.Namespace) -> int:
     tables, entries = [], []
     for n, snap in enumerate(args.snapshot):
         pk = read_packing(snap, cylinder_radius=args.cylinder_radius, z_range=args.z_range,
-                          z_bottom=args.z_bottom, periodic=args.periodic)
+                          z_bottom=args.z_bottom, periodic=args.periodic, types=args.types)
         cells, summary = analyze(pk.positions, pk.radii, pk.container, ids=pk.ids, bulk_margin=args.bulk_margin,
                                  engine=args.engine, wall=args.wall, v_min=v_min,
                                  cells="bulk" if args.bulk_only else "all")
@@ -74,7 +76,7 @@ def _run(args: argparse.Namespace) -> int:
         entries.append({"path": str(Path(snap).resolve()), "sha256": sha256(snap), "summary": summary})
     options = {"cylinder_radius": args.cylinder_radius, "z_range": args.z_range, "z_bottom": args.z_bottom,
                "bulk_margin": args.bulk_margin, "engine": args.engine, "wall": args.wall, "v_min": args.v_min,
-               "periodic": args.periodic, "bulk_only": args.bulk_only}
+               "periodic": args.periodic, "bulk_only": args.bulk_only, "types": args.types}
     single = len(entries) == 1
     record = {"summary": entries[0]["summary"] if single else [e["summary"] for e in entries],
               "input": ({"path": entries[0]["path"], "sha256": entries[0]["sha256"]} if single

@@ -47,7 +47,7 @@ def _crop(ids, pos, rad, z_range, path):
 
 
 def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_bottom: float | None = None,
-                 z_top: float | None = None, center=None, periodic: bool = False) -> Packing:
+                 z_top: float | None = None, center=None, periodic: bool = False, types=None) -> Packing:
     """Read a packing and build its container.
 
     Parameters
@@ -90,9 +90,11 @@ def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_
         if "cylinder_radius" not in meta:
             meta.update(_scene_container(path))
     elif suffix == ".csv":
-        ids, pos, rad = _read_csv(path)
+        ids, pos, rad, typ = _read_csv(path)
+        ids, pos, rad = _keep_types(ids, pos, rad, typ, types, path)
     else:
-        ids, pos, rad, box, pbc = _read_dump(path)
+        ids, pos, rad, box, pbc, typ = _read_dump(path)
+        ids, pos, rad = _keep_types(ids, pos, rad, typ, types, path)
         periodic = periodic or all(pbc)
     ids, pos, rad = _crop(ids, pos, rad, z_range, path)
     if pos.shape[0] == 0:
@@ -127,6 +129,17 @@ def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_
             z_top = float(meta["z_top"])
     cont = Cylinder(float(R), z_bottom=z_bottom, z_top=z_top, center=tuple(center))
     return Packing(ids, pos, rad, cont, str(path), box)
+
+
+def _keep_types(ids, pos, rad, typ, types, path):
+    if types is None:
+        return ids, pos, rad
+    if typ is None:
+        raise InputError(f"{path}: types {list(types)} asked for, but the file has no 'type' column")
+    keep = np.isin(typ, np.asarray(list(types)))
+    if not keep.any():
+        raise InputError(f"{path}: no atom of type(s) {list(types)}; types found: {sorted(set(typ.tolist()))}")
+    return ids[keep], pos[keep], rad[keep]
 
 
 def _scene_container(path: Path) -> dict:
@@ -231,7 +244,11 @@ def _read_csv(path):
         raise InputError(f"{path}: column 'radius' (or 'diameter') missing; columns found: "
                          f"{', '.join(map(str, df.columns))}")
     ids = df[cols["id"]].to_numpy().astype(np.int64) if "id" in cols else np.arange(len(df))
-    return ids, np.ascontiguousarray(pos), rad
+    if "kind" in cols:
+        keep = df[cols["kind"]].to_numpy() == 0
+        ids, pos, rad, df = ids[keep], pos[keep], rad[keep], df[keep]
+    typ = df[cols["type"]].to_numpy().astype(np.int64) if "type" in cols else None
+    return ids, np.ascontiguousarray(pos), rad, typ
 
 
 def _read_dump(path):
@@ -296,7 +313,7 @@ def _read_dump(path):
         pos = lo + pos * (hi - lo)
     rad = rfac * data[:, rcol]
     ids = data[:, col["id"]].astype(np.int64) if "id" in col else np.arange(n)
-    if "type" in col:
-        pass  # every type is a grain in a dump (no void spheres there)
+    typ = data[:, col["type"]].astype(np.int64) if "type" in col else None
     order = np.argsort(ids, kind="stable")
-    return ids[order], np.ascontiguousarray(pos[order]), rad[order], box, pbc
+    return (ids[order], np.ascontiguousarray(pos[order]), rad[order], box, pbc,
+            None if typ is None else typ[order])
