@@ -6,7 +6,6 @@ file (``np.load(allow_pickle=False)``, no eval).
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 

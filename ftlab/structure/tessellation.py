@@ -186,7 +186,6 @@ def voronoi_cells(positions, radii, container, *, ids=None, bulk_margin: float =
 
 def _cylinder(P, r, ids, cyl: Cylinder, d, bulk_margin, top, engine, wall, M, which="all"):
     from ftlab.structure import _clip as K
-    from ftlab.structure._delaunay import circumcenters, delaunay_volumes
 
     n = P.shape[0]
     cx, cy = cyl.center
