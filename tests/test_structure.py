@@ -342,6 +342,20 @@ def test_dump_types(tmp_path, pile):
         read_packing(tmp_path / "t.dump", cylinder_radius=5.0, types=[3])
 
 
+def test_dump_periodic_flags(tmp_path):
+    # 'ITEM: BOX BOUNDS pp pp ff': periodic in x and y, walls in z, without asking
+    rng = np.random.default_rng(9)
+    Q = rng.random((400, 3)) * [5.0, 5.0, 8.0] + [-5.0, -5.0, 0.0]
+    write_dump(tmp_path / "p.dump", np.arange(400), Q, np.full(400, 0.1))
+    txt = (tmp_path / "p.dump").read_text().replace("ITEM: BOX BOUNDS ff ff ff\n-5 5\n-5 5\n0 10",
+                                                    "ITEM: BOX BOUNDS pp pp ff\n-5 0\n-5 0\n0 8")
+    (tmp_path / "p.dump").write_text(txt)
+    pk = read_packing(tmp_path / "p.dump")
+    assert pk.container == PeriodicBox((-5, -5, 0), (0, 0, 8), periodic=(True, True, False))
+    df = voronoi_cells(pk.positions, pk.radii, pk.container)
+    assert df.volume.sum() == pytest.approx(200.0, rel=1e-12)
+
+
 def test_dump_without_radius(tmp_path, pile):
     P, r, cyl = pile
     write_dump(tmp_path / "n.dump", np.arange(len(P)), P, np.full(len(P), r), cols=("id", "type", "x", "y", "z"))
@@ -490,3 +504,30 @@ def test_poisson_voronoi_statistics_large():
     se = 0.179 * np.sqrt((2 + 6 / 5.586) / v.size)
     assert v.size > 30000
     assert v.var(ddof=1) / v.mean() ** 2 == pytest.approx(0.1790, abs=4 * se)
+
+
+@pytest.mark.parametrize("engine", ["qhull", "clip", "voro++"])
+def test_box_periodic_xy_walls_z(engine):
+    # periodic in x and y, flat floor and lid in z (a common DEM set-up): the cells fill
+    # the box, FCC cells away from the walls are a^3/4, and the three engines agree on
+    # every cell (flat walls are exact in all of them)
+    if engine == "voro++":
+        pytest.importorskip("pyvoro2")
+    n, a = 4, 1.0
+    P = lattice("fcc", n, a) + np.array([0.0, 0.0, 0.3])
+    box = PeriodicBox((0, 0, 0), (n * a, n * a, n * a + 0.6), periodic=(True, True, False))
+    df = voronoi_cells(P, 0.3, box, engine=engine, bulk_margin=1.0)
+    assert df.volume.sum() == pytest.approx(box.volume(), rel=1e-12)
+    away = (df.at_bottom == 0) & (df.at_top == 0)
+    assert away.sum() > 50 and (df.at_wall == 0).all()
+    np.testing.assert_allclose(df.volume[away], a**3 / 4, rtol=1e-11)
+    expect_bulk = (df.z >= 1.0 * 2 * 0.3) & (df.z <= n * a + 0.6 - 2 * 0.3)
+    assert (df.bulk.astype(bool) == expect_bulk).all()
+    rng = np.random.default_rng(5)
+    Q = rng.random((3000, 3)) * [8.0, 8.0, 6.0]
+    box2 = PeriodicBox((0, 0, 0), (8.0, 8.0, 6.0), periodic=(True, True, False))
+    ref = voronoi_cells(Q, 0.05, box2, engine="qhull")
+    got = voronoi_cells(Q, 0.05, box2, engine=engine)
+    assert got.volume.sum() == pytest.approx(box2.volume(), rel=1e-12)
+    np.testing.assert_allclose(got.volume, ref.volume, rtol=1e-10)
+    assert (got.at_bottom == ref.at_bottom).all() and (got.at_top == ref.at_top).all()

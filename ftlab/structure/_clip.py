@@ -28,6 +28,8 @@ FLAG_TOP = 2
 FLAG_WALL = 4
 FLAG_OVERFLOW = 8
 FLAG_BOXSIDE = 16
+FLAG_XSIDE = 32
+FLAG_YSIDE = 64
 
 
 @njit(cache=True)
@@ -238,7 +240,7 @@ def _volume(fa, fn, nf, rx, ry, rz):
 
 @njit(cache=True)
 def clip_cells(cells, P, nb_ptr, nb_idx, n_real, box, wall_kind, cx, cy, r_wall, n_facets,
-               eps, area_tol, max_faces, max_face_verts, out_vol, out_nface, out_flags, out_zlo, out_zhi):
+               eps, area_tol, max_faces, max_face_verts, out_vol, out_nface, out_flags, out_ext):
     """Voronoi cells of ``P[cells]`` among the real points ``P[:n_real]``,
     clipped by the box ``box = (x0, x1, y0, y1, z0, z1)`` and the wall.
 
@@ -261,11 +263,14 @@ def clip_cells(cells, P, nb_ptr, nb_idx, n_real, box, wall_kind, cx, cy, r_wall,
         Absolute tolerance of the inside test (length).
     area_tol : float
         Faces of smaller area are not counted in ``out_nface``.
-    out_vol, out_nface, out_flags, out_zlo, out_zhi : (K,)
+    out_vol, out_nface, out_flags : (K,)
         Volume, number of faces (the curved wall counted once), bit flags
-        (1 bottom, 2 top, 4 wall, 8 buffer overflow, 16 a side of the box), and
-        the z-extent of the union of the balls centred on the cell's vertices
-        through the cell's point (only points inside it can cut the cell).
+        (1 bottom, 2 top, 4 wall, 8 buffer overflow, 16 a side of the box,
+        32 an x side, 64 a y side).
+    out_ext : (K, 6)
+        Bounding box (x0, x1, y0, y1, z0, z1) of the union of the balls centred
+        on the cell's vertices through the cell's point: only points inside it
+        can cut the cell.
     """
     MF = max_faces
     MV = max_face_verts
@@ -339,21 +344,22 @@ def clip_cells(cells, P, nb_ptr, nb_idx, n_real, box, wall_kind, cx, cy, r_wall,
             out_vol[q] = 0.0
             out_nface[q] = 0
             out_flags[q] = FLAG_OVERFLOW
-            out_zlo[q] = -np.inf
-            out_zhi[q] = np.inf
+            for c in range(3):
+                out_ext[q, 2 * c] = -np.inf
+                out_ext[q, 2 * c + 1] = np.inf
             continue
         out_vol[q] = _volume(fa, fn, nf, px, py, pz)
-        zlo = np.inf
-        zhi = -np.inf
+        for c in range(3):
+            out_ext[q, 2 * c] = np.inf
+            out_ext[q, 2 * c + 1] = -np.inf
         for f in range(nf):
             for k in range(fn[f]):
                 rr = np.sqrt((fa[f, k, 0] - px) ** 2 + (fa[f, k, 1] - py) ** 2 + (fa[f, k, 2] - pz) ** 2)
-                if fa[f, k, 2] - rr < zlo:
-                    zlo = fa[f, k, 2] - rr
-                if fa[f, k, 2] + rr > zhi:
-                    zhi = fa[f, k, 2] + rr
-        out_zlo[q] = zlo
-        out_zhi[q] = zhi
+                for c in range(3):
+                    if fa[f, k, c] - rr < out_ext[q, 2 * c]:
+                        out_ext[q, 2 * c] = fa[f, k, c] - rr
+                    if fa[f, k, c] + rr > out_ext[q, 2 * c + 1]:
+                        out_ext[q, 2 * c + 1] = fa[f, k, c] + rr
         count = 0
         wall_seen = False
         for f in range(nf):
@@ -371,6 +377,10 @@ def clip_cells(cells, P, nb_ptr, nb_idx, n_real, box, wall_kind, cx, cy, r_wall,
                 flags |= FLAG_TOP
             elif lab < 0:
                 flags |= FLAG_BOXSIDE
+                if lab >= -5:
+                    flags |= FLAG_XSIDE
+                else:
+                    flags |= FLAG_YSIDE
             count += 1
         out_nface[q] = count
         out_flags[q] = flags

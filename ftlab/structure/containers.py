@@ -61,10 +61,13 @@ class Cylinder:
 
 @dataclass(frozen=True)
 class PeriodicBox:
-    """A box periodic along x, y and z, from corner ``lo`` to corner ``hi``."""
+    """A box from corner ``lo`` to corner ``hi``, periodic along the axes
+    flagged in ``periodic`` (default all three) and closed by flat walls on the
+    others (e.g. ``periodic=(True, True, False)``: a floor and a lid in z)."""
 
     lo: tuple[float, float, float]
     hi: tuple[float, float, float]
+    periodic: tuple[bool, bool, bool] = (True, True, True)
 
     def __post_init__(self):
         lo = np.asarray(self.lo, dtype=float).reshape(-1)
@@ -75,6 +78,10 @@ class PeriodicBox:
             raise InputError(f"PeriodicBox: need finite hi > lo on every axis, got lo={lo}, hi={hi}")
         object.__setattr__(self, "lo", tuple(lo.tolist()))
         object.__setattr__(self, "hi", tuple(hi.tolist()))
+        per = tuple(bool(p) for p in self.periodic)
+        if len(per) != 3:
+            raise InputError(f"PeriodicBox: periodic must be 3 flags, got {self.periodic!r}")
+        object.__setattr__(self, "periodic", per)
 
     @property
     def lengths(self) -> np.ndarray:

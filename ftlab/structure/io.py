@@ -75,8 +75,10 @@ def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_
     center : (x, y), optional
         Tube axis; default: the snapshot's, the middle of a dump's x-y box, or (0, 0).
     periodic : bool
-        Treat the file's box as a periodic box (dumps with ``pp pp pp``
-        bounds are periodic without asking).
+        Use the file's box as the container (dumps only), periodic along the axes
+        its bounds mark ``pp`` (all three when none is) with flat walls on the
+        others. A dump with some ``pp`` axis and no ``cylinder_radius`` is
+        treated so without asking.
     """
     path = Path(path)
     if not path.is_file():
@@ -94,14 +96,16 @@ def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_
     else:
         ids, pos, rad, box, pbc, typ = _read_dump(path)
         ids, pos, rad = _keep_types(ids, pos, rad, typ, types, path)
-        periodic = periodic or all(pbc)
+        if cylinder_radius is None and any(pbc):
+            periodic = True
     ids, pos, rad = _crop(ids, pos, rad, z_range, path)
     if pos.shape[0] == 0:
         raise InputError(f"{path}: no grains in the file")
     if periodic:
         if box is None:
             raise InputError(f"{path}: periodic needs a box; only LAMMPS dumps carry one")
-        cont = PeriodicBox(tuple(b[0] for b in box), tuple(b[1] for b in box))
+        flags = pbc if any(pbc) else (True, True, True)
+        cont = PeriodicBox(tuple(b[0] for b in box), tuple(b[1] for b in box), periodic=flags)
         return Packing(ids, pos, rad, cont, str(path), box)
     R = cylinder_radius if cylinder_radius is not None else meta.get("cylinder_radius")
     if R is None:

@@ -97,15 +97,14 @@ def _clip(cells, P, tri, n_real, box, wall_kind, cx, cy, r_wall, n_facets, scale
     vol = np.empty(K_.size)
     nface = np.empty(K_.size, np.int64)
     flags = np.empty(K_.size, np.int64)
-    zlo = np.empty(K_.size)
-    zhi = np.empty(K_.size)
+    ext = np.empty((K_.size, 6))
     max_faces = 160 + (n_facets // 8 if wall_kind == K.WALL_PRISM else 0)
     for attempt in range(3):
         K.clip_cells(K_, P, ptr.astype(np.int64), idx.astype(np.int64), n_real,
                      np.asarray(box, dtype=float), wall_kind, cx, cy, r_wall, n_facets,
-                     1e-12 * scale, area_tol, max_faces, max_faces, vol, nface, flags, zlo, zhi)
+                     1e-12 * scale, area_tol, max_faces, max_faces, vol, nface, flags, ext)
         if not np.any(flags & K.FLAG_OVERFLOW):
-            return vol, nface, flags, zlo, zhi
+            return vol, nface, flags, ext
         max_faces *= 2
     raise NumericalError(f"Voronoi clipping: a cell needs more than {max_faces // 2} faces; "
                          f"lower wall_facets (now {n_facets}) or check the input for outliers")
@@ -175,7 +174,7 @@ def voronoi_cells(positions, radii, container, *, ids=None, bulk_margin: float =
         raise InputError(f"bulk_margin: expected a length >= 0 in grain diameters, got {bulk_margin!r}")
     d = 2.0 * float(np.median(r))
     if isinstance(container, PeriodicBox):
-        df = _periodic(P, r, ids, container, engine)
+        df = _periodic(P, r, ids, container, engine, bulk_margin)
         df.attrs.update(container=repr(container), engine=engine, wall="none", z_surface=None,
                         bulk_margin=float(bulk_margin), grain_diameter=d)
         return df
@@ -368,84 +367,154 @@ def _slab(Ps, nc, never, center, lo, hi, geo):
         sure[ok] = n_unsure[ok] == 0
         todo = np.nonzero(~ok & ~never)[0]
     if todo.size:
-        v, f, fl, zlo, zhi = _clip(todo, QG, tri, ns, box, geo["wall_kind"], 0.0, 0.0, r_wall, geo["n_fac"],
-                                   scale, geo["area_tol"])
+        v, f, fl, ext = _clip(todo, QG, tri, ns, box, geo["wall_kind"], 0.0, 0.0, r_wall, geo["n_fac"],
+                              scale, geo["area_tol"])
         vol[todo], nface[todo], flags[todo] = v, f, fl
         built[todo] = True
-        sure[todo] = (zlo >= lo_) & (zhi <= hi_)
+        sure[todo] = (ext[:, 4] >= lo_) & (ext[:, 5] <= hi_)
     sure |= ~built  # nothing to certify where nothing was built
     return vol, nface, flags, built, sure
 
 
 def _voro_box(P, box, periodic=False):
-    """Volumes and face counts of voro++ (pyvoro2) in a box."""
+    """Volumes, face counts and wall contacts of voro++ (pyvoro2) cells in a box.
+
+    ``periodic``: a bool or one per axis; non-periodic faces are walls (voro++'s
+    wall ids -1..-6 = x lo, x hi, y lo, y hi, z lo, z hi)."""
     try:
         import pyvoro2
     except ImportError:
         raise InputError("engine='voro++' needs the optional pyvoro2 package (pip install pyvoro2)") from None
     bounds = ((box[0], box[1]), (box[2], box[3]), (box[4], box[5]))
-    dom = (pyvoro2.OrthorhombicCell(bounds, (True, True, True)) if periodic else pyvoro2.Box(bounds))
+    per = (periodic,) * 3 if isinstance(periodic, bool) else tuple(periodic)
+    dom = pyvoro2.OrthorhombicCell(bounds, per) if any(per) else pyvoro2.Box(bounds)
     cells = pyvoro2.compute(P, domain=dom, return_vertices=False, return_adjacency=False,
                             return_faces=True, output="cells")
     n = P.shape[0]
     vol = np.zeros(n)
     nf = np.zeros(n, np.int64)
+    walls = np.zeros((n, 6), bool)
     for c in cells:
-        vol[c["id"]] = c["volume"]
-        nf[c["id"]] = len(c["faces"])
-    return vol, nf, None
+        i = c["id"]
+        vol[i] = c["volume"]
+        nf[i] = len(c["faces"])
+        for face in c["faces"]:
+            a = face["adjacent_cell"]
+            if -6 <= a < 0:
+                walls[i, -a - 1] = True
+    flags = {"at_wall": walls[:, 0] | walls[:, 1] | walls[:, 2] | walls[:, 3],
+             "at_bottom": walls[:, 4], "at_top": walls[:, 5]}
+    return vol, nf, flags
 
 
-def _periodic(P, r, ids, box: PeriodicBox, engine):
+def _periodic(P, r, ids, box: PeriodicBox, engine, bulk_margin=2.0):
+    """Cells in a box periodic along the axes ``box.periodic``, with flat walls on
+    the others. Periodic images fill a halo of width w around the box; a cell is
+    kept when certified (its tetrahedra's circumspheres, or for a clipped cell the
+    balls on its vertices through its point, inside the halo on periodic axes),
+    else w grows."""
+    from ftlab.structure import _clip as K
     from ftlab.structure._delaunay import circumcenters, delaunay_volumes
 
     n = P.shape[0]
-    lo = np.asarray(box.lo)
+    lo = np.asarray(box.lo, float)
     L = box.lengths
-    P = lo + np.mod(P - lo, L)  # periodic: wrap into the primary box
+    hi = lo + L
+    per = np.asarray(box.periodic, bool)
+    P = P.copy()
+    P[:, per] = lo[per] + np.mod(P[:, per] - lo[per], L[per])  # wrap into the primary box
+    tol = 1e-9 * float(L.max())
+    for c in np.nonzero(~per)[0]:
+        bad = np.nonzero((P[:, c] < lo[c] - tol) | (P[:, c] > hi[c] + tol))[0]
+        if bad.size:
+            i = int(bad[0])
+            raise InputError(f"positions: grain {ids[i]} is outside the box on the wall axis {'xyz'[c]} "
+                             f"({P[i, c]:.6g} not in [{lo[c]:g}, {hi[c]:g}]); {bad.size} grain(s) outside")
     d = 2.0 * float(np.median(r))
     area_tol = 1e-9 * d * d
+    m = bulk_margin * d
+    bulk = np.ones(n, bool)
+    for c in np.nonzero(~per)[0]:
+        bulk &= (P[:, c] >= lo[c] + m) & (P[:, c] <= hi[c] - m)
     if engine == "voro++":
-        v, f, _ = _voro_box(P, (lo[0], lo[0] + L[0], lo[1], lo[1] + L[1], lo[2], lo[2] + L[2]), periodic=True)
-        return _periodic_df(ids, P, r, v, f)
+        v, f, fl = _voro_box(P, (lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]), periodic=tuple(bool(q) for q in per))
+        return _box_df(ids, P, r, v, f, fl, bulk)
     spacing = (box.volume() / n) ** (1 / 3)
     w = 3.0 * spacing
-    shifts = np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij")).reshape(3, -1).T
+    grid = [[-1, 0, 1] if q else [0] for q in per]
+    shifts = np.array(np.meshgrid(*grid, indexing="ij")).reshape(3, -1).T
     shifts = shifts[np.any(shifts != 0, axis=1)]
-    for attempt in range(6):
-        w = min(w, float(L.min()))
-        imgs = (P[None, :, :] + (shifts * L)[:, None, :]).reshape(-1, 3)
-        keep = np.all((imgs > lo - w) & (imgs < lo + L + w), axis=1)
-        PG = np.ascontiguousarray(np.vstack([P, imgs[keep]]))
+    walls = not per.all()
+    for attempt in range(8):
+        w = min(w, float(L[per].min()) if per.any() else 0.0)
+        plo = np.where(per, lo - w, lo)
+        phi = np.where(per, hi + w, hi)
+        if shifts.size:
+            imgs = (P[None, :, :] + (shifts * L)[:, None, :]).reshape(-1, 3)
+            imgs = imgs[np.all((imgs > plo) & (imgs < phi), axis=1)]
+        else:
+            imgs = np.empty((0, 3))
+        PR = np.vstack([P, imgs])
+        n_real = PR.shape[0]
+        if walls:
+            # eight far corners bound the cells on the wall axes; their bisectors never reach the box
+            A = 3.0 * float(np.linalg.norm(phi - plo))
+            ctr = 0.5 * (plo + phi)
+            ghosts = np.array([ctr + A * np.array([sx, sy, sz])
+                               for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+            PR = np.vstack([PR, ghosts])
+        PG = np.ascontiguousarray(PR)
         tri = _delaunay(PG, "positions")
-        C = circumcenters(PG, tri)
         S = tri.simplices
-        # a tetrahedron is certain when its circumsphere lies inside the padded box,
-        # where every periodic image is present: then it is empty in the periodic
-        # packing too. A cell is exact when all its tetrahedra are certain.
-        rad = np.linalg.norm(C - PG[S[:, 0]], axis=1)
-        room = np.min(np.minimum(C - (lo - w), (lo + L + w) - C), axis=1) - rad
-        uncertain = np.bincount(S[room < 0].ravel(), minlength=PG.shape[0])[:n]
-        if not uncertain.any():
+        vol = np.zeros(n)
+        nface = np.zeros(n, np.int64)
+        flags = np.zeros(n, np.int64)
+        sure = np.zeros(n, bool)
+        if engine == "clip":
+            todo = np.arange(n)
+        else:
+            C = circumcenters(PG, tri)
+            inside = np.all((C >= lo) & (C <= hi) | per, axis=1)
+            ok = np.bincount(S[~inside].ravel(), minlength=PG.shape[0])[:n] == 0
+            # certain tetrahedron: its circumsphere inside the halo on every periodic axis
+            rad = np.linalg.norm(C - PG[S[:, 0]], axis=1)
+            room = np.where(per, np.minimum(C - plo, phi - C), np.inf).min(axis=1) - rad
+            unsure = np.bincount(S[room < 0].ravel(), minlength=PG.shape[0])[:n] > 0
+            v, f, _ = delaunay_volumes(PG, tri, C, n, area_tol=area_tol)
+            vol[ok], nface[ok] = v[ok], f[ok]
+            sure[ok] = ~unsure[ok]
+            todo = np.nonzero(~ok)[0]
+        if todo.size:
+            bx = (plo[0], phi[0], plo[1], phi[1], plo[2], phi[2])
+            v, f, fl, ext = _clip(todo, PG, tri, n_real, bx, K.WALL_NONE, 0.0, 0.0, 0.0, 0,
+                                  float(np.linalg.norm(phi - plo)), area_tol)
+            vol[todo], nface[todo], flags[todo] = v, f, fl
+            okx = np.ones(todo.size, bool)
+            for c in np.nonzero(per)[0]:
+                okx &= (ext[:, 2 * c] >= plo[c]) & (ext[:, 2 * c + 1] <= phi[c])
+            sure[todo] = okx
+        if sure.all():
             break
-        if w >= L.min():
+        if per.any() and w >= L[per].min():
             raise InputError(f"positions: {n} points are too few for a periodic tessellation of this box "
-                             f"(box side {L.min():.3g})")
+                             f"(periodic side {L[per].min():.3g})")
         w = 1.5 * w
-    if engine == "clip":
-        from ftlab.structure import _clip as K
-        bx = (lo[0] - w, lo[0] + L[0] + w, lo[1] - w, lo[1] + L[1] + w, lo[2] - w, lo[2] + L[2] + w)
-        v, f, _, _, _ = _clip(np.arange(n), PG, tri, PG.shape[0], bx, K.WALL_NONE, 0.0, 0.0, 0.0, 0,
-                        float(np.linalg.norm(L)), area_tol)
-    else:
-        v, f, _ = delaunay_volumes(PG, tri, C, n, area_tol=area_tol)
-    return _periodic_df(ids, P, r, v, f)
+    # wall contacts only on wall axes (the halo's faces are never reached by kept cells)
+    fl = np.zeros((n, 3), bool)
+    fl[:, 0] = (flags & K.FLAG_XSIDE) > 0
+    fl[:, 1] = (flags & K.FLAG_YSIDE) > 0
+    fl[:, 2] = (flags & (K.FLAG_BOTTOM | K.FLAG_TOP)) > 0
+    flag_df = {"at_wall": (fl[:, 0] & ~per[0]) | (fl[:, 1] & ~per[1]),
+               "at_bottom": ((flags & K.FLAG_BOTTOM) > 0) & ~per[2],
+               "at_top": ((flags & K.FLAG_TOP) > 0) & ~per[2]}
+    return _box_df(ids, P, r, vol, nface, flag_df, bulk)
 
 
-def _periodic_df(ids, P, r, v, f):
+def _box_df(ids, P, r, v, f, flags, bulk):
     n = P.shape[0]
     one = np.ones(n, np.int8)
-    zero = np.zeros(n, np.int8)
     return pd.DataFrame({"id": ids, "x": P[:, 0], "y": P[:, 1], "z": P[:, 2], "radius": r, "volume": v,
-                         "bulk": one, "faces": f, "volume_ok": one, "at_wall": zero, "at_bottom": zero,
-                         "at_top": zero})
+                         "bulk": bulk.astype(np.int8), "faces": f, "volume_ok": one,
+                         "at_wall": flags["at_wall"].astype(np.int8),
+                         "at_bottom": flags["at_bottom"].astype(np.int8),
+                         "at_top": flags["at_top"].astype(np.int8)})
