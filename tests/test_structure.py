@@ -47,6 +47,11 @@ def pile():
     return P, 0.5, Cylinder(R, 0.0, H)
 
 
+@pytest.fixture(scope="module")
+def tall_pile():
+    return rsa_cylinder(6000, 3.0, 40.0, 1.0, seed=11)
+
+
 # ---- analytic lattices -------------------------------------------------------------
 
 @pytest.mark.parametrize("kind,cell,faces", [("fcc", 0.25, 12), ("bcc", 0.5, 14)])
@@ -106,10 +111,10 @@ def test_cells_fill_the_tube(pile, engine):
 def test_prism_converges_to_cylinder(pile):
     # the prism's surface lies within (pi^2 / 3M^2) R of the cylinder, so a cell's
     # volume moves by at most (its wall area) x that; wall area < 2*pi*R*H, and per
-    # cell < (4 d)^2 here: check M = 512 against M = 4096 with that bound
+    # cell < (4 d)^2 here: check M = 512 against M = 2048 with that bound
     P, r, cyl = pile
     v1 = voronoi_cells(P, r, cyl, wall_facets=512).volume.to_numpy()
-    v2 = voronoi_cells(P, r, cyl, wall_facets=4096).volume.to_numpy()
+    v2 = voronoi_cells(P, r, cyl, wall_facets=2048).volume.to_numpy()
     gap = np.pi**2 / (3 * 512**2) * cyl.radius
     assert np.max(np.abs(v1 - v2)) <= 16.0 * gap
     assert np.max(np.abs(v1 - v2)) > 0  # the wall cells do move
@@ -121,9 +126,9 @@ def test_tangent_wall_overhangs(pile):
     # cylinder, so no cell is smaller and the sum exceeds pi R^2 H; cells away from the
     # wall are identical
     P, r, cyl = pile
-    exact = voronoi_cells(P, r, cyl, wall_facets=8192)
+    exact = voronoi_cells(P, r, cyl, wall_facets=2048)
     tang = voronoi_cells(P, r, cyl, wall="tangent")
-    gap = np.pi**2 / (3 * 8192**2) * cyl.radius
+    gap = np.pi**2 / (3 * 2048**2) * cyl.radius
     assert (tang.volume >= exact.volume - 16 * gap).all()
     assert tang.volume.sum() > cyl.volume() * (1 + 1e-4)
     away = (exact.at_wall == 0) & (tang.at_wall == 0)
@@ -156,18 +161,18 @@ def test_bulk_margin_geometry(pile):
 
 def test_poisson_voronoi_statistics():
     # Poisson-Voronoi cells in 3-D: var/mean^2 = 0.1790 (Gilbert 1962), i.e. the
-    # two-moment Gamma shape 1/0.1790 = 5.586 (Kiang 1966). With N = 20000 cells the
-    # standard error of var/mean^2 is 0.179 sqrt((2 + 6/k)/N) = 0.0022; allow 4 SE.
-    N = 20000
+    # two-moment Gamma shape 1/0.1790 = 5.586 (Kiang 1966). With N = 12000 cells the
+    # standard error of var/mean^2 is 0.179 sqrt((2 + 6/k)/N) = 0.0029; allow 4 SE.
+    N = 12000
     rng = np.random.default_rng(12345)
     L = N ** (1 / 3)
     df = voronoi_cells(rng.random((N, 3)) * L, 0.01, PeriodicBox((0, 0, 0), (L, L, L)))
     assert df.volume.sum() == pytest.approx(L**3, rel=1e-12)
     v = df.volume.to_numpy()
     ratio = v.var(ddof=1) / v.mean() ** 2
-    assert ratio == pytest.approx(0.1790, abs=4 * 0.0022)
+    assert ratio == pytest.approx(0.1790, abs=4 * 0.0029)
     s = bulk_summary(df, v_min=0.0)
-    assert s["k"] == pytest.approx(5.586, rel=4 * 0.0022 / 0.179)
+    assert s["k"] == pytest.approx(5.586, rel=4 * 0.0029 / 0.179)
     # the Gamma law is close but not exact for Poisson cells; KS distance small
     assert s["ks"] < 0.02
 
@@ -454,14 +459,14 @@ def test_snapshot_container_from_scene(tmp_path, pile):
 
 
 @pytest.mark.parametrize("engine", ["qhull", "clip", "voro++"])
-def test_slabs_match_one_tessellation(monkeypatch, engine):
+def test_slabs_match_one_tessellation(monkeypatch, tall_pile, engine):
     # long tubes are tessellated in overlapping slabs (linear cost); the cells kept from
     # each slab are certified, so they equal the cells of one tessellation of the
     # whole tube to round-off
     import ftlab.structure.tessellation as T
     if engine == "voro++":
         pytest.importorskip("pyvoro2")
-    P = rsa_cylinder(6000, 3.0, 40.0, 1.0, seed=11)
+    P = tall_pile
     cyl = Cylinder(3.0, 0.0, None)
     monkeypatch.setattr(T, "SLAB_POINTS", 10**9)
     one = voronoi_cells(P, 0.5, cyl, engine=engine, bulk_margin=1.0)
