@@ -52,7 +52,7 @@ NPTAB = 7
 # wall table ``wtab[kind, :]`` uses the same slots
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _contact(model, kn_, zeta, ktr, gtr, mu, mur, delta, r, rinv, radi, radj, meff, reff,
              dx, dy, dz, vrx, vry, vrz, wix, wiy, wiz, wjx, wjy, wjz, s0, s1, s2, use_t, use_r,
              update, dt):
@@ -151,7 +151,7 @@ def _contact(model, kn_, zeta, ktr, gtr, mu, mur, delta, r, rinv, radi, radj, me
     return fx, fy, fz, ti1, ti2, ti3, tj1, tj2, tj3, s0, s1, s2, fel
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, shear, chunk_a,
                          ptab, wtab, model, use_t, use_r, update, dt,
                          box, periodic, planes, cyl_r, whist,
@@ -384,14 +384,14 @@ def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, 
         energy[t] = en
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _wall_energy(model, kn, dlt, radi):
     if model == 0:
         return 0.5 * kn * dlt * dlt
     return 0.4 * kn * math.sqrt(radi) * dlt ** 2.5
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def kick_drift(first, dt, pos, vel, omega, force, torque, fbuf, tbuf, inv_mass, inv_inertia,
                disp, box, periodic, chunk_b, dmax):
     """Reduce the force buffers of the last force pass into force/torque
@@ -430,7 +430,7 @@ def kick_drift(first, dt, pos, vel, omega, force, torque, fbuf, tbuf, inv_mass, 
         dmax[t] = dm
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def reduce_kick(kick, dt, vel, omega, force, torque, fbuf, tbuf, inv_mass, inv_inertia, chunk_b):
     """Reduce the force buffers into force/torque, zero them, and (if ``kick``)
     finish the step: v += dt/2 a."""
@@ -454,7 +454,7 @@ def reduce_kick(kick, dt, vel, omega, force, torque, fbuf, tbuf, inv_mass, inv_i
                     omega[i, c] += h * q * inv_inertia[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def bin_particles(pos, cell, lo, ncell, periodic, box):
     """Counting sort of particles into cells. Returns (cell_start, cell_list)."""
     N = pos.shape[0]
@@ -486,7 +486,7 @@ def bin_particles(pos, cell, lo, ncell, periodic, box):
     return start, lst
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def build_rows(pos, radius, skin, cell, lo, ncell, periodic, box, start, lst, nbr, nn, chunk_b):
     """Half neighbour list: row i holds every j > i with |x_i - x_j| <
     r_i + r_j + skin (minimum image on periodic axes). Returns the largest row
@@ -557,7 +557,7 @@ def build_rows(pos, radius, skin, cell, lo, ncell, periodic, box, start, lst, nb
     return need.max()
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def remap_history(old_nbr, old_nn, old_shear, nbr, nn, shear, chunk_b):
     """Carry the shear history of pair (i, j) from its old slot in row i to
     its new slot (pairs keep their row: the list is half by index)."""
@@ -577,7 +577,7 @@ def remap_history(old_nbr, old_nn, old_shear, nbr, nn, shear, chunk_b):
                         break
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def balance_chunks(nn, T, chunk_a):
     """Split rows into T ranges with about equal work (pairs + 4 per row)."""
     N = nn.shape[0]
@@ -597,7 +597,7 @@ def balance_chunks(nn, T, chunk_a):
         t += 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def fill_history(nbr, nn, shear, hi, hj, hs):
     """Put pair histories (hi[m] < hj[m], row indices) into their list slots."""
     for m in range(hi.shape[0]):
@@ -611,7 +611,7 @@ def fill_history(nbr, nn, shear, hi, hj, hs):
                 break
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rebuild(pos, radius, skin, periodic, box, nbr, nn, shear, use_t, chunk_a, chunk_b, disp,
             scal, rbuild):
     """Rebuild the half list (cell lists), carry shear histories to the new
@@ -661,7 +661,7 @@ def rebuild(pos, radius, skin, periodic, box, nbr, nn, shear, use_t, chunk_a, ch
     return need
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance(nsteps, first, pending, dt, skin, pos, vel, omega, radius, mass, inertia, inv_mass,
             inv_inertia, kind, nbr, nn, shear, chunk_a, chunk_b, ptab, wtab, model, use_t,
             use_r, box, periodic, planes, cyl_r, whist, gkind, drag, use_drag, bonds_ij,

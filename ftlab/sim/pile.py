@@ -223,7 +223,10 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
                              quiet=quiet, desc=f"settle mu={scene.contact.friction:g}")
     st = eng.state
     wall = wall_before + _time.perf_counter() - t0
-    if not (static and static2) and not quiet:
+    deposit_static = static
+    static = static2 if not same else static  # the final pile is what counts
+    static2 = True
+    if not static and not quiet:
         print(f"ftlab: warning: pile not static after {p.max_time:g} s of simulated time "
               f"(KE per grain {ke:.3g} m g d > prep.ke_threshold {p.ke_threshold:g}); "
               "raise prep.max_time", file=sys.stderr)
@@ -239,11 +242,12 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
             "sim_time_s": st.time, "deposit_time_s": t_dep,
             "us_per_particle_step": 1e6 * eng.stats["wall_s"] / max(1, eng.stats["steps"] * st.n),
             "threads": eng._T, "list_builds": eng.stats["list_builds"],
-            "static": bool(static and static2), "ke_per_grain_mgd": ke,
+            "static": bool(static), "deposit_static": bool(deposit_static), "ke_per_grain_mgd": ke,
             "prep_friction": mu_prep, "prep_wall_friction": muw_prep,
             "prep_rolling_friction": mur_prep, "pile": summary, "host": host()})
         if ckpt is not None and ckpt.exists():
             ckpt.unlink()
-    st.extra_pile = {"static": bool(static and static2), "ke_per_grain_mgd": ke, "wall_s": wall,
+    st.extra_pile = {"static": bool(static), "deposit_static": bool(deposit_static),
+                     "ke_per_grain_mgd": ke, "wall_s": wall, "steps": int(st.step),
                      **summary}
     return st
