@@ -83,7 +83,7 @@ def aste_guide(eta, k=12.0, grain_diameter=1.0, v_min=None):
     return (vg / eta - vm) / np.sqrt(k)
 
 
-def plot_sigma_eta(series, ax=None, *, grain_diameter=1.0, guide_k=(10.0, 12.0, 14.0), eta_range=(0.55, 0.65)):
+def plot_sigma_eta(series, ax=None, *, grain_diameter=1.0, guide_k=(10.0, 14.0, 18.0), eta_range=(0.55, 0.65)):
     """sigma_v against eta, several runs or cycles on one plot (the paper's Fig. 6).
 
     Parameters
