@@ -153,6 +153,10 @@ def _fit_all(R: _Report, exps, sims) -> str:
             except FtlabError as exc:
                 body.append(R.note(f"{kind}: global fit with a shared η∞ failed: {exc}"))
                 continue
+            except Exception as exc:  # a bug in ftlab.fit must not take the whole report down
+                body.append(R.note(f"{kind}: global fit with a shared η∞ left out: ftlab.fit.fit_global raised "
+                                   f"{type(exc).__name__}: {exc} (a bug in ftlab.fit; please report it)"))
+                continue
             R.global_fits[kind] = {"obj": g, "dict": g.to_dict(), "data": series}
     return "".join(body)
 

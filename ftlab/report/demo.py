@@ -184,9 +184,11 @@ class _Demo:
         if marker.is_file():
             m = json.loads(marker.read_text())
             if m.get("key") != key:
+                old = m.get("inputs", {})
+                diff = sorted(k for k in set(old) | set(inputs) if _digest(old.get(k)) != _digest(inputs.get(k)))
                 raise InputError(
-                    f"{self.out}: stage {name!r} there was made from other inputs ({marker}); "
-                    "this demo would overwrite a different run: choose another --out, or delete that folder")
+                    f"{self.out}: stage {name!r} there was made from other inputs (differing: {', '.join(diff)}; "
+                    f"{marker}); this demo would overwrite a different run: choose another --out, or delete that folder")
             present = all((self.out / rel).is_file() for rel in m["outputs"])
             if present and all(sha256(self.out / rel) == h for rel, h in m["outputs"].items()):
                 self.say(f"{head}: reused (finished {m['finished_utc']})")
@@ -233,8 +235,8 @@ def mehta_eta(params: dict, cycles: int) -> np.ndarray:
     return params["eta_inf"] - params["delta_eta"] * np.exp(-n / params["tau"])
 
 
-def _scene_with(src: Path, overrides: dict, dst: Path) -> Path:
-    """Copy a scene TOML, setting ``{"table.key": value}`` overrides."""
+def _scene_with(src: Path, overrides: dict) -> str:
+    """A scene TOML's text with ``{"table.key": value}`` overrides set."""
     import tomli_w
 
     scene = tomllib.loads(src.read_text())
@@ -247,8 +249,7 @@ def _scene_with(src: Path, overrides: dict, dst: Path) -> Path:
         for t in tables:
             d = d.setdefault(t, {})
         d[key] = value
-    atomic_write_text(dst, tomli_w.dumps(scene))
-    return dst
+    return tomli_w.dumps(scene)
 
 
 def _read_calibration(folder: Path) -> dict:
@@ -368,16 +369,18 @@ def run_demo(out, *, quick: bool = False, quiet: bool = False, reduced: bool = F
         scene = out / "scenes" / f"{start}.toml"
         if cfg.scenes[start].startswith(TINY):
             _tiny_scene(scene, f"tiny_{start}", int(cfg.scenes[start][len(TINY):]))
+            text = scene.read_text()
         else:
             src = REPO / cfg.scenes[start]
             if not src.is_file():
                 raise InputError(f"{src}: the demo's {start} scene is not there; the quick scenes ship in the "
                                  "repository's scenes/ folder (a checkout installed with `pip install -e .`)")
-            _scene_with(src, cfg.scene_overrides, scene)
+            text = _scene_with(src, cfg.scene_overrides)
         run = out / "simulation" / start
 
-        def simulate(scene=scene, run=run):
+        def simulate(scene=scene, run=run, text=text):
             ft = need("ftlab.sim.freeze_thaw", "demo stage 'sim' (DEM freeze-thaw)", ("run_protocol",))
+            atomic_write_text(scene, text)  # written only here: a refused stage leaves DIR as it was
             rc = ft.run_protocol(scene, run, resume=run.exists(), quiet=quiet)
             if rc:
                 D.say(f"  note: {run.name}: some cycles stopped settling at settle_max_steps "
@@ -385,7 +388,7 @@ def run_demo(out, *, quick: bool = False, quiet: bool = False, reduced: bool = F
             if not any((run / "voronoi").glob("cells_*.csv")):
                 _voronoi_from_snapshots(run)
 
-        D.stage(f"sim-{start}", {"scene": sha256(scene)},
+        D.stage(f"sim-{start}", {"scene": hashlib.sha256(text.encode()).hexdigest()},
                 [run / "cycles.csv", run / "manifest.json", run / "scene.toml", run / "voronoi"], simulate)
         run_dirs.append(run)
 
