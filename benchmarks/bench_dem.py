@@ -162,12 +162,42 @@ def accuracy() -> dict:
     return out
 
 
+def markdown(res: dict) -> str:
+    """The docs/performance.md tables from a result dict."""
+    L = []
+    lp, fp = res["lammps_pour"], res["ftlab_pour"]
+    L.append("| pour + settle (1 core) | steps | us per particle-step | H_top/d | phi_pile | phi_slab | phi_core | contacts/grain | max overlap/d |")
+    L.append("|---|---|---|---|---|---|---|---|---|")
+    for name, r in (("LAMMPS", lp), ("ftlab", fp)):
+        L.append(f"| {name} | {r['steps']} | {r['us_per_pstep']:.3f} | {r['H_top_over_d']:.2f} | {r['phi_pile']:.4f} | "
+                 f"{r['phi_slab']:.4f} | {r['phi_core']:.4f} ± {r['phi_core_err']:.4f} | "
+                 f"{r['z_mean_gg_contacts_per_grain']:.2f} | {r['overlap_gg_max_over_d']:.1e} |")
+    st = res["settled"]
+    m = st["us_per_pstep_median"]
+    L.append("")
+    L.append(f"| settled pile, N = 1850, {st['steps']} steps, median of {st['repeats']} (interleaved) | 1 core | 2 cores | 2-core speedup |")
+    L.append("|---|---|---|---|")
+    L.append(f"| LAMMPS (serial / 2 MPI ranks), us per particle-step | {m['lammps_1']:.3f} | {m['lammps_2']:.3f} | {st['speedup_2_over_1_lammps']:.2f}x |")
+    L.append(f"| ftlab (1 / 2 numba threads), us per particle-step | {m['ftlab_1']:.3f} | {m['ftlab_2']:.3f} | {st['speedup_2_over_1_ftlab']:.2f}x |")
+    L.append(f"| ratio ftlab / LAMMPS | {st['ratio_ftlab_over_lammps_1core']:.2f} | {st['ratio_ftlab_over_lammps_2core']:.2f} | |")
+    L.append("")
+    L.append("| N (same tube, 1 thread) | " + " | ".join(str(n) for n in res["scaling"]) + " |")
+    L.append("|---|" + "---|" * len(res["scaling"]))
+    L.append("| ftlab us per particle-step | " + " | ".join(f"{v['us_per_pstep_1thread']:.3f}" for v in res["scaling"].values()) + " |")
+    L.append("")
+    L.append(f"load average (1 min) at start {res['load1_start']}, at end {res['load1_end']}; "
+             f"during the settled-pile runs {min(st['load1'])}-{max(st['load1'])}.")
+    return "\n".join(L)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", default="/tmp/bench_dem")
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--skip-pour", action="store_true", help="reuse the pours already in --work")
+    ap.add_argument("--skip-lammps-pour", action="store_true",
+                    help="reuse LAMMPS's pour already in --work (settled_N1850.dump/.restart, pour_N1850.log)")
     ap.add_argument("--scaling", default="500,1850,5000,20000")
     ap.add_argument("--scaling-steps", type=int, default=4000)
     ap.add_argument("--json", default=None)
@@ -187,7 +217,7 @@ def main(argv=None):
 
     # ---- 1. pour and settle ----
     lmp_dump = work / "settled_N1850.dump"
-    if not (a.skip_pour and lmp_dump.exists()):
+    if not ((a.skip_pour or a.skip_lammps_pour) and lmp_dump.exists()):
         t = time.perf_counter()
         lammps(work, ["-in", "pour.in", "-var", "out", "settled_N1850", "-log", "pour_N1850.log",
                       "-screen", "none"])
@@ -247,6 +277,7 @@ def main(argv=None):
     res["load1_end"] = load1()
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1))
+    print(markdown(res))
     return 0
 
 
