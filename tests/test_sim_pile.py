@@ -73,10 +73,12 @@ def test_cli_pile(tmp_path, repo_dir):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("which,lo,hi", [("dense", 0.605, 0.625), ("mid", 0.59, 0.61), ("loose", 0.56, 0.585)])
+@pytest.mark.parametrize("which,lo,hi", [("dense", 0.605, 0.625), ("mid", 0.59, 0.61), ("loose", 0.565, 0.585)])
 def test_paper_piles_packing_fraction(tmp_path, repo_dir, which, lo, hi):
     # The three start piles for the paper scene: eta_core (slab 4d..H-4d,
-    # r < R-2d, analyze.py's definition) within the target band.
+    # r < R-2d, analyze.py's definition) within the band around the measured
+    # value (0.616, 0.597, 0.576; bulk Voronoi eta 0.612, 0.595, 0.572), i.e.
+    # the paper's targets 0.61-0.62, 0.60, 0.57 up to the seed scatter.
     st = make_pile(repo_dir / "scenes" / f"pour_paper_{which}.toml", out_dir=tmp_path / which, quiet=True)
     info = st.extra_pile
     assert info["static"]
