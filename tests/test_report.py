@@ -334,3 +334,16 @@ def test_colliding_default_labels_get_the_run_name(inputs, tmp_path):
     assert len(labels) == 2 and labels[0].endswith("[a]") and labels[1].endswith("[b]")
     with pytest.raises(InputError, match="share the label"):  # labels the user chose are not changed
         build_report([], [SimulationInput(a, label="x"), SimulationInput(b, label="x")], tmp_path / "r2")
+
+
+def test_a_crash_in_fit_global_is_a_note(inputs, tmp_path, monkeypatch):
+    import ftlab.fit
+
+    def broken(*a, **k):
+        raise AttributeError("'NoneType' object has no attribute 'params'")
+
+    monkeypatch.setattr(ftlab.fit, "fit_global", broken)
+    res = build_report([ExperimentInput(inputs["eta_loose"]), ExperimentInput(inputs["eta_dense"])], [],
+                       tmp_path / "r")
+    assert any("fit_global raised AttributeError" in n for n in res["notes"])
+    assert len(res["fits"]) == 2 and res["global_fits"] == {}  # the single fits are still there

@@ -271,6 +271,15 @@ def _params_section(R: _Report, exps, sims) -> str:
         parts.append("<h3>Global fit: one η∞ shared by the starts of each kind</h3>")
         parts.append('<div class="figs">' + "".join(f"<div>{_global_block(R, kind, g)}</div>"
                                                     for kind, g in R.global_fits.items()) + "</div>")
+        rows = []
+        for kind, g in R.global_fits.items():
+            c = g["dict"].get("comparison", {})
+            sh = (g["dict"].get("shared") or {}).get("eta_inf") or {}
+            rows.append([kind, H.fmt_pm(sh.get("value"), sh.get("stderr")), H.fmt_num(c.get("F")),
+                         H.fmt_num(c.get("p_value")), H.fmt_num(c.get("delta_aic")), c.get("verdict", "—")])
+        parts.append("<p>The test, shared against separate η∞ (F-test on the nested models, and AIC):</p>"
+                     + H.table(["kind", "shared η∞", "F", "p", "ΔAIC (shared − separate)", "verdict"], rows,
+                               num_cols={1, 2, 3, 4}))
     elif len(exps) >= 2 or len(sims) >= 2:
         parts.append(R.note("Global fit left out (see the notes above)."))
     else:
@@ -291,7 +300,8 @@ def _closing_loop(R: _Report, exps) -> str:
             v, e = cells[p]
             t = s.rendered.get(p)
             z = (v - t) / e if (v is not None and e and t is not None) else None
-            hr += [H.fmt_num(t), H.fmt_pm(v, e), H.fmt_num(z, 2)]
+            diff = f"{v - t:+.2g} (z {z:+.1f})" if z is not None else "—"
+            hr += [H.fmt_num(t), H.fmt_pm(v, e), diff]
             row.update({f"rendered_{p}": t, p: v, f"{p}_stderr": e, f"{p}_z": z})
         rows.append(hr)
         csv.append(row)
@@ -300,11 +310,12 @@ def _closing_loop(R: _Report, exps) -> str:
     R.table(pd.DataFrame(csv), "closing_loop")
     R.computed_from.append(("tables/closing_loop.csv", "fitted (from frames → heights → η) against the "
                             "parameters the frames were rendered from; z = (fit − rendered)/stderr"))
-    head = ["series"] + [f"{sym} {w}" for sym in ("η∞", "Δη", "τ") for w in ("rendered", "recovered", "z")]
+    head = ["series"] + [f"{sym} {w}" for sym in ("η∞", "Δη", "τ") for w in ("rendered", "recovered", "difference")]
     return ("<h3>Closing the loop: parameters recovered from pixels against those rendered</h3>"
             + H.table(head, rows, num_cols=set(range(1, 10)))
-            + '<p class="muted">z = (recovered − rendered)/stderr: |z| ≲ 2 means the imaging chain '
-            "returns the law it was given, within its own error bars.</p>")
+            + '<p class="muted">difference = recovered − rendered, and z = difference/stderr: |z| ≲ 2 means the '
+            "imaging chain returns the law it was given within its own error bars; a larger |z| with a tiny "
+            "difference is a bias far below any physical resolution (synthetic frames are nearly noise-free).</p>")
 
 
 def _global_block(R: _Report, kind: str, g: dict) -> str:
@@ -329,11 +340,6 @@ def _global_block(R: _Report, kind: str, g: dict) -> str:
             row[k] = c.get(k)
         csv.append(row)
     parts.append(H.table(["series (global fit)", "η∞ (shared)", "Δη", "τ (cycles)"], rows, num_cols={1, 2, 3}))
-    sh = (d.get("shared") or {}).get("eta_inf") or {}
-    parts.append(H.table(["shared η∞", "F", "p (shared vs separate)", "ΔAIC (shared − separate)", "verdict"],
-                         [[H.fmt_pm(sh.get("value"), sh.get("stderr")), H.fmt_num(c.get("F")),
-                           H.fmt_num(c.get("p_value")), H.fmt_num(c.get("delta_aic")), c.get("verdict", "—")]],
-                         num_cols={0, 1, 2, 3}))
     R.table(pd.DataFrame(csv), f"global_fit_{kind}")
     R.computed_from.append((f"tables/global_fit_{kind}.csv",
                             f"ftlab.fit.fit_global(law='mehta', share=('eta_inf',)) over the {kind} series; "
