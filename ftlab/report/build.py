@@ -139,6 +139,8 @@ def _fit_all(R: _Report, exps, sims) -> str:
     for kind, group in (("experiment", exps), ("simulation", sims)):
         for s in group:
             x, y, sig = _series_xy(kind, s)
+            if kind == "experiment" and sig is None and "eta_err" in s.eta.columns:
+                body.append(R.note(f"{s.label}: eta_err is not > 0 everywhere, so its fit is unweighted"))
             try:
                 rep = fit.fit_law(x, y, sigma=sig, law="mehta", label=s.label)
             except FtlabError as exc:
