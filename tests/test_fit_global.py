@@ -105,3 +105,22 @@ def test_dataframes_and_errors():
         fit_global([a])
     with pytest.raises(InputError, match="no parameter 'beta'"):
         fit_global([a, a], share=("beta",))
+
+
+def test_global_fit_with_a_kept_but_unidentifiable_curve():
+    """A series still rising at its end (tau longer than the record) is
+    flagged not identifiable but keeps its curve; the global fit must start
+    from its own optimum (regression: it crashed on the missing free fit)."""
+    rng = np.random.default_rng(3)
+    n = np.arange(0, 11, dtype=float)
+    s = np.full(n.size, 0.0005)
+    # truth: eta_inf 0.60, delta 0.03, tau 30 cycles >> the 10 cycles recorded
+    y1 = 0.60 - 0.03 * np.exp(-n / 30.0) + rng.normal(0, 0.0005, n.size)
+    y2 = 0.60 + 0.01 * np.exp(-n / 3.0) + rng.normal(0, 0.0005, n.size)
+    single = fit_law(n, y1, sigma=s)
+    assert not single.identifiable and single.model != "constant"  # the case under test
+    g = fit_global([(n, y1, s), (n, y2, s)], law="mehta", share=("eta_inf",))
+    # the rising series enters with its trend, not as a constant: its
+    # delta_eta stays near the 0.01..0.03 that a 10-cycle record shows
+    assert g.series[0]["delta_eta"].value > 0.005
+    assert g.comparison["p_value"] is not None

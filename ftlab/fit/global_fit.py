@@ -133,7 +133,8 @@ class GlobalFitReport:
             shared_vals = ", ".join(
                 f"{k} = {fmt(r.params[k].value, r.params[k].stderr)}" for k in self.share
             )
-            tag = "" if r.identifiable else " (not identifiable: constant model)"
+            tag = (" (not identifiable: constant model)" if r.model == "constant"
+                   else "" if r.identifiable else " (not identifiable)")
             lines.append(f"    {r.label}: {shared_vals}{tag}")
         c = self.comparison
         lines.append(
@@ -239,7 +240,8 @@ def fit_global(
         vals, wts = [], []
         for r in separate:
             p = r.params[name]
-            v = p.value if p.value is not None else r.free_fit.params[name].value
+            src = r.free_fit or r
+            v = p.value if p.value is not None else src.params[name].value
             if v is None:
                 continue
             vals.append(v)
@@ -250,13 +252,14 @@ def fit_global(
     for i, r in enumerate(separate):
         pre = f"s{i}_"
         single = model.make_params()
-        src = r if r.identifiable else r.free_fit
+        src = r.free_fit or r  # the law's own optimum, also when a constant is reported
+        constant = r.model == "constant"
         for name in model.param_names:
             v = src.params[name].value
             if v is not None:
                 single[name].set(value=v)
         single = _apply_constraints(single, law, None, fix, None)
-        if not r.identifiable:
+        if constant:
             warns.append(
                 f"{r.label}: the law is not identifiable on this series; it enters the global "
                 "fit as a constant (delta_eta = 0)"
@@ -271,7 +274,7 @@ def fit_global(
             else:
                 params.add(pre + name, value=p.value, vary=p.vary, min=p.min, max=p.max)
         for name, expr in (tie or {}).items():
-            if r.identifiable or name != "delta_eta":
+            if not constant or name != "delta_eta":
                 params[pre + name].set(expr=_prefix_expr(expr, model.param_names, pre, share))
 
     func = model.func
@@ -315,7 +318,7 @@ def fit_global(
         for n in model.param_names:
             p = res.params[f"s{i}_{n}"]
             d[n] = _pr(p, n)
-            if not separate[i].identifiable and n in model.shape_params and n not in share:
+            if separate[i].model == "constant" and n in model.shape_params and n not in share:
                 d[n].value = None  # meaningless: this series has delta_eta = 0
         per.append(d)
     for n in share:
