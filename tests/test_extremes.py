@@ -1,0 +1,324 @@
+"""Numerical stability at the extremes: the rows of docs/stability.md that no
+other test pins.
+
+Each test drives ftlab to one extreme (time step, restitution, grain count,
+dilation, exposure, tilt, fit data, Voronoi input) and asserts either a
+number against an independent reference (analytic, conservation, the
+renderer's geometric truth, the container volume) or the specific error /
+quality flag ftlab must give there. Tests marked ``xfail(strict=True)``
+state how ftlab *should* behave where it does not yet (reported to the lead).
+Small on purpose: 2-grain collisions, an 80-grain pile, 320x256 frames.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+
+import numpy as np
+import pytest
+
+from ftlab.errors import InputError, NumericalError
+from ftlab.sim.engine import Container, Engine, Params, collision_time
+from ftlab.sim.state import State
+
+D = 1e-3  # grain diameter, m
+RHO = 2500.0  # glass, kg/m^3
+M = RHO * math.pi / 6 * D**3
+KN = 5000.0  # N/m, the reference scene's contact
+FREE = Container(kind="none")
+SIZE = (320, 256)  # small frames: fast, and the detector's flags still work
+
+
+@pytest.fixture(autouse=True)
+def _raise_on_fp():
+    old = np.seterr(all="raise")
+    yield
+    np.seterr(**old)
+
+
+def _head_on(e, dt, v=0.1, nsteps=None, **kw):
+    """Two grains approaching at +-v from just apart; returns the measured
+    restitution (separation speed / approach speed) and the state."""
+    st = State.spheres([[0, 0, 0], [D * 1.00001, 0, 0]], D / 2, RHO, vel=[[v, 0, 0], [-v, 0, 0]])
+    p = Params.make(container=FREE, dt=dt, skin=0.15 * D, restitution=e, gravity=(0, 0, 0), mu=0.0, **kw)
+    eng = Engine(st, p)
+    eng.run(nsteps)
+    return (st.vel[1, 0] - st.vel[0, 0]) / (2 * v), st
+
+
+# ------------------------------------------------------------------ DEM engine
+
+
+def test_tiny_time_step_still_gives_the_analytic_restitution():
+    # dt = t_c / 5000 (100 x smaller than the default t_c/50): no round-off
+    # trouble; the linear spring-dashpot's continuous-time restitution
+    # e = exp(-pi zeta / sqrt(1 - zeta^2)) = 0.5 comes back to 2e-4
+    # (error ~ dt; measured 7e-5).
+    tc = float(collision_time(KN, M / 2, 0.5))
+    e, st = _head_on(0.5, tc / 5000, nsteps=4 * 5000)
+    assert e == pytest.approx(0.5, abs=2e-4)
+    assert np.isfinite(st.pos).all()
+
+
+def test_restitution_near_zero_and_exactly_one():
+    # e = 1e-6 (nearly perfectly plastic): the pair ends nearly at rest
+    # relative to each other (reference: e = 1e-6 -> separation speed 1e-7 m/s);
+    # e = 1 (no damping): energy conserved, the pair separates at the
+    # approach speed (reference: elastic collision) within the O(dt^2)
+    # integration error at t_c/50.
+    tc = float(collision_time(KN, M / 2, 1e-6))
+    e0, st0 = _head_on(1e-6, tc / 50, nsteps=200)
+    assert abs(e0) < 1e-3 and np.isfinite(st0.vel).all()
+    tc = float(collision_time(KN, M / 2, 1.0))
+    e1, _ = _head_on(1.0, tc / 50, nsteps=200)
+    assert e1 == pytest.approx(1.0, abs=1e-4)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "restitution = 0 exactly: collision_time() clamps 1 - zeta^2 at 1e-12 and returns "
+    "~36 s, so the time-step check accepts dt up to ~7 s; dt = 1e-3 s (44 x the undamped "
+    "contact time pi/omega0 = 2.3e-5 s) passes construction and is only caught by the overlap "
+    "check, whose 'safe value' (time.dt <= 0.7189 s) is itself unsafe; at dt = t_c/50 the "
+    "grains tunnel through each other silently"))
+def test_restitution_exactly_zero_has_a_sane_time_step_limit():
+    # Reference: velocity Verlet on the undamped spring is stable only for
+    # omega0 dt < 2, i.e. dt < 2 sqrt(m*/kn) = 1.44e-5 s here; damping only
+    # lowers that bound. dt = 1e-3 s must be refused at construction, naming time.dt.
+    st = State.spheres([[0, 0, 0], [D * 1.00001, 0, 0]], D / 2, RHO)
+    with pytest.raises(NumericalError, match=r"time\.dt"):
+        Engine(st, Params.make(container=FREE, dt=1e-3, skin=0.15 * D, restitution=0.0,
+                               gravity=(0, 0, 0)))
+
+
+def test_zero_grains_run_and_stay_empty():
+    # An empty state is legal for the engine: it steps (time advances by
+    # nsteps * dt exactly) and its energy is exactly zero.
+    st = State.spheres(np.zeros((0, 3)), D / 2, RHO)
+    eng = Engine(st, Params.make(container=FREE, dt=1e-6, skin=0.15 * D))
+    eng.run(10)
+    assert st.n == 0 and st.step == 10
+    assert st.time == pytest.approx(10 * 1e-6, rel=1e-12)
+    assert eng.kinetic_energy() == 0.0 and eng.max_overlap() == 0.0
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "grains.count = 0 is accepted by the scene and make_pile then dies with a numpy "
+    "traceback 'ValueError: zero-size array to reduction operation maximum which has no "
+    "identity' (ftlab/sim/pile.py random_column), leaving scene.toml in the output folder"))
+def test_zero_grain_scene_is_refused_by_name(tmp_path):
+    # A user error: must be a one-line InputError naming grains.count.
+    from ftlab.sim.pile import make_pile
+    from ftlab.sim.scene import scene_from_dict
+
+    d = {"name": "zero", "seed": 3, "container": {"kind": "cylinder", "diameter": 0.004},
+         "grains": {"count": 0, "diameter": 0.001}}
+    with pytest.raises(InputError, match="count"):
+        make_pile(scene_from_dict(d, "zero"), out_dir=tmp_path / "run", quiet=True)
+
+
+def test_large_grain_count_lattice_is_exactly_at_rest():
+    # 32 768 grains on a simple-cubic lattice 1.02 d apart, no gravity, no
+    # velocity: no contact exists, so every force is zero and velocity
+    # Verlet must leave the positions bit-for-bit unchanged (reference:
+    # Newton's first law) -- the neighbour list must cope with the size.
+    g = np.arange(32) * 1.02 * D
+    P = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T.copy()
+    st = State.spheres(P, D / 2, RHO)
+    tc = float(collision_time(KN, M / 2, 0.5))
+    eng = Engine(st, Params.make(container=FREE, dt=tc / 50, skin=0.15 * D, gravity=(0, 0, 0)))
+    eng.run(20)
+    assert st.n == 32 * 32 * 32
+    np.testing.assert_array_equal(st.pos, P)
+    assert eng.max_overlap() == 0.0 and eng.kinetic_energy() == 0.0
+
+
+# ------------------------------------------------------------------ freeze–thaw dilation
+
+_FT_SCENE = """
+name = "ft_extreme"
+seed = 3
+[container]
+kind = "cylinder"
+diameter = 0.005
+[grains]
+count = 80
+diameter = 0.001
+density = 2500.0
+[contact]
+kn = 5000.0
+restitution = 0.5
+friction = 0.5
+"""
+
+
+@pytest.fixture(scope="module")
+def tiny_pile():
+    """80 grains in a 5 mm tube: a jittered simple-cubic column (no overlap
+    by construction) collapsed under gravity."""
+    from ftlab.sim.scene import scene_from_dict
+
+    sc = scene_from_dict(tomllib.loads(_FT_SCENE))
+    a, R = 0.5e-3, 2.5e-3
+    s = 1.04 * 2 * a
+    g = np.arange(-R, R, s) + 0.5 * s
+    X, Y, Z = np.meshgrid(g, g, a * 1.02 + s * np.arange(40), indexing="ij")
+    P = np.c_[X.ravel(), Y.ravel(), Z.ravel()]
+    P = P[np.hypot(P[:, 0], P[:, 1]) < R - 1.03 * a]
+    P = P[np.lexsort((P[:, 1], P[:, 0], P[:, 2]))][:80]
+    P += np.random.default_rng(5).uniform(-0.015, 0.015, P.shape) * 2 * a
+    st = State.spheres(P, a, 2500.0, seed=3)
+    eng = Engine(st, sc.engine_params(), threads=1)
+    for _ in range(30):
+        eng.run(2500)
+        if eng.kinetic_energy() / (st.n * sc.grain_mass * 9.81 * 2 * a) < 1e-5:
+            break
+    return sc, eng.state
+
+
+def _cycle(tiny_pile, dilation):
+    from ftlab.sim import freeze_thaw as FT
+    from ftlab.sim.measure import top_height
+
+    sc, pile = tiny_pile
+    cfg = FT.FreezeThawConfig.from_table(dict(
+        freeze_steps=2500, hold_steps=500, thaw_steps=2000, settle_chunk=2500, settle_max_steps=5000,
+        settle_ke=1e-5, ramp_chunk=100, bulk_margin=1.0, threads=1, dilation=dilation))
+    out, info = FT.run_cycle(pile, sc, cfg, threads=1)
+    return out, info, top_height(pile, sc.tube_radius)
+
+
+@pytest.mark.parametrize("dilation", [1.0, 1.5])
+def test_dilation_one_does_nothing_and_large_dilation_stays_bounded(tiny_pile, dilation):
+    out, info, H0 = _cycle(tiny_pile, dilation)
+    sc, pile = tiny_pile
+    # conservation: the same grains come back, all finite and in the tube
+    assert out.n == pile.n and sorted(out.id) == sorted(pile.id)
+    assert np.isfinite(out.pos).all()
+    rho = np.hypot(out.pos[:, 0], out.pos[:, 1])
+    assert (rho + out.radius < sc.tube_radius + 0.01 * D).all()
+    if dilation == 1.0:
+        # the void radii never change (factor 1 throughout), and the voids
+        # are inserted without overlap: the pile is not raised (measured 1e-3 mm)
+        assert abs(info["rise_mm"]) < 0.01
+    else:
+        # Reference: an affine dilation by F of a pile of height H raises it by
+        # (F - 1) H; voids fill only part of the pores, so the rise lies
+        # between 20 % of that and all of it (measured 1.32 mm of 2.3 mm)
+        affine = (dilation - 1.0) * H0 * 1e3
+        assert 0.2 * affine < info["rise_mm"] < affine
+
+
+# ------------------------------------------------------------------ imaging
+
+
+def _measure(**kw):
+    from ftlab.imaging import synth
+    from ftlab.imaging.interfaces import measure_interfaces
+    from ftlab.imaging.io import decode
+    from ftlab.imaging.tube import detect_tube
+
+    cfg = synth.SceneConfig(image_size=SIZE, **kw)
+    scene = synth.make_scene(cfg, seed=5)
+    img, tr = synth.render_frame(scene, rng=np.random.default_rng(1))
+    grey, why = decode(img)
+    assert why == ""
+    geo = detect_tube(grey)
+    return measure_interfaces(grey, geo), tr, geo
+
+
+def test_dark_frame_is_flagged_or_right():
+    # panel at 5 % of full scale (underexposed, 8 bit): the meniscus is still
+    # within the 0.3 px budget of the renderer's geometric truth (measured
+    # 0.12 px); the bed is either within budget or flagged (it is flagged
+    # 'textured_water': the dark frame's noise looks like texture).
+    m, tr, _ = _measure(panel_level=0.05)
+    assert m["water_ok"] and abs(m["water_row_px"] - tr["water_row_px"]) <= 0.3
+    assert (not m["grain_ok"]) or abs(m["grain_row_px"] - tr["grain_row_px"]) <= 0.3
+    assert m["grain_ok"] or m["grain_flag"]
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "overexposed frame (panel_level = 1.5: 65 % of pixels at 255) gives grain_ok = True with "
+    "the bed top 0.60 px off the truth (0.63 px at 640x512; 2.1-2.9 px at panel_level = 3) -- "
+    "a confident wrong number; no saturation flag exists"))
+def test_saturated_frame_is_flagged_or_right():
+    # Reference: the renderer's geometric truth; budget 0.3 px as for every
+    # degraded frame (tests/test_imaging.py::test_degraded_frames_are_flagged_or_right).
+    m, tr, _ = _measure(panel_level=1.5)
+    assert (not m["grain_ok"]) or abs(m["grain_row_px"] - tr["grain_row_px"]) <= 0.3, m
+    assert (not m["water_ok"]) or abs(m["water_row_px"] - tr["water_row_px"]) <= 0.3, m
+
+
+def test_tilt_over_one_degree_is_measured_and_over_three_refused():
+    # 2 deg: the tube's slope is measured (reference: the renderer rotates
+    # the scene by +2 deg, the edges lean by -2 deg) and both interfaces stay
+    # within 0.3 px of the truth; 4 deg: refused by name.
+    from ftlab.imaging import synth
+    from ftlab.imaging.io import decode
+    from ftlab.imaging.tube import detect_tube
+
+    m, tr, geo = _measure(tilt_deg=2.0)
+    assert geo.tilt_deg == pytest.approx(-2.0, abs=0.05)
+    assert m["grain_ok"] and abs(m["grain_row_px"] - tr["grain_row_px"]) <= 0.3
+    assert m["water_ok"] and abs(m["water_row_px"] - tr["water_row_px"]) <= 0.3
+    scene = synth.make_scene(synth.SceneConfig(image_size=SIZE, tilt_deg=4.0), seed=5)
+    img, _ = synth.render_frame(scene, rng=np.random.default_rng(1))
+    with pytest.raises(InputError, match=r"the tube looks tilted by -4\.0 deg; straighten the camera"):
+        detect_tube(decode(img)[0])
+
+
+# ------------------------------------------------------------------ fits
+
+
+def test_tau_far_beyond_the_record_is_not_identifiable():
+    # tau = 100 cycles on a 21-cycle record: the curve is a near-straight
+    # line, so eta_inf, delta_eta and tau are degenerate (only their
+    # combination delta_eta / tau is fixed by the data). ftlab must say so
+    # instead of reporting them (measured: eta_inf = 643 +- 11279).
+    from ftlab.fit import fit_law, mehta
+
+    n = np.arange(21.0)
+    y = mehta(n, 0.6, 0.02, 100.0) + np.random.default_rng(0).normal(0, 0.001, n.size)
+    r = fit_law(n, y, np.full(n.size, 0.001))
+    assert r.identifiable is False
+    assert any(w.startswith("tau: not identifiable") for w in r.warnings), r.warnings
+    # the curve itself stays usable: within 3 sigma of the noise-free truth
+    assert np.max(np.abs(r.eval(n) - mehta(n, 0.6, 0.02, 100.0))) < 3e-3
+
+
+def test_negative_sigma_is_refused_with_its_index():
+    # sigma = 0 is pinned in test_fit_laws.py::test_bad_arrays; a negative
+    # sigma (e.g. a sign slip in a propagated error) must be refused too,
+    # naming the first bad index.
+    from ftlab.fit import fit_law, mehta
+
+    n = np.arange(21.0)
+    s = np.full(21, 0.001)
+    s[7] = -0.001
+    with pytest.raises(InputError, match=r"sigma must be > 0, got -0\.001 at index 7"):
+        fit_law(n, mehta(n, 0.6, 0.02, 3.0), s)
+
+
+# ------------------------------------------------------------------ Voronoi
+
+
+def test_nearly_coincident_points_still_tile_the_tube():
+    # Two grain centres 1e-9 d apart (exact duplicates are refused, see
+    # test_structure.py::test_duplicates_and_shapes): the tessellation must
+    # still tile the container. Reference: the cell volumes sum to
+    # pi R^2 H, and no volume is NaN or negative.
+    from ftlab.structure import Cylinder, voronoi_cells
+
+    rng = np.random.default_rng(11)
+    R, H = 3.0, 6.0
+    pts = []
+    while len(pts) < 60:
+        r, a = np.sqrt(rng.random()) * (R - 0.5), rng.random() * 2 * np.pi
+        p = np.array([r * np.cos(a), r * np.sin(a), 0.5 + rng.random() * (H - 1)])
+        if not pts or np.min(np.sum((np.asarray(pts) - p) ** 2, axis=1)) >= 1.0:
+            pts.append(p)
+    P = np.vstack([pts, pts[0] + 1e-9])
+    df = voronoi_cells(P, 0.5, Cylinder(R, 0.0, H))
+    v = df["volume"].to_numpy()
+    assert np.isfinite(v).all() and (v >= 0).all()
+    assert v.sum() == pytest.approx(math.pi * R * R * H, rel=1e-6)
