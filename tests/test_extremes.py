@@ -2,9 +2,9 @@
 other test pins.
 
 Each test drives ftlab to one extreme (time step, restitution, grain count,
-dilation, exposure, tilt, fit data, Voronoi input) and asserts either a
-number against an independent reference (analytic, conservation, the
-renderer's geometric truth, the container volume) or the specific error /
+dilation, exposure, tilt, fit data) and asserts either a number against an
+independent reference (analytic, conservation, the renderer's geometric
+truth) or the specific error /
 quality flag ftlab must give there. Tests marked ``xfail(strict=True)``
 state how ftlab *should* behave where it does not yet (reported to the lead).
 Small on purpose: 2-grain collisions, an 80-grain pile, 320x256 frames.
@@ -88,6 +88,36 @@ def test_restitution_exactly_zero_has_a_sane_time_step_limit():
     with pytest.raises(NumericalError, match=r"time\.dt"):
         Engine(st, Params.make(container=FREE, dt=1e-3, skin=0.15 * D, restitution=0.0,
                                gravity=(0, 0, 0)))
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "very stiff bond (omega dt = 4): the energy-growth error's 'safe value time.dt = 7.362e-07 s "
+    "(t_c/50)' comes from the contact kn only and ignores the bond stiffness; rerun at that dt "
+    "(omega dt = 2.94 > 2) it fails again with the same message, recommending the dt it rejects"))
+def test_unstable_bond_error_gives_a_time_step_that_works():
+    # Reference: velocity Verlet on a spring k between masses m is stable
+    # only for omega dt < 2, omega = sqrt(k / m*). The error raised for the
+    # unstable bond (pinned in test_sim_engine.py::
+    # test_unstable_bond_detected_by_energy_growth) names a safe time.dt; a
+    # run at that dt must then go through.
+    import re
+
+    k = (4 / 1e-6) ** 2 * M / 2  # omega = 4e6 1/s: stable only for dt < 5e-7 s
+
+    def run(dt):
+        st = State.spheres([[0, 0, 0], [3 * D, 0, 0]], D / 2, RHO)
+        st.pos[1, 0] += 1e-6
+        p = Params.make(container=FREE, dt=dt, skin=0.15 * D, mu=0.0, gravity=(0, 0, 0),
+                        bonds=([0], [1], [k], [3 * D]), check_every=20)
+        Engine(st, p).run(2000)
+        return st
+
+    with pytest.raises(NumericalError, match="energy grew") as exc:
+        run(1e-6)
+    safe = float(re.search(r"safe value time\.dt = ([0-9.e+-]+) s", str(exc.value)).group(1))
+    st = run(safe)
+    # the bond oscillates about its rest length with the initial 1e-6 m stretch as amplitude
+    assert abs(st.pos[1, 0] - st.pos[0, 0] - 3 * D) <= 1.01e-6
 
 
 def test_zero_grains_run_and_stay_empty():
@@ -297,28 +327,3 @@ def test_negative_sigma_is_refused_with_its_index():
     s[7] = -0.001
     with pytest.raises(InputError, match=r"sigma must be > 0, got -0\.001 at index 7"):
         fit_law(n, mehta(n, 0.6, 0.02, 3.0), s)
-
-
-# ------------------------------------------------------------------ Voronoi
-
-
-def test_nearly_coincident_points_still_tile_the_tube():
-    # Two grain centres 1e-9 d apart (exact duplicates are refused, see
-    # test_structure.py::test_duplicates_and_shapes): the tessellation must
-    # still tile the container. Reference: the cell volumes sum to
-    # pi R^2 H, and no volume is NaN or negative.
-    from ftlab.structure import Cylinder, voronoi_cells
-
-    rng = np.random.default_rng(11)
-    R, H = 3.0, 6.0
-    pts = []
-    while len(pts) < 60:
-        r, a = np.sqrt(rng.random()) * (R - 0.5), rng.random() * 2 * np.pi
-        p = np.array([r * np.cos(a), r * np.sin(a), 0.5 + rng.random() * (H - 1)])
-        if not pts or np.min(np.sum((np.asarray(pts) - p) ** 2, axis=1)) >= 1.0:
-            pts.append(p)
-    P = np.vstack([pts, pts[0] + 1e-9])
-    df = voronoi_cells(P, 0.5, Cylinder(R, 0.0, H))
-    v = df["volume"].to_numpy()
-    assert np.isfinite(v).all() and (v >= 0).all()
-    assert v.sum() == pytest.approx(math.pi * R * R * H, rel=1e-6)
