@@ -36,6 +36,21 @@ def _raise_on_fp():
     np.seterr(**old)
 
 
+@pytest.mark.parametrize("kw,message", [
+    (dict(dt=0.0), r"engine params: dt = 0\.0, expected a positive time step in s"),
+    (dict(kn=0.0), r"engine params: kn must be > 0"),
+    (dict(mu=-0.1), r"engine params: mu must be >= 0"),
+    (dict(restitution=-0.1), r"engine params: restitution must be in \[0, 1\]"),
+])
+def test_impossible_engine_settings_are_refused_by_name(kw, message):
+    # Zero time step, zero stiffness, negative friction or restitution are
+    # user errors: a one-line InputError naming the setting, before any step.
+    base = dict(container=FREE, dt=1e-6, skin=1e-4)
+    base.update(kw)
+    with pytest.raises(InputError, match=message):
+        Params.make(**base)
+
+
 def _head_on(e, dt, v=0.1, nsteps=None, **kw):
     """Two grains approaching at +-v from just apart; returns the measured
     restitution (separation speed / approach speed) and the state."""
@@ -217,6 +232,15 @@ def _cycle(tiny_pile, dilation):
     return out, info, top_height(pile, sc.tube_radius)
 
 
+def test_dilation_outside_one_to_two_is_refused():
+    # the lower end (0.9) is pinned in test_freeze_thaw.py::test_config_validation;
+    # the upper end of the documented range [1, 2] is refused the same way.
+    from ftlab.sim import freeze_thaw as FT
+
+    with pytest.raises(InputError, match=r"key 'dilation' is 2\.5; expected a linear factor in \[1, 2\]"):
+        FT.FreezeThawConfig.from_table({"dilation": 2.5})
+
+
 @pytest.mark.parametrize("dilation", [1.0, 1.5])
 def test_dilation_one_does_nothing_and_large_dilation_stays_bounded(tiny_pile, dilation):
     out, info, H0 = _cycle(tiny_pile, dilation)
@@ -327,3 +351,18 @@ def test_negative_sigma_is_refused_with_its_index():
     s[7] = -0.001
     with pytest.raises(InputError, match=r"sigma must be > 0, got -0\.001 at index 7"):
         fit_law(n, mehta(n, 0.6, 0.02, 3.0), s)
+
+
+# ------------------------------------------------------------------ Voronoi
+
+
+def test_too_few_points_for_a_tessellation_are_refused():
+    # A 3-D Delaunay tessellation needs at least 5 points (4 make one
+    # tetrahedron with no interior cell); 0 and 3 grains are refused by name
+    # before any kernel runs (so this test compiles nothing).
+    from ftlab.structure import Cylinder, voronoi_cells
+
+    P = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 2.0], [0.0, 1.0, 3.0]])
+    for pts in (P, P[:0]):
+        with pytest.raises(InputError, match=rf"need at least 5 points for a 3-D tessellation, got {len(pts)}"):
+            voronoi_cells(pts, 0.5, Cylinder(3.0, 0.0, 6.0))
