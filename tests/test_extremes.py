@@ -135,6 +135,22 @@ def test_unstable_bond_error_gives_a_time_step_that_works():
     assert abs(st.pos[1, 0] - st.pos[0, 0] - 3 * D) <= 1.01e-6
 
 
+def test_grain_created_into_the_wall_is_refused_with_its_overlap():
+    # A grain centred 0.3 d inside a tube of radius 5 d reaches 0.2 d into
+    # the wall (reference: r - (R - x) = 0.5 d - 0.3 d), twice the allowed
+    # 0.1 d; one centred outside the tube (x = R + 2 d) overlaps it by 2.5 d.
+    # Both are refused before the first step (1 % overlap is pushed back in:
+    # test_sim_engine.py::test_one_grain_and_grains_at_the_wall).
+    R = 5 * D
+    cyl = Container(kind="cylinder", radius=R, bottom=0.0)
+    for x, msg in ((R - 0.3 * D, r"overlapping by 0\.2 of the smaller diameter \(2 x"),
+                   (R + 2 * D, r"overlapping by 2\.5 of the smaller diameter \(25 x")):
+        st = State.spheres([[x, 0, 2 * D]], D / 2, RHO)
+        with pytest.raises(NumericalError, match=msg):
+            Engine(st, Params.make(container=cyl, dt=5e-7, skin=0.15 * D)).run(1)
+        assert st.step == 0
+
+
 def test_zero_grains_run_and_stay_empty():
     # An empty state is legal for the engine: it steps (time advances by
     # nsteps * dt exactly) and its energy is exactly zero.
