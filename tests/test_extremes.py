@@ -41,7 +41,7 @@ def _raise_on_fp():
     (dict(kn=0.0), r"engine params: kn must be > 0"),
     (dict(mu=-0.1), r"engine params: mu must be >= 0"),
     (dict(restitution=-0.1), r"engine params: restitution must be in \[0, 1\]"),
-])
+], ids=["dt_zero", "kn_zero", "mu_negative", "restitution_negative"])
 def test_impossible_engine_settings_are_refused_by_name(kw, message):
     # Zero time step, zero stiffness, negative friction or restitution are
     # user errors: a one-line InputError naming the setting, before any step.
