@@ -68,7 +68,7 @@ class FreezeThawConfig:
 
     cycles: int = 20                    # freeze–thaw cycles after the initial pile (cycle 0)
     pile: str = ""                      # start from this snapshot (.npz), relative to the scene file; "" = prepare one
-    dilation: float = 1.03              # linear growth factor of void radii at full freeze (1.03 = +9.3 % volume)
+    dilation: float = 1.10              # linear growth factor of void radii at full freeze (1.03 = +9.3 % volume; see docs/reproduction.md for why 1.10)
     void_radius_fraction: float = 1.0   # void radius / largest radius that fits in its pore
     void_min_radius: float = 0.05       # d; smaller voids are dropped
     void_merge: float = 0.0             # d; voids whose centres are closer are merged (0 = one per tetrahedron)

@@ -77,11 +77,15 @@ def summary(runs, col="eta_bulk") -> str:
             try:
                 rep = fit_law(x, y, law="mehta")
                 pr = rep.params
-                fmt = lambda k: (f"{pr[k].value:.4f} ± {pr[k].stderr:.4f}" if pr[k].stderr is not None  # noqa: E731
-                                 else f"{pr[k].value:.4f}") if k in pr else "–"
+                def fmt(k):
+                    p = pr.get(k)
+                    if p is None or p.value is None:
+                        return "–"
+                    return f"{p.value:.4f} ± {p.stderr:.4f}" if p.stderr is not None else f"{p.value:.4f}"
+
                 fit = f"| {fmt('eta_inf')} | {fmt('delta_eta')} | {fmt('tau')}"
                 if not rep.identifiable:
-                    fit += " (not identifiable)"
+                    fit += f" ({rep.model}: not identifiable)"
             except Exception as exc:  # a fit that fails is reported, not fatal
                 fit = f"| fit failed: {type(exc).__name__} | | "
         cyc = v[1:]
