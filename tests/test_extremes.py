@@ -89,12 +89,6 @@ def test_restitution_near_zero_and_exactly_one():
     assert e1 == pytest.approx(1.0, abs=1e-4)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "restitution = 0 exactly: collision_time() clamps 1 - zeta^2 at 1e-12 and returns "
-    "~36 s, so the time-step check accepts dt up to ~7 s; dt = 1e-3 s (44 x the undamped "
-    "contact time pi/omega0 = 2.3e-5 s) passes construction and is only caught by the overlap "
-    "check, whose 'safe value' (time.dt <= 0.7189 s) is itself unsafe; at dt = t_c/50 the "
-    "grains tunnel through each other silently"))
 def test_restitution_exactly_zero_has_a_sane_time_step_limit():
     # Reference: velocity Verlet on the undamped spring is stable only for
     # omega0 dt < 2, i.e. dt < 2 sqrt(m*/kn) = 1.44e-5 s here; damping only
@@ -105,10 +99,6 @@ def test_restitution_exactly_zero_has_a_sane_time_step_limit():
                                gravity=(0, 0, 0)))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "very stiff bond (omega dt = 4): the energy-growth error's 'safe value time.dt = 7.362e-07 s "
-    "(t_c/50)' comes from the contact kn only and ignores the bond stiffness; rerun at that dt "
-    "(omega dt = 2.94 > 2) it fails again with the same message, recommending the dt it rejects"))
 def test_unstable_bond_error_gives_a_time_step_that_works():
     # Reference: velocity Verlet on a spring k between masses m is stable
     # only for omega dt < 2, omega = sqrt(k / m*). The error raised for the
@@ -127,9 +117,11 @@ def test_unstable_bond_error_gives_a_time_step_that_works():
         Engine(st, p).run(2000)
         return st
 
-    with pytest.raises(NumericalError, match="energy grew") as exc:
+    # refused at construction now (the bond counts in the stability limit);
+    # the energy-growth check stays as the backstop (test_sim_engine.py)
+    with pytest.raises(NumericalError, match=r"time\.dt") as exc:
         run(1e-6)
-    safe = float(re.search(r"safe value time\.dt = ([0-9.e+-]+) s", str(exc.value)).group(1))
+    safe = float(re.search(r"safe value:? time\.dt = ([0-9.e+-]+) s", str(exc.value)).group(1))
     st = run(safe)
     # the bond oscillates about its rest length with the initial 1e-6 m stretch as amplitude
     assert abs(st.pos[1, 0] - st.pos[0, 0] - 3 * D) <= 1.01e-6
@@ -162,10 +154,6 @@ def test_zero_grains_run_and_stay_empty():
     assert eng.kinetic_energy() == 0.0 and eng.max_overlap() == 0.0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "grains.count = 0 is accepted by the scene and make_pile then dies with a numpy "
-    "traceback 'ValueError: zero-size array to reduction operation maximum which has no "
-    "identity' (ftlab/sim/pile.py random_column), leaving scene.toml in the output folder"))
 def test_zero_grain_scene_is_refused_by_name(tmp_path):
     # A user error: must be a one-line InputError naming grains.count.
     from ftlab.sim.pile import make_pile
@@ -175,6 +163,7 @@ def test_zero_grain_scene_is_refused_by_name(tmp_path):
          "grains": {"count": 0, "diameter": 0.001}}
     with pytest.raises(InputError, match="count"):
         make_pile(scene_from_dict(d, "zero"), out_dir=tmp_path / "run", quiet=True)
+    assert not (tmp_path / "run").exists()  # refused before anything is written
 
 
 def test_large_grain_count_lattice_is_exactly_at_rest():

@@ -305,15 +305,29 @@ def test_time_step_above_limit_is_refused_with_safe_value():
         Engine(st, Params.make(container=FREE, dt=tc / 3, skin=0.15 * D))
 
 
-def test_unstable_bond_detected_by_energy_growth():
-    # A bond far stiffer than the time step allows (omega dt = 4 > 2) blows
-    # up; the energy check must stop it within a few check intervals, before NaN.
-    st = State.spheres([[0, 0, 0], [3 * D, 0, 0]], D / 2, RHO)
-    st.pos[1, 0] += 1e-6
+def test_unstable_bond_detected_by_energy_growth(monkeypatch):
+    # A bond far stiffer than the time step allows (omega dt = 4 > 2, while
+    # velocity Verlet needs omega dt < 2): refused at construction, naming
+    # time.dt; and should the static check miss an instability (here it is
+    # switched off), the energy check must stop it within a few check
+    # intervals, before NaN.
+    import ftlab.sim.engine as engine_mod
+
+    def make():
+        st = State.spheres([[0, 0, 0], [3 * D, 0, 0]], D / 2, RHO)
+        st.pos[1, 0] += 1e-6
+        p = Params.make(container=FREE, dt=dt, skin=0.15 * D, mu=0.0, gravity=(0, 0, 0),
+                        bonds=([0], [1], [k], [3 * D]), check_every=20)
+        return st, p
+
     dt = 1e-6
     k = (4 / dt) ** 2 * M / 2
-    p = Params.make(container=FREE, dt=dt, skin=0.15 * D, mu=0.0, gravity=(0, 0, 0),
-                    bonds=([0], [1], [k], [3 * D]), check_every=20)
+    st, p = make()
+    with pytest.raises(NumericalError, match=r"time\.dt = 1e-06 s is above the stability limit"):
+        Engine(st, p)
+    real = engine_mod.stable_dt
+    monkeypatch.setattr(engine_mod, "stable_dt", lambda params, state: (real(params, state)[0], np.inf))
+    st, p = make()
     eng = Engine(st, p)
     with pytest.raises(NumericalError, match="energy grew"):
         eng.run(2000)

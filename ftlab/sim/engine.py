@@ -39,10 +39,24 @@ def restitution_from_zeta(zeta):
 
 def collision_time(kn, meff, e):
     """Duration of a linear spring-dashpot collision (s):
-    t_c = pi / (omega0 sqrt(1 - zeta^2)), omega0 = sqrt(kn / m*)."""
+    t_c = pi / (omega0 sqrt(1 - zeta^2)), omega0 = sqrt(kn / m*).
+
+    As e -> 0 the damping ratio zeta -> 1 and the damped half-period
+    diverges, while the time scale that limits the integration stays
+    pi/omega0; the factor 1/sqrt(1 - zeta^2) is therefore capped at 2
+    (reached at e = 0.0066), so that t_c stays a usable time scale."""
     z = zeta_from_restitution(e)
     w0 = np.sqrt(kn / meff)
-    return np.pi / (w0 * np.sqrt(np.maximum(1.0 - z**2, 1e-12)))
+    return np.pi / (w0 * np.sqrt(np.maximum(1.0 - z**2, 0.25)))
+
+
+def verlet_dt_limit(kn, meff, e):
+    """Stability limit of velocity Verlet on a damped linear spring (s):
+    dt < 2 (sqrt(1 + zeta^2) - zeta) / omega0 (zeta = 0: the undamped
+    2/omega0; damping only lowers it)."""
+    z = zeta_from_restitution(e)
+    w0 = np.sqrt(kn / meff)
+    return 2.0 * (np.sqrt(1.0 + z * z) - z) / w0
 
 
 @dataclass(frozen=True)
@@ -283,13 +297,17 @@ class Params:
 
 
 def stable_dt(params: Params, state: State) -> tuple[float, float]:
-    """(t_c, dt_max): the shortest collision time over the kind pairs and
-    walls present (linear law; Hertz uses the stiffness at 1 % overlap), and
-    the largest time step ftlab accepts, dt_max = t_c / 5."""
+    """(t_c, dt_max): the shortest collision time over the kind pairs,
+    walls and bonds present (linear law; Hertz uses the stiffness at 1 %
+    overlap; a bond of stiffness k counts as a contact of that stiffness
+    without damping), and the largest time step ftlab accepts: t_c / 5,
+    and at most half of velocity Verlet's stability limit of each pair
+    (`verlet_dt_limit`, which binds for strongly damped contacts)."""
     if state.n == 0:
         return math.inf, math.inf
     kinds = np.unique(state.kind)
     tcs = []
+    lims = []
     for a in kinds:
         ma = state.mass[state.kind == a].min()
         ra = state.radius[state.kind == a].min()
@@ -301,12 +319,25 @@ def stable_dt(params: Params, state: State) -> tuple[float, float]:
                 reff = ra * rb / (ra + rb)
                 kn = 1.5 * kn * math.sqrt(reff * 0.02 * min(ra, rb))
             tcs.append(float(collision_time(kn, ma * mb / (ma + mb), params.restitution[a, b])))
+            lims.append(float(verlet_dt_limit(kn, ma * mb / (ma + mb), params.restitution[a, b])))
         kw = params.wall_kn[a]
         if params.model == "hertz":
             kw = 1.5 * kw * math.sqrt(ra * 0.02 * ra)
         tcs.append(float(collision_time(kw, ma, params.wall_restitution[a])))
+        lims.append(float(verlet_dt_limit(kw, ma, params.wall_restitution[a])))
+    bonds = params.bonds
+    if bonds is not None and len(bonds[0]) > 0:
+        i = np.asarray(bonds[0], np.int64)
+        j = np.asarray(bonds[1], np.int64)
+        k = np.broadcast_to(np.asarray(bonds[2], np.float64), i.shape)
+        if ((i >= 0) & (i < state.n) & (j >= 0) & (j < state.n)).all():
+            meff = state.mass[i] * state.mass[j] / (state.mass[i] + state.mass[j])
+            kmax = k / meff  # omega^2 per bond
+            b = int(np.argmax(kmax))
+            if kmax[b] > 0:
+                tcs.append(float(collision_time(k[b], meff[b], 1.0)))
     tc = min(tcs)
-    return tc, tc / 5.0
+    return tc, min(tc / 5.0, 0.5 * min(lims))
 
 
 class Engine:
@@ -408,14 +439,18 @@ class Engine:
             self._drag = np.zeros(1)
             self._use_drag = False
         self._set_bonds(p.bonds)
+        self._check_dt()
+        self._g_ref = float(np.abs(p.gravity).max()) if p.gravity.size else 0.0
+
+    def _check_dt(self) -> None:
+        p, s = self.params, self._s
         tc, dtmax = stable_dt(p, s)
         self.t_collision = tc
         if p.dt > dtmax:
             raise NumericalError(
-                f"time.dt = {p.dt:.4g} s is above the stability limit t_c/5 = {dtmax:.4g} s "
+                f"time.dt = {p.dt:.4g} s is above the stability limit {dtmax:.4g} s "
                 f"(collision time t_c = {tc:.4g} s); safe value: time.dt = {tc / 50:.4g} s (t_c/50) "
                 "or time.dt = \"auto\"")
-        self._g_ref = float(np.abs(p.gravity).max()) if p.gravity.size else 0.0
 
     def _set_bonds(self, bonds):
         n = self._s.n
@@ -447,6 +482,7 @@ class Engine:
         """Set the harmonic bonds (rows i, j; k N/m; r0 m); empty arrays remove them."""
         self.params = replace(self.params, bonds=(i, j, k, r0))
         self._set_bonds(self.params.bonds)
+        self._check_dt()
 
     @property
     def bonds_r0(self) -> np.ndarray:

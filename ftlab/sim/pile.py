@@ -161,6 +161,9 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
 
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
+    if scene.grains.count < 1:
+        raise InputError(f"{scene.source or scene.name}: [grains] count = {scene.grains.count}: "
+                         "a pile needs at least one grain (set grains.count >= 1)")
     out = Path(out_dir) if out_dir is not None else None
     ckpt = out / "snapshots" / "pile_checkpoint.npz" if out else None
     toml = scene.to_toml()
