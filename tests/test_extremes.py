@@ -296,14 +296,11 @@ def test_dark_frame_is_flagged_or_right():
     assert m["grain_ok"] or m["grain_flag"]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "overexposed frame (panel_level = 1.5: 65 % of pixels at 255) gives grain_ok = True with "
-    "the bed top 0.60 px off the truth (0.63 px at 640x512; 2.1-2.9 px at panel_level = 3) -- "
-    "a confident wrong number; no saturation flag exists"))
 def test_saturated_frame_is_flagged_or_right():
     # Reference: the renderer's geometric truth; budget 0.3 px as for every
     # degraded frame (tests/test_imaging.py::test_degraded_frames_are_flagged_or_right).
     m, tr, _ = _measure(panel_level=1.5)
+    assert "saturated" in m["grain_flag"]  # 65 % of the pixels clipped at 255
     assert (not m["grain_ok"]) or abs(m["grain_row_px"] - tr["grain_row_px"]) <= 0.3, m
     assert (not m["water_ok"]) or abs(m["water_row_px"] - tr["water_row_px"]) <= 0.3, m
 

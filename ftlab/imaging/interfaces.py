@@ -51,6 +51,7 @@ class DetectOptions:
     min_cols_frac: float = 0.6  #: flag when fewer columns than this found the edge
     min_contrast: float = 0.12  #: flag when contrast / water level is below this
     cloudy_ratio: float = 0.75  #: flag ice when water level / air level is below this
+    max_saturated_frac: float = 0.02  #: flag an interface when more of its band than this sits at the frame's top value (clipped)
     max_edge_sigma_px: float = 4.0  #: flag an edge blurred wider than this
     roi_rows: tuple[int, int] | None = None  #: restrict the search to these rows
 
@@ -359,6 +360,14 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
                 gflags.append("cloudy_ice")
         if float(np.max(Ss[wr])) > s_clear + 0.3 * (s_bed - s_clear) and "textured_water" not in gflags:
             gflags.append("textured_water")
+    # ---------------- saturation: clipped pixels carry no edge position -------
+    top_val = float(img.max())
+    for key, flags in (("grain_row_px", gflags), ("water_row_px", wflags)):
+        r = out[key]
+        if np.isfinite(r):
+            band = img[max(int(r) - 8, 0):min(int(r) + 9, H), c0:c1]
+            if band.size and float((band >= top_val * (1 - 1e-6)).mean()) > opts.max_saturated_frac:
+                flags.append("saturated")
     gflags = list(dict.fromkeys(gflags))
     wflags = list(dict.fromkeys(wflags))
     out["grain_ok"] = not gflags
