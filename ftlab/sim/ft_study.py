@@ -60,6 +60,8 @@ def summary(runs, col="eta_bulk") -> str:
 
     series = {}
     for r in runs:
+        if not (Path(r) / "cycles.csv").is_file():
+            raise InputError(f"{r}: no cycles.csv (not a freeze-thaw run, or not started yet)")
         with open(Path(r) / "cycles.csv") as f:
             series[Path(r).name] = list(csv.DictReader(f))
     n = max(len(v) for v in series.values())
@@ -107,7 +109,11 @@ def main(argv=None) -> int:
         ap.add_argument("runs", nargs="+")
         ap.add_argument("--col", default="eta_bulk")
         a = ap.parse_args(argv)
-        print(summary(a.runs, a.col))
+        try:
+            print(summary(a.runs, a.col))
+        except InputError as exc:
+            print(f"ftlab: error: {exc}", file=sys.stderr)
+            return 2
         return 0
     import tomli_w
 
