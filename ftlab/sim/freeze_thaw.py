@@ -405,6 +405,23 @@ def run_protocol(scene_path, out_dir, resume: bool = False, quiet: bool = False)
     if scene.container.kind != "cylinder":
         raise InputError(f"{scene_path}: table [container]: freeze_thaw needs kind = 'cylinder'")
     threads = cfg.threads or None
+    import numba
+
+    # the engine's chunk count and numba's pool size both follow `threads`
+    # (restored on return): with both cores busy, a 2-thread pool was 5-20x
+    # slower per step than 1 thread here (docs/reproduction.md, "Cost")
+    old_threads = numba.get_num_threads()
+    if threads:
+        numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
+    try:
+        return _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads)
+    finally:
+        numba.set_num_threads(old_threads)
+
+
+def _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads):
+    from ftlab.sim.io import load_snapshot, save_snapshot
+
     out = Path(out_dir)
     toml = resolved_toml(scene, cfg)
     if out.exists() and any(out.iterdir()):

@@ -85,9 +85,10 @@ def summary(runs, col="eta_bulk") -> str:
                         return "–"
                     return f"{p.value:.4f} ± {p.stderr:.4f}" if p.stderr is not None else f"{p.value:.4f}"
 
-                fit = f"| {fmt('eta_inf')} | {fmt('delta_eta')} | {fmt('tau')}"
-                if not rep.identifiable:
-                    fit += f" ({rep.model}: not identifiable)"
+                if rep.identifiable:
+                    fit = f"| {fmt('eta_inf')} | {fmt('delta_eta')} | {fmt('tau')}"
+                else:  # no curvature (still linear) or no trend: the Mehta parameters mean nothing
+                    fit = "| – | – | – (not identifiable)"
             except Exception as exc:  # a fit that fails is reported, not fatal
                 fit = f"| fit failed: {type(exc).__name__} | | "
         cyc = v[1:]
