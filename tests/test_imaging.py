@@ -433,3 +433,11 @@ def test_other_renderer_styles(kw):
     assert math.sqrt((eg.diff().dropna() ** 2).mean()) <= 0.05
     assert math.sqrt((ew.diff().dropna() ** 2).mean()) <= 0.05
     assert float(geo.axis(t.grain_row_px[0])) == pytest.approx(t.axis_col_px[0], abs=0.3)
+
+
+def test_nonpositive_bed_height_is_refused():
+    # h0 = 3 mm and a measured drop of 3 mm gives H = 0 (eta = inf), 2 mm gives H < 0 (eta < 0):
+    # both must be a one-line InputError, never inf/negative eta in eta.csv
+    for h0 in (3.0, 2.0):
+        with pytest.raises(InputError, match="bed height .* is not positive"):
+            cycles_from_heights(_table([0.0, -3.0]), eta0=0.60, h0_mm=h0)

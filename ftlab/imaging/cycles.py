@@ -216,6 +216,11 @@ def cycles_from_heights(heights_df, *, eta0: float | None = None, grain_mass_g: 
         raise InputError("cycles: the absolute bed height is unknown; give --h0-mm H (initial bed height, mm) "
                          "or both --eta0 and --grain-mass-g")
     H = H0 + dh
+    if not (H > 0).all():
+        k = int(np.flatnonzero(~(H.to_numpy() > 0))[0])
+        raise InputError(f"cycles: bed height {H.iloc[k]:.4g} mm at cycle {int(out['cycle'].iloc[k])} "
+                         f"(H0 = {H0:.4g} mm plus the measured change {dh.iloc[k]:.4g} mm) is not positive; "
+                         "check --h0-mm / --grain-mass-g and the mm/px scale")
     if grain_mass_g is not None:
         eta = grain_mass_g / (rho * area * H)
         if eta0 is not None and abs(eta.iloc[0] - eta0) > 0.005:
