@@ -56,3 +56,17 @@ def test_eta_of_a_constructed_simple_cubic_column():
     assert v == pytest.approx(49 * 8 * math.pi / 6, rel=1e-12)
     eh = eta_height(st, tube_radius=5.0)
     assert eh == pytest.approx(len(pos) * math.pi / 6 / (math.pi * 25 * 12.0), rel=1e-12)
+
+
+def test_pile_summary_in_a_tube_too_narrow_for_a_core():
+    # A single file of 20 touching spheres (d = 1) in a tube of R = 1.9 d:
+    # R <= 2d leaves no core region, so eta_core is absent (it raised
+    # "eta_region: need r_max > 0" before); eta_slab over [4d, 16d] holds 12
+    # whole spheres: (12 pi/6) / (pi 3.61 * 12) = 1 / 21.66 (constructed).
+    from ftlab.sim.measure import pile_summary
+
+    pos = np.column_stack([np.zeros(20), np.zeros(20), np.arange(20) + 0.5])
+    st = State.spheres(pos, 0.5, 1.0)
+    out = pile_summary(st, 1.9, d=1.0)
+    assert "eta_core" not in out
+    assert out["eta_slab"] == pytest.approx(1 / 21.66, rel=1e-12)

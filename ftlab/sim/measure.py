@@ -147,7 +147,8 @@ def pile_summary(state: State, tube_radius: float, *, d: float | None = None) ->
     za, zb = 4 * d, H - 4 * d
     if zb > za:
         out["eta_slab"] = eta_region(state, za, zb, tube_radius)
-        out["eta_core"] = eta_region(state, za, zb, tube_radius - 2 * d)
+        if tube_radius > 2 * d:  # no core region in a tube of R <= 2d
+            out["eta_core"] = eta_region(state, za, zb, tube_radius - 2 * d)
         out["slab_m"] = [za, zb]
     from scipy.spatial import cKDTree
 
