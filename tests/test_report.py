@@ -182,7 +182,9 @@ def test_global_fit_shares_eta_inf(full):
     assert g["eta_inf"].iloc[0] == pytest.approx(res["global_fits"]["experiment"]["shared"]["eta_inf"]["value"],
                                                  rel=1e-12)
     # truth: 0.592 and 0.596 differ by ~20 noise-limited stderrs -> sharing must be rejected
-    assert bool(g["shared_rejected"].iloc[0]) if "shared_rejected" in g else True
+    # (the column is always written; a missing verdict reads back as NaN, and bool(NaN) is True,
+    # so require a real boolean True)
+    assert g["shared_rejected"].dtype == bool and g["shared_rejected"].iloc[0]
     assert res["global_fits"]["experiment"]["comparison"]["p_value"] < 0.05
 
 
@@ -285,7 +287,6 @@ def test_noise_level_reported(full):
     fits = pd.read_csv(out / "tables" / "fits.csv").set_index(["kind", "start"])
     # eta_err = NOISE is the true noise: reduced chi^2 ~ 1 (19 dof: 0.3 < chi2/dof < 2.2 at 99.8 %)
     assert 0.3 < fits.loc[("experiment", "loose"), "redchi"] < 2.2
-    assert NOISE == 5e-4
 
 
 @pytest.mark.skipif(not (HAVE_PLOTS and _have("ftlab.imaging.synth", "render_series")),
