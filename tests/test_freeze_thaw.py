@@ -195,3 +195,24 @@ def test_refuses_a_different_scene_in_the_same_folder(pile_dir):
     other = _scene(pile_dir, "other", cycles=1, dilation=1.10)
     with pytest.raises(InputError, match="different scene"):
         FT.run_protocol(other, run, resume=True, quiet=True)
+
+
+def test_eta_core_not_defined_is_an_empty_cell_not_nan(pile_dir, tmp_path):
+    # The bottom of the pile only (grains below 5 d): H < 8 d leaves the slab
+    # 4d .. H - 4d empty, so eta_core is not defined; cycles.csv must show an
+    # empty cell there, never "nan" (DESIGN.md, Errors).
+    import tomllib
+
+    from ftlab.sim.io import load_snapshot
+    from ftlab.sim.scene import scene_from_dict
+
+    st, _ = load_snapshot(pile_dir / "pile.npz")
+    st = st.select(st.pos[:, 2] + st.radius < 5e-3)
+    sc = scene_from_dict(tomllib.loads(SCENE.format(n=st.n)))
+    row, _ = FT.measure(st, sc, FT.FreezeThawConfig(bulk_margin=0.5))
+    assert row["H_top_mm"] < 8.0
+    row["cycle"] = 0
+    FT._write_rows(tmp_path / "cycles.csv", [row])
+    out = _rows(tmp_path)[0]
+    assert out["eta_core"] == ""
+    assert "nan" not in (tmp_path / "cycles.csv").read_text().lower()

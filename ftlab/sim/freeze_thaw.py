@@ -328,7 +328,9 @@ def measure(state, scene, cfg):
     """Packing fractions and Voronoi statistics of a grain state.
 
     Returns (dict, cells DataFrame or None).  ``sigma_v`` and ``mu_v`` are in
-    units of d^3 (d = grain diameter), as the paper's Fig. 6.
+    units of d^3 (d = grain diameter), as the paper's Fig. 6.  ``eta_core``
+    (slab 4d..H-4d empty or R <= 2d) and ``k`` (all bulk cells equal) are
+    None where not defined: an empty cell in cycles.csv, never NaN.
     """
     from ftlab.sim.measure import eta_height, eta_region, top_height
     from ftlab.structure import Cylinder, bulk_summary, voronoi_cells
@@ -338,7 +340,9 @@ def measure(state, scene, cfg):
     H = top_height(state, R)
     row = {"H_top_mm": 1e3 * H, "eta_height": eta_height(state, R), "n_grains": int(state.n)}
     za, zb = 4 * d, H - 4 * d
-    row["eta_core"] = eta_region(state, za, zb, R - 2 * d) if zb > za and R > 2 * d else float("nan")
+    # not defined (slab or core empty: tube or pile too small) -> None, an
+    # empty cell in cycles.csv, never NaN (DESIGN.md "Errors")
+    row["eta_core"] = eta_region(state, za, zb, R - 2 * d) if zb > za and R > 2 * d else None
     cells = voronoi_cells(state.pos, state.radius, Cylinder(R, 0.0), ids=state.id,
                           bulk_margin=cfg.bulk_margin)
     try:
@@ -347,7 +351,7 @@ def measure(state, scene, cfg):
         raise InputError(f"freeze_thaw: {exc} (bulk_margin = {cfg.bulk_margin} d in a pile of "
                          f"{state.n} grains; lower freeze_thaw.bulk_margin or use more grains)") from None
     row.update(eta_bulk=bs["eta"], sigma_v=bs["sigma_v"] / d**3, mu_v=bs["mu_v"] / d**3,
-               k=bs["k"] if bs["k"] is not None else float("nan"), n_bulk=bs["n_bulk"])
+               k=bs["k"], n_bulk=bs["n_bulk"])
     return row, cells
 
 
