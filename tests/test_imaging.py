@@ -441,3 +441,15 @@ def test_nonpositive_bed_height_is_refused():
     for h0 in (3.0, 2.0):
         with pytest.raises(InputError, match="bed height .* is not positive"):
             cycles_from_heights(_table([0.0, -3.0]), eta0=0.60, h0_mm=h0)
+
+
+@pytest.mark.parametrize("kw,flag", [
+    (dict(tube_inner_mm=0.0), "--tube-inner-mm"),   # area 0: eta = M / (rho * 0 * H) = inf
+    (dict(tube_inner_mm=-18.4), "--tube-inner-mm"),  # squared away silently before
+    (dict(n_last=0), "--n-last"),                    # [-0:] silently averaged every plateau frame
+    (dict(n_last=-1), "--n-last"),                   # [-(-1):] silently dropped the first frame
+    (dict(calib_rel_err=-0.005), "--calib-rel-err"),
+])
+def test_cycles_settings_refused_by_name(kw, flag):
+    with pytest.raises(InputError, match=flag):
+        cycles_from_heights(_table([0.0, -1.0]), grain_mass_g=20.0, h0_mm=60.0, **kw)

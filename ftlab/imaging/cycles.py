@@ -168,6 +168,12 @@ def cycles_from_heights(heights_df, *, eta0: float | None = None, grain_mass_g: 
         raise InputError(f"--grain-mass-g {grain_mass_g}: expected a positive mass")
     if not grain_density > 0:
         raise InputError(f"--grain-density {grain_density}: expected kg/m^3 > 0")
+    if not tube_inner_mm > 0:
+        raise InputError(f"--tube-inner-mm {tube_inner_mm}: expected a positive inner diameter (mm)")
+    if not (isinstance(n_last, (int, np.integer)) and n_last >= 1):
+        raise InputError(f"--n-last {n_last}: expected a whole number of plateau frames >= 1")
+    if not calib_rel_err >= 0:
+        raise InputError(f"--calib-rel-err {calib_rel_err}: expected a relative error >= 0")
     area = math.pi * (0.5 * tube_inner_mm) ** 2  # mm^2
     rho = grain_density * 1e-6  # g/mm^3
     if "cycle" not in df or "phase" not in df:
