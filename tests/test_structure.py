@@ -536,3 +536,13 @@ def test_box_periodic_xy_walls_z(engine):
     assert got.volume.sum() == pytest.approx(box2.volume(), rel=1e-12)
     np.testing.assert_allclose(got.volume, ref.volume, rtol=1e-10)
     assert (got.at_bottom == ref.at_bottom).all() and (got.at_top == ref.at_top).all()
+
+
+def test_standardized_lattice_is_one_line_error():
+    # equal volumes (a lattice): sigma_v = 0, so (V - mu)/sigma is 0/0; it was
+    # NaN (and a histogram traceback in `ftlab voronoi --plot`), now a named InputError
+    from ftlab.structure.stats import standardized
+
+    with pytest.raises(InputError, match="same volume"):
+        standardized(np.full(8, 0.25))
+    np.testing.assert_allclose(standardized(np.array([1.0, 2.0, 3.0])), [-1.0, 0.0, 1.0], rtol=1e-15)

@@ -142,4 +142,8 @@ def standardized(cells) -> np.ndarray:
     V, _ = _volumes(cells)
     if V.size < 2:
         raise InputError(f"bulk: only {V.size} bulk cell(s) to standardise")
-    return (V - V.mean()) / V.std(ddof=1)
+    sd = V.std(ddof=1)
+    if not sd > 0:
+        raise InputError(f"bulk: all {V.size} bulk cells have the same volume (a lattice): "
+                         "sigma_v = 0, no standardised volume PDF")
+    return (V - V.mean()) / sd
