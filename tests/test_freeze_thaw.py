@@ -216,3 +216,28 @@ def test_eta_core_not_defined_is_an_empty_cell_not_nan(pile_dir, tmp_path):
     out = _rows(tmp_path)[0]
     assert out["eta_core"] == ""
     assert "nan" not in (tmp_path / "cycles.csv").read_text().lower()
+
+
+def test_resume_keeps_a_non_static_cycle_in_the_exit_status(pile_dir, monkeypatch):
+    # run_protocol returns 1 when some cycle hit settle_max_steps.  Cycle 1 is
+    # made non-static (a stand-in run_cycle: no simulation), the run is killed
+    # in cycle 2 and resumed: the exit status must still be 1, as for the
+    # uninterrupted run (it was 0: only the cycles of the resumed session counted).
+    sc = _scene(pile_dir, "res_static", cycles=2)
+    calls = []
+
+    def fake(st, scene, cfg, threads=None):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt("killed")
+        info = {f"t_{k}_s": 0.0 for k in ("voids", "freeze", "thaw", "settle")}
+        info.update(static=len(calls) != 1, steps=0, rise_mm=0.0)
+        return st, info
+
+    monkeypatch.setattr(FT, "run_cycle", fake)
+    run = pile_dir / "run_res_static"
+    with pytest.raises(KeyboardInterrupt):
+        FT.run_protocol(sc, run, quiet=True)
+    assert [r["static"] for r in _rows(run)] == ["", "0"]
+    assert FT.run_protocol(sc, run, resume=True, quiet=True) == 1
+    assert [r["static"] for r in _rows(run)] == ["", "0", "1"]

@@ -497,7 +497,8 @@ def _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads):
 
         bar = tqdm(total=cfg.cycles, initial=done, desc=f"freeze-thaw {scene.name}", unit="cycle",
                    file=sys.stderr)
-    all_static = True
+    # cycles done before a resume count too (their rows say static = 0/1)
+    all_static = all(str(r.get("static", "")) not in ("0", "False") for r in rows)
     try:
         for n in range(done + 1, cfg.cycles + 1):
             tc = _time.perf_counter()
