@@ -125,3 +125,21 @@ def test_killed_sweep_resumes_and_skips_finished(tmp_path):
     assert (table["status"] == "done").all() and len(table) == 3
     # the run finished before the kill was not run again
     assert (out / "runs" / done_first / "status.json").read_text() == first_status
+
+
+def test_gather_takes_the_pile_summary_keys(tmp_path):
+    # a finished pile run (constructed folder, no simulation): the manifest's
+    # pile summary has eta_slab / eta_core (ftlab.sim.measure.pile_summary);
+    # gather looked for a key 'eta_region' that no manifest has, so they were lost
+    from ftlab.sweep.sweep import gather
+
+    run = tmp_path / "runs" / "p0123456789"
+    (run / "out").mkdir(parents=True)
+    (run / "overrides.json").write_text('{"contact.kn": 2000.0}')
+    (run / "status.json").write_text('{"state": "done", "wall_s": 1.5}')
+    (run / "out" / "manifest.json").write_text(json.dumps(
+        {"kind": "pile", "steps": 1000, "static": True,
+         "pile": {"eta_height": 0.55, "eta_slab": 0.58, "eta_core": 0.61}}))
+    row = gather(tmp_path).iloc[0]
+    assert (row["eta_height"], row["eta_slab"], row["eta_core"]) == (0.55, 0.58, 0.61)
+    assert row["steps"] == 1000

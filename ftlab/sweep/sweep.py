@@ -350,7 +350,7 @@ def gather(out: str | os.PathLike, *, parquet: bool = False) -> pd.DataFrame:
         if st.get("state") == "done" and mpath.exists():
             man = json.loads(mpath.read_text())
             flat = {**man, **(man.get("pile") if isinstance(man.get("pile"), dict) else {})}
-            for key in ("steps", "static", "eta_height", "eta_region", "contacts_per_grain",
+            for key in ("steps", "static", "eta_height", "eta_slab", "eta_core", "contacts_per_grain",
                         "overlap_max_over_d"):
                 if isinstance(flat.get(key), (int, float, bool)):
                     row[key] = flat[key]
