@@ -453,3 +453,20 @@ def test_nonpositive_bed_height_is_refused():
 def test_cycles_settings_refused_by_name(kw, flag):
     with pytest.raises(InputError, match=flag):
         cycles_from_heights(_table([0.0, -1.0]), grain_mass_g=20.0, h0_mm=60.0, **kw)
+
+
+def test_bad_roi_and_reference_heights_refused():
+    # --roi-rows 200 10 (reversed) crashed inside OpenCV's boxFilter on an empty slice
+    for roi in ((200, 10), (-5, 100), (50, 50)):
+        with pytest.raises(InputError, match="roi_rows"):
+            DetectOptions(roi_rows=roi)
+    # a ROI wholly below the frame: one InputError line instead of an OpenCV assertion
+    cfg = synth.SceneConfig(image_size=SIZE)
+    img, _ = synth.render_frame(synth.make_scene(cfg, seed=4), rng=np.random.default_rng(0))
+    grey = decode(img)[0]
+    with pytest.raises(InputError, match="outside the frame"):
+        measure_interfaces(grey, detect_tube(grey), DetectOptions(roi_rows=(grey.shape[0] + 10, grey.shape[0] + 90)))
+    # --h-grain0-mm nan wrote an empty h_grain_mm column with grain_ok = True
+    for kw in (dict(h_grain0_mm=float("nan")), dict(h_water0_mm=float("inf"))):
+        with pytest.raises(InputError, match="finite height"):
+            process_frames([grey], mm_per_px=0.05, fps=1.0, **kw)

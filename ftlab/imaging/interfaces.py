@@ -62,6 +62,8 @@ class DetectOptions:
             raise InputError(f"subpixel={self.subpixel!r}: expected one of {', '.join(SUBPIXEL)}")
         if self.col_step < 1:
             raise InputError(f"col_step={self.col_step}: expected >= 1")
+        if self.roi_rows is not None and not (len(self.roi_rows) == 2 and 0 <= self.roi_rows[0] < self.roi_rows[1]):
+            raise InputError(f"roi_rows={tuple(self.roi_rows)}: expected (top, bottom) rows with 0 <= top < bottom")
 
 
 NAN = float("nan")
@@ -148,6 +150,10 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
                water_contact_left_px=NAN, water_contact_right_px=NAN, water_contrast=NAN, axis_col_px=NAN)
     gflags, wflags = [], []
     ytop, ybot = (0, H) if opts.roi_rows is None else (max(0, int(opts.roi_rows[0])), min(H, int(opts.roi_rows[1])))
+    if ytop >= ybot:
+        from ftlab.errors import InputError
+
+        raise InputError(f"roi_rows={tuple(opts.roi_rows)}: outside the frame (rows 0 to {H - 1})")
     ym = 0.5 * (ytop + ybot)
     il, ir = float(geom.col("inner_left", ym)), float(geom.col("inner_right", ym))
     win = ir - il

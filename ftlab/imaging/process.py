@@ -115,6 +115,9 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
         opts = replace(opts, **detect_kw)
     if not vertical_scale > 0:
         raise InputError(f"vertical_scale={vertical_scale}: expected a positive ratio")
+    for flag, v in (("--h-grain0-mm", h_grain0_mm), ("--h-water0-mm", h_water0_mm)):
+        if v is not None and not math.isfinite(v):
+            raise InputError(f"{flag} {v}: expected a finite height (mm)")
     src = open_frames(frames)
     t = frame_times(src, times, fps)
     log = None
