@@ -91,3 +91,14 @@ def test_state_select_and_concat_keep_histories():
     both = sub.concat(st.select([2, 3]))
     assert len(set(both.id.tolist())) == 5
     assert len(both.pair_ids) == 2
+
+
+def test_truncated_snapshot_is_one_line_error(tmp_path):
+    # half of a valid .npz (a copy cut short): zipfile raised BadZipFile, a
+    # traceback; it must be an InputError naming the file
+    st = State.spheres(np.random.default_rng(0).random((50, 3)), 0.01, 1000.0)
+    save_snapshot(tmp_path / "a.npz", st)
+    b = (tmp_path / "a.npz").read_bytes()
+    (tmp_path / "cut.npz").write_bytes(b[: len(b) // 2])
+    with pytest.raises(InputError, match="cut.npz: not an ftlab snapshot"):
+        load_snapshot(tmp_path / "cut.npz")

@@ -4,6 +4,7 @@ from __future__ import annotations
 import io as _io
 import json
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -66,7 +67,7 @@ def load_snapshot(path: str | os.PathLike) -> tuple[State, dict]:
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:  # a truncated .npz: BadZipFile
         raise InputError(f"{path}: not an ftlab snapshot (.npz): {exc}") from None
     if "meta_json" not in data:
         raise InputError(f"{path}: not an ftlab snapshot: key 'meta_json' missing")
