@@ -546,3 +546,19 @@ def test_standardized_lattice_is_one_line_error():
     with pytest.raises(InputError, match="same volume"):
         standardized(np.full(8, 0.25))
     np.testing.assert_allclose(standardized(np.array([1.0, 2.0, 3.0])), [-1.0, 0.0, 1.0], rtol=1e-15)
+
+
+def test_bad_npz_inputs_are_one_line_errors(tmp_path):
+    # a truncated .npz (zipfile.BadZipFile) and a radius array of the wrong
+    # length (numpy broadcast ValueError) were tracebacks; now InputErrors
+    from ftlab.structure.io import read_packing
+
+    P = np.random.default_rng(1).uniform(-1, 1, (20, 3))
+    np.savez(tmp_path / "good.npz", pos=P, radius=np.full(20, 0.1))
+    b = (tmp_path / "good.npz").read_bytes()
+    (tmp_path / "cut.npz").write_bytes(b[: len(b) // 2])
+    with pytest.raises(InputError, match="cut.npz: not a readable .npz"):
+        read_packing(tmp_path / "cut.npz", cylinder_radius=5.0)
+    np.savez(tmp_path / "short.npz", pos=P, radius=np.full(7, 0.1))
+    with pytest.raises(InputError, match="7 grain sizes for 20 positions"):
+        read_packing(tmp_path / "short.npz", cylinder_radius=5.0)

@@ -6,6 +6,7 @@ file (``np.load(allow_pickle=False)``, no eval).
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -178,7 +179,7 @@ def _read_npz(path):
     try:
         with np.load(path, allow_pickle=False) as f:
             z = {k: f[k] for k in f.files}
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:  # truncated: BadZipFile
         raise InputError(f"{path}: not a readable .npz ({exc})") from None
     pos = _npz_get(z, ("pos", "positions"))
     if pos is None:
@@ -193,7 +194,10 @@ def _read_npz(path):
             raise InputError(f"{path}: no grain size: expected an array 'radius' (N,) or 'diameter'; "
                              f"arrays found: {', '.join(sorted(z))}")
         rad = 0.5 * np.asarray(dia, float)
-    rad = np.broadcast_to(np.asarray(rad, float), (pos.shape[0],)).copy()
+    rad = np.asarray(rad, float)
+    if rad.ndim > 1 or rad.size not in (1, pos.shape[0]):
+        raise InputError(f"{path}: {rad.size} grain sizes for {pos.shape[0]} positions; expected one per grain")
+    rad = np.broadcast_to(rad.reshape(-1), (pos.shape[0],)).copy()
     ids = _npz_get(z, ("id", "ids"))
     ids = np.arange(pos.shape[0]) if ids is None else np.asarray(ids).astype(np.int64)
     meta = {}
