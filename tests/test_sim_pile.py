@@ -84,3 +84,37 @@ def test_paper_piles_packing_fraction(tmp_path, repo_dir, which, lo, hi):
     assert info["static"]
     assert lo <= info["eta_core"] <= hi
     assert info["overlap_mean_over_d"] < 1e-3
+
+
+def test_resume_after_the_deposit_keeps_its_outcome(tmp_path, monkeypatch):
+    # A run killed after the deposit's checkpoint (phase "resettle") but before
+    # pile.npz / manifest.json: the resumed manifest must report the deposit's
+    # outcome as the uninterrupted run does (reference: that run, same process
+    # and threads, so the same numbers); it wrote ke_per_grain_mgd = NaN
+    # (invalid JSON) and "static": true whatever the deposit did.
+    import ftlab.sim.measure as M
+
+    sc = scene_from_dict(TINY, "tiny")
+    make_pile(sc, out_dir=tmp_path / "full", quiet=True)
+    real = M.pile_summary
+    calls = []
+
+    def killed(*a, **k):
+        calls.append(1)
+        if len(calls) == 1:
+            raise KeyboardInterrupt("killed")
+        return real(*a, **k)
+
+    monkeypatch.setattr(M, "pile_summary", killed)
+    with pytest.raises(KeyboardInterrupt):
+        make_pile(sc, out_dir=tmp_path / "part", quiet=True)
+    assert not (tmp_path / "part" / "manifest.json").exists()
+    make_pile(sc, out_dir=tmp_path / "part", resume=True, quiet=True)
+
+    def strict(p):  # NaN is not JSON
+        return json.loads(p.read_text(), parse_constant=lambda c: pytest.fail(f"{p}: {c} in JSON"))
+
+    a = strict(tmp_path / "full" / "manifest.json")
+    b = strict(tmp_path / "part" / "manifest.json")
+    for k in ("static", "deposit_static", "ke_per_grain_mgd", "deposit_time_s", "steps"):
+        assert a[k] == b[k], k

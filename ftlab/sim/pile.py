@@ -185,10 +185,12 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
     mur_prep = p.rolling_friction if p.rolling_friction >= 0 else scene.contact.rolling_friction
     phase = "deposit"
     wall_before = 0.0
+    dep = {}  # the deposit's outcome, carried in the checkpoint across a resume
     if resume and ckpt is not None and ckpt.exists():
         st, extra = load_snapshot(ckpt)
         phase = extra.get("phase", "deposit")
         wall_before = float(extra.get("wall_s", 0.0))
+        dep = {k: extra[k] for k in ("deposit_static", "deposit_ke", "deposit_time_s") if k in extra}
     else:
         st = initial_state(scene)
     params = scene.engine_params(friction=mu_prep, wall_friction=muw_prep, rolling_friction=mur_prep)
@@ -202,22 +204,23 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
     def on_chunk():
         every = scene.output.snapshot_every
         if ckpt is not None and every > 0 and eng.state.step - last_ck[0] >= every:
-            save_snapshot(ckpt, eng.state, extra={"phase": phase,
+            save_snapshot(ckpt, eng.state, extra={"phase": phase, **dep,
                                                   "wall_s": wall_before + _time.perf_counter() - t0})
             last_ck[0] = eng.state.step
 
-    static = True
-    ke = math.nan
+    static = bool(dep.get("deposit_static", True))
+    ke = float(dep.get("deposit_ke", math.nan))
     if phase == "deposit":
         remaining = p.max_time - st.time
         static, ke = settle(eng, scene, max_time=max(remaining, 0.0), chunk=p.check_every,
                             threshold=p.ke_threshold, on_chunk=on_chunk, quiet=quiet,
                             desc=f"pour mu={mu_prep:g}")
         phase = "resettle"
+        dep = {"deposit_static": bool(static), "deposit_ke": float(ke), "deposit_time_s": eng.state.time}
         if ckpt is not None:
-            save_snapshot(ckpt, eng.state, extra={"phase": phase,
+            save_snapshot(ckpt, eng.state, extra={"phase": phase, **dep,
                                                   "wall_s": wall_before + _time.perf_counter() - t0})
-    t_dep = eng.state.time
+    t_dep = float(dep.get("deposit_time_s", eng.state.time))
     static2 = True
     if not same:
         eng.set_params(final_params)
@@ -225,6 +228,8 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
                              chunk=p.check_every, threshold=p.ke_threshold, on_chunk=on_chunk,
                              quiet=quiet, desc=f"settle mu={scene.contact.friction:g}")
     st = eng.state
+    if not math.isfinite(ke):  # a checkpoint from before the deposit outcome was kept
+        ke = ke_per_grain(eng, scene)
     wall = wall_before + _time.perf_counter() - t0
     deposit_static = static
     static = static2 if not same else static  # the final pile is what counts
