@@ -282,6 +282,18 @@ def test_cli_report_and_errors(inputs, tmp_path, capsys):
                  "--out", str(tmp_path / "c")]) == 2
 
 
+def test_fractional_cycle_numbers_refused(tmp_path, capsys):
+    # cycles 0, 0.5, 1, ... were truncated by astype(int) into duplicate cycles 0, 0, 1, 1, ...
+    # and fitted as such; a whole cycle number is the eta.csv contract
+    frac = tmp_path / "frac.csv"
+    pd.DataFrame({"cycle": [0, 0.5, 1, 1.5, 2, 2.5], "eta": [0.58, 0.59, 0.595, 0.597, 0.598, 0.5985]}).to_csv(
+        frac, index=False)
+    assert main(["report", "--experiment", str(frac), "--out", str(tmp_path / "f")]) == 2
+    err = capsys.readouterr().err
+    assert "frac.csv" in err and "'cycle' row 1: 0.5 is not a whole cycle number" in err and "Traceback" not in err
+    assert not (tmp_path / "f" / "report.html").exists()
+
+
 def test_noise_level_reported(full):
     out, _ = full
     fits = pd.read_csv(out / "tables" / "fits.csv").set_index(["kind", "start"])

@@ -206,7 +206,12 @@ def load_experiment(inp: ExperimentInput) -> ExperimentSeries:
         files.append(InputFile.of("temperature log", Path(inp.temperature)))
     cols = ["cycle", "eta"] + (["eta_err"] if "eta_err" in eta.columns else [])
     _finite(eta, cols, path)
-    eta = eta[cols].astype(float).sort_values("cycle").reset_index(drop=True)
+    eta = eta[cols].astype(float)
+    frac = np.flatnonzero(eta["cycle"].to_numpy() != np.round(eta["cycle"].to_numpy()))
+    if frac.size:  # astype(int) would truncate 0.5 -> 0 and merge cycles silently
+        raise InputError(f"{path}: column 'cycle' row {int(frac[0])}: {eta['cycle'].iloc[frac[0]]:g} is not a whole "
+                         "cycle number; expected 0, 1, 2, ...")
+    eta = eta.sort_values("cycle").reset_index(drop=True)
     eta["cycle"] = eta["cycle"].astype(int)
     eta0 = float(eta["eta"].iloc[0])
     start = classify_start(eta0)
