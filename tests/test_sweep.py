@@ -143,3 +143,12 @@ def test_gather_takes_the_pile_summary_keys(tmp_path):
     row = gather(tmp_path).iloc[0]
     assert (row["eta_height"], row["eta_slab"], row["eta_core"]) == (0.55, 0.58, 0.61)
     assert row["steps"] == 1000
+
+
+def test_freeze_thaw_typo_stops_before_running(tmp_path):
+    # a misspelt [freeze_thaw] key must fail the sweep before any run starts,
+    # as a misspelt [contact] key does (the check called a method that does not exist)
+    p = _write(tmp_path, 'base = "tiny.toml"\nrunner = "protocol"\n[grid]\n"freeze_thaw.dilatation" = [1.1]\n')
+    with pytest.raises(InputError, match="dilatation"):
+        run_sweep(load_sweep(p), tmp_path / "out", workers=1, quiet=True)
+    assert not (tmp_path / "out" / "results.csv").exists()

@@ -224,13 +224,12 @@ def _validate_scenes(runs, runner: str) -> None:
 
     for _, run_dir in runs:
         scene = load_scene(run_dir / "scene.toml")
-        if runner == "protocol" and getattr(scene, "freeze_thaw", None) is not None:
-            try:
-                from ftlab.sim.freeze_thaw import FreezeThawConfig
-            except ImportError:
-                continue
-            if hasattr(FreezeThawConfig, "from_scene"):
-                FreezeThawConfig.from_scene(scene)
+        if runner == "protocol":
+            # (this called a FreezeThawConfig.from_scene that does not exist,
+            # so [freeze_thaw] typos only failed each run, one by one)
+            from ftlab.sim.freeze_thaw import FreezeThawConfig
+
+            FreezeThawConfig.from_table(scene.freeze_thaw, str(run_dir / "scene.toml"))
 
 
 def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int | None = None,
