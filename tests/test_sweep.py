@@ -152,3 +152,23 @@ def test_freeze_thaw_typo_stops_before_running(tmp_path):
     with pytest.raises(InputError, match="dilatation"):
         run_sweep(load_sweep(p), tmp_path / "out", workers=1, quiet=True)
     assert not (tmp_path / "out" / "results.csv").exists()
+
+
+def test_relative_pile_of_the_base_scene_still_found(tmp_path):
+    # the base scene names its starting pile relative to its own folder; each
+    # run's scene.toml lives in OUT/runs/<name>/, where that relative path
+    # pointed at nothing ("snapshot not found" in every run)
+    import tomllib
+
+    from ftlab.sweep.sweep import prepare
+
+    (tmp_path / "base").mkdir()
+    (tmp_path / "base" / "pile.npz").write_bytes(b"")
+    (tmp_path / "base" / "tiny.toml").write_text(TINY + '[freeze_thaw]\npile = "pile.npz"\n')
+    p = tmp_path / "sweep.toml"
+    p.write_text('base = "base/tiny.toml"\nrunner = "protocol"\nseeds = [1, 2]\n')
+    runs = prepare(load_sweep(p), tmp_path / "out")
+    assert len(runs) == 2
+    for _, run_dir in runs:
+        pile = tomllib.loads((run_dir / "scene.toml").read_text())["freeze_thaw"]["pile"]
+        assert Path(pile) == (tmp_path / "base" / "pile.npz").resolve()

@@ -203,7 +203,14 @@ def prepare(spec: SweepSpec, out: str | os.PathLike) -> list[tuple[SweepPoint, P
     runs = []
     for point in expand(spec):
         run_dir = out / "runs" / point.name
-        text = tomli_w.dumps(apply_overrides(spec.base_scene, point.overrides))
+        scene = apply_overrides(spec.base_scene, point.overrides)
+        ft = scene.get("freeze_thaw")
+        if isinstance(ft, dict) and isinstance(ft.get("pile"), str) and ft["pile"] \
+                and not Path(ft["pile"]).is_absolute():
+            # relative to the base scene's folder, as in the base scene itself
+            # (the run's scene.toml lives in OUT/runs/<name>/)
+            ft["pile"] = str((spec.base.parent / ft["pile"]).resolve())
+        text = tomli_w.dumps(scene)
         scene_path = run_dir / "scene.toml"
         if scene_path.exists():
             if scene_path.read_text() != text:
