@@ -470,3 +470,15 @@ def test_bad_roi_and_reference_heights_refused():
     for kw in (dict(h_grain0_mm=float("nan")), dict(h_water0_mm=float("inf"))):
         with pytest.raises(InputError, match="finite height"):
             process_frames([grey], mm_per_px=0.05, fps=1.0, **kw)
+
+
+def test_frames_outside_the_temperature_log_are_not_a_plateau():
+    # warm 0 mm, cold spell (heave +0.25), thaw plateau at -1.0 mm, then 3 frames after the log ended
+    # (T NaN) still heaved at -0.75 mm. They were labelled 'warm' and averaged as cycle 1's plateau
+    # (eta0 * 60 / 59.25); the plateau is the 3 logged warm frames: eta = 0.6 * 60 / 59 (by hand).
+    T = [24.0] * 3 + [-4.0] * 3 + [24.0] * 3 + [float("nan")] * 3
+    h = [0.0] * 3 + [0.25] * 3 + [-1.0] * 3 + [-0.75] * 3
+    df = pd.DataFrame(dict(frame=range(12), time_s=np.arange(12) * 100.0, h_grain_mm=h, grain_ok=True, T_pile_C=T))
+    e = cycles_from_heights(df, eta0=0.6, h0_mm=60.0)
+    assert list(e.cycle) == [0, 1]
+    assert e.eta[1] == pytest.approx(0.6 * 60.0 / 59.0, rel=1e-12)

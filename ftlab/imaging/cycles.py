@@ -59,7 +59,8 @@ def segment_cycles(df, *, warm_tol_C: float = 2.0):
     phase : ndarray of str
         From the temperature: ``warm`` (end-of-thaw plateau, or cycle 0),
         ``cooling``, ``freezing``, ``cold``, ``heating``, ``melting``,
-        ``warming``. From the water height: ``warm``, ``frozen``, ``transition``.
+        ``warming``; ``no_temperature`` for frames outside the log. From the water
+        height: ``warm``, ``frozen``, ``transition``.
     how : str
         ``"temperature"`` or ``"water height"``.
 
@@ -96,6 +97,8 @@ def segment_cycles(df, *, warm_tol_C: float = 2.0):
                 else:
                     nxt = i + 1 < n and Tf[i + 1] < Tf[i]
                     phase[i] = "cooling" if nxt else "warming"
+        # a frame outside the temperature log (NaN) has an unknown state: never an end-of-thaw plateau
+        phase[~np.isfinite(T)] = "no_temperature"
         if not runs:
             raise InputError("temperature: no cold spell found in T_pile_C (is the log aligned with the frames?)")
         return cyc, phase.astype(str), "temperature"
