@@ -241,3 +241,19 @@ def test_resume_keeps_a_non_static_cycle_in_the_exit_status(pile_dir, monkeypatc
     assert [r["static"] for r in _rows(run)] == ["", "0"]
     assert FT.run_protocol(sc, run, resume=True, quiet=True) == 1
     assert [r["static"] for r in _rows(run)] == ["", "0", "1"]
+
+
+def test_ft_study_table_names_an_empty_column(tmp_path):
+    # an empty cell ("not defined", e.g. eta_core of a short pile) or a missing
+    # column in the asked-for column: one line naming file and column, not a
+    # ValueError / KeyError traceback (constructed cycles.csv, no simulation)
+    from ftlab.sim.ft_study import summary
+
+    (tmp_path / "cycles.csv").write_text(
+        "cycle,eta_bulk,eta_core,sigma_v,wall_s,rise_mm,voids_per_grain,static\n"
+        "0,0.6,,0.05,1,,,\n1,0.61,,0.04,2,0.1,5,1\n")
+    with pytest.raises(InputError, match="column 'eta_core' is missing or empty in cycle"):
+        summary([tmp_path], "eta_core")
+    with pytest.raises(InputError, match="column 'eta_kore'"):
+        summary([tmp_path], "eta_kore")
+    assert "0.6100" in summary([tmp_path], "eta_bulk")

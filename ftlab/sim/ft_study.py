@@ -63,7 +63,11 @@ def summary(runs, col="eta_bulk") -> str:
         if not (Path(r) / "cycles.csv").is_file():
             raise InputError(f"{r}: no cycles.csv (not a freeze-thaw run, or not started yet)")
         with open(Path(r) / "cycles.csv") as f:
-            series[Path(r).name] = list(csv.DictReader(f))
+            series[Path(r).name] = rows = list(csv.DictReader(f))
+        bad = [x.get("cycle") for x in rows if x.get(col) in (None, "")]
+        if bad:  # missing column, or empty cells ("not defined", e.g. eta_core in a short pile)
+            raise InputError(f"{r}/cycles.csv: column {col!r} is missing or empty in cycle(s) "
+                             f"{', '.join(map(str, bad[:5]))}; columns found: {', '.join(rows[0]) if rows else 'none'}")
     n = max(len(v) for v in series.values())
     out = ["| cycle | " + " | ".join(series) + " |", "|---" * (len(series) + 1) + "|"]
     for i in range(n):
