@@ -482,3 +482,16 @@ def test_frames_outside_the_temperature_log_are_not_a_plateau():
     e = cycles_from_heights(df, eta0=0.6, h0_mm=60.0)
     assert list(e.cycle) == [0, 1]
     assert e.eta[1] == pytest.approx(0.6 * 60.0 / 59.0, rel=1e-12)
+
+
+def test_single_frame_plateau_without_a_scale_in_the_metadata():
+    # a heights.json without 'mm_per_px' gives attrs mm_per_px = None (ftlab/imaging/cli.py _read_heights);
+    # a one-frame plateau then crashed with TypeError float * None. Without a scale the frame's own
+    # error cannot be converted: s_n = 0, so eta_err is the calibration term c*|dH|*eta/H only.
+    df = pd.DataFrame(dict(frame=[0, 1], time_s=[0.0, 100.0], h_grain_mm=[0.0, -1.0], grain_ok=True,
+                           grain_err_px=[0.01, 0.01], cycle=[0, 1], phase="warm"))
+    df.attrs["mm_per_px"] = None
+    e = cycles_from_heights(df, eta0=0.6, h0_mm=60.0, calib_rel_err=0.005)
+    assert e.eta[1] == pytest.approx(0.6 * 60 / 59, rel=1e-12)
+    assert e.eta_err[1] == pytest.approx(e.eta[1] * 0.005 * 1.0 / 59.0, rel=1e-12)
+    assert e.eta_err[0] == 0.0

@@ -195,7 +195,7 @@ def cycles_from_heights(heights_df, *, eta0: float | None = None, grain_mass_g: 
             sem = float(h.std(ddof=1) / math.sqrt(idx.size))
         else:
             e = df["grain_err_px"].to_numpy(float)[idx] if "grain_err_px" in df else np.array([np.nan])
-            sem = float(e[0] * df.attrs.get("mm_per_px", 0.0)) if np.isfinite(e[0]) else 0.0
+            sem = float(e[0] * (df.attrs.get("mm_per_px") or 0.0)) if np.isfinite(e[0]) else 0.0
         T = float(np.nanmean(df["T_pile_C"].to_numpy(float)[idx])) if "T_pile_C" in df else float("nan")
         hw = float("nan")
         if "h_water_mm" in df and "water_ok" in df:
