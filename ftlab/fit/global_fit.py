@@ -361,7 +361,7 @@ def fit_global(
         "chisqr_separate": chi_p,
         "nvarys_separate": k_p,
         "ndata": ndata,
-        "F": F,
+        "F": finite_or_none(F),
         "p_value": p,
         "aic_shared": finite_or_none(aic_s),
         "aic_separate": finite_or_none(aic_p),
