@@ -119,7 +119,6 @@ def test_momentum_and_angular_momentum_conserved_in_free_collisions():
     P0, L0 = PL(st)
     eng = Engine(st, params(50, 0.5, mu=0.5, mu_roll=0.05))
     eng.run(3000)
-    assert len(eng.contacts()[0]) >= 0
     P1, L1 = PL(st)
     pscale = (st.mass[:, None] * np.abs(st.vel)).sum()
     lscale = np.abs(np.cross(st.pos, st.mass[:, None] * st.vel)).sum() + np.abs(st.inertia[:, None] * st.omega).sum()
