@@ -368,3 +368,18 @@ def test_too_few_points_for_a_tessellation_are_refused():
     for pts in (P, P[:0]):
         with pytest.raises(InputError, match=rf"need at least 5 points for a 3-D tessellation, got {len(pts)}"):
             voronoi_cells(pts, 0.5, Cylinder(3.0, 0.0, 6.0))
+
+
+def test_tube_too_narrow_for_the_height_measure_is_refused_before_pouring(tmp_path):
+    # Reference: the pile height is read in d x d cells whose centres lie
+    # within R - d of the axis; the nearest centre is sqrt(2)/2 d out, so
+    # R >= (1 + sqrt(2)/2) d = 1.707 d (a 3.414 mm tube for 1 mm grains).
+    # A 3 mm tube must be refused before the pour, not after it.
+    from ftlab.sim.pile import make_pile
+    from ftlab.sim.scene import scene_from_dict
+
+    d = {"name": "narrow", "seed": 1, "container": {"kind": "cylinder", "diameter": 0.003},
+         "grains": {"count": 5, "diameter": 0.001}}
+    with pytest.raises(InputError, match=r"diameter >= 0\.003414 m"):
+        make_pile(scene_from_dict(d, "narrow"), out_dir=tmp_path / "run", quiet=True)
+    assert not (tmp_path / "run").exists()
