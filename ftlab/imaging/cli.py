@@ -153,20 +153,10 @@ def _read_heights(path):
     import json
     from pathlib import Path
 
-    import pandas as pd
-
-    from ftlab.errors import InputError
+    from ftlab.imaging.io import _read_csv
 
     p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{p}: heights file not found")
-    try:
-        df = pd.read_csv(p)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise InputError(f"{p}: not a readable CSV ({str(exc).splitlines()[0]})") from None
-    for col in ("time_s", "h_grain_mm", "grain_ok"):
-        if col not in df.columns:
-            raise InputError(f"{p}: column '{col}' is missing; columns found: {', '.join(map(str, df.columns))}")
+    df = _read_csv(p, ("time_s", "h_grain_mm", "grain_ok"), "heights")
     for col in ("grain_ok", "water_ok"):
         if col in df:
             df[col] = df[col].astype(str).str.lower().isin(["true", "1", "1.0"])
