@@ -52,105 +52,6 @@ NPTAB = 7
 # wall table ``wtab[kind, :]`` uses the same slots
 
 
-@njit(cache=True, error_model="numpy")
-def _contact(model, kn_, zeta, ktr, gtr, mu, mur, delta, r, rinv, radi, radj, meff, reff,
-             dx, dy, dz, vrx, vry, vrz, wix, wiy, wiz, wjx, wjy, wjz, s0, s1, s2, use_t, use_r,
-             update, dt):
-    """One contact. ``radi``, ``radj`` are the lever arms from the centres to
-    the contact point (r_i - delta/2, r_j - delta/2 for a pair, so that they
-    add up to r and angular momentum is conserved exactly; h for a wall).
-    Returns (F_i (3), torque_i (3), torque_j (3), shear (3),
-    elastic normal force). (s0, s1, s2) is the shear history; the returned
-    one is the updated history when ``update`` (else the input)."""
-    rsqinv = rinv * rinv
-    vnnr = vrx * dx + vry * dy + vrz * dz
-    if model == 0:
-        kn = kn_
-        fel = kn * delta
-        cn = 2.0 * zeta * math.sqrt(kn * meff)
-    else:
-        sq = math.sqrt(reff * delta)
-        fel = kn_ * sq * delta
-        kn = 1.5 * kn_ * sq
-        cn = 1.8257418583505538 * zeta * math.sqrt(kn * meff)  # 2 sqrt(5/6): Tsuji-type
-    ccel = fel * rinv - cn * vnnr * rsqinv
-    fx = dx * ccel
-    fy = dy * ccel
-    fz = dz * ccel
-    ti1 = 0.0
-    ti2 = 0.0
-    ti3 = 0.0
-    tj1 = 0.0
-    tj2 = 0.0
-    tj3 = 0.0
-    if use_t and mu > 0.0:
-        vtx = vrx - dx * vnnr * rsqinv
-        vty = vry - dy * vnnr * rsqinv
-        vtz = vrz - dz * vnnr * rsqinv
-        wr1 = (radi * wix + radj * wjx) * rinv
-        wr2 = (radi * wiy + radj * wjy) * rinv
-        wr3 = (radi * wiz + radj * wjz) * rinv
-        vtr1 = vtx - (dz * wr2 - dy * wr3)
-        vtr2 = vty - (dx * wr3 - dz * wr1)
-        vtr3 = vtz - (dy * wr1 - dx * wr2)
-        if update:
-            s0 += vtr1 * dt
-            s1 += vtr2 * dt
-            s2 += vtr3 * dt
-            rsht = (s0 * dx + s1 * dy + s2 * dz) * rsqinv
-            s0 -= rsht * dx
-            s1 -= rsht * dy
-            s2 -= rsht * dz
-        kt = ktr * kn
-        ct = gtr * cn
-        fs1 = -(kt * s0 + ct * vtr1)
-        fs2 = -(kt * s1 + ct * vtr2)
-        fs3 = -(kt * s2 + ct * vtr3)
-        fs = math.sqrt(fs1 * fs1 + fs2 * fs2 + fs3 * fs3)
-        fn = mu * abs(ccel * r)
-        if fs > fn:
-            if (s0 != 0.0 or s1 != 0.0 or s2 != 0.0) and kt > 0.0:
-                ratio = fn / fs
-                a = ct / kt
-                if update:
-                    s0 = ratio * (s0 + a * vtr1) - a * vtr1
-                    s1 = ratio * (s1 + a * vtr2) - a * vtr2
-                    s2 = ratio * (s2 + a * vtr3) - a * vtr3
-                fs1 *= ratio
-                fs2 *= ratio
-                fs3 *= ratio
-            else:
-                fs1 = 0.0
-                fs2 = 0.0
-                fs3 = 0.0
-        fx += fs1
-        fy += fs2
-        fz += fs3
-        tor1 = rinv * (dy * fs3 - dz * fs2)
-        tor2 = rinv * (dz * fs1 - dx * fs3)
-        tor3 = rinv * (dx * fs2 - dy * fs1)
-        ti1 = -radi * tor1
-        ti2 = -radi * tor2
-        ti3 = -radi * tor3
-        tj1 = -radj * tor1
-        tj2 = -radj * tor2
-        tj3 = -radj * tor3
-    if use_r and mur > 0.0:
-        ox = wix - wjx
-        oy = wiy - wjy
-        oz = wiz - wjz
-        om = math.sqrt(ox * ox + oy * oy + oz * oz)
-        if om > 0.0:
-            mr = mur * reff * abs(fel) / om
-            ti1 -= mr * ox
-            ti2 -= mr * oy
-            ti3 -= mr * oz
-            tj1 += mr * ox
-            tj2 += mr * oy
-            tj3 += mr * oz
-    return fx, fy, fz, ti1, ti2, ti3, tj1, tj2, tj3, s0, s1, s2, fel
-
-
 @njit(cache=True, parallel=True, error_model="numpy")
 def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, shear, chunk_a,
                          ptab, wtab, model, use_t, use_r, update, dt,
@@ -169,11 +70,17 @@ def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, 
     (B,), (B,), bond_chunk (T+1,); fbuf, tbuf (T,N,3) zeroed on entry;
     ovmax (T,) running max of overlap/allowed; energy (T,) elastic energy
     (only when want_energy).
+
+    Row i's contact candidates are its list pairs k < nn[i] followed by the
+    walls (planes, then the cylinder); the contact law is written once, in
+    line, for both (a called function costs about a third of the pass: numba
+    does not inline it and passes its 30 arguments through memory).
     """
     T = chunk_a.shape[0] - 1
     P = planes.shape[0]
+    NW = P + (1 if cyl_r > 0.0 else 0)
     anyper = periodic[0] != 0 or periodic[1] != 0 or periodic[2] != 0
-    need_reff = model != 0 or use_r
+    need_reff = model != 0 or use_r or want_energy
     for t in prange(T):
         fb = fbuf[t]
         tb = tbuf[t]
@@ -198,85 +105,219 @@ def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, 
             tix = 0.0
             tiy = 0.0
             tiz = 0.0
-            # ---- pairs (half list) ----
-            for k in range(nn[i]):
-                j = nbr[i, k]
-                dx = xi - pos[j, 0]
-                dy = yi - pos[j, 1]
-                dz = zi - pos[j, 2]
-                if anyper:
-                    if periodic[0] != 0:
-                        dx -= box[0] * np.rint(dx / box[0])
-                    if periodic[1] != 0:
-                        dy -= box[1] * np.rint(dy / box[1])
-                    if periodic[2] != 0:
-                        dz -= box[2] * np.rint(dz / box[2])
-                rsq = dx * dx + dy * dy + dz * dz
-                radj = radius[j]
-                radsum = radi + radj
-                if rsq >= radsum * radsum:
-                    if use_t and update:
-                        shear[i, k, 0] = 0.0
-                        shear[i, k, 1] = 0.0
-                        shear[i, k, 2] = 0.0
-                    continue
-                r = math.sqrt(rsq)
-                rinv = 1.0 / r
-                delta = radsum - r
-                kj = kind[j]
-                mj = mass[j]
-                meff = mi * mj / (mi + mj)
-                reff = radi * radj / radsum if need_reff else 0.0
-                (fx, fy, fz, ti1, ti2, ti3, tj1, tj2, tj3, s0, s1, s2, fel) = _contact(
-                    model, ptab[ki, kj, P_KN], ptab[ki, kj, P_ZETA], ptab[ki, kj, P_KT],
-                    ptab[ki, kj, P_GT], ptab[ki, kj, P_MU], ptab[ki, kj, P_MUR],
-                    delta, r, rinv, radi - 0.5 * delta, radj - 0.5 * delta, meff, reff, dx, dy, dz,
-                    vxi - vel[j, 0], vyi - vel[j, 1], vzi - vel[j, 2], wxi, wyi, wzi,
-                    omega[j, 0], omega[j, 1], omega[j, 2],
-                    shear[i, k, 0], shear[i, k, 1], shear[i, k, 2], use_t, use_r, update, dt)
-                if use_t and update:
-                    shear[i, k, 0] = s0
-                    shear[i, k, 1] = s1
-                    shear[i, k, 2] = s2
-                fix += fx
-                fiy += fy
-                fiz += fz
-                fb[j, 0] -= fx
-                fb[j, 1] -= fy
-                fb[j, 2] -= fz
-                tix += ti1
-                tiy += ti2
-                tiz += ti3
-                tb[j, 0] += tj1
-                tb[j, 1] += tj2
-                tb[j, 2] += tj3
-                # overlap / allowed overlap, without a division unless it is a new maximum
-                dov = delta * ptab[ki, kj, P_OVINV]
-                dmin = 2.0 * min(radi, radj)
-                if dov > omx * dmin:
-                    omx = dov / dmin
-                if want_energy:
-                    if model == 0:
-                        en += 0.5 * ptab[ki, kj, P_KN] * delta * delta
+            nni = nn[i]
+            for k in range(nni + NW):
+                p = 0
+                # ---- geometry of candidate k: a list pair, or a wall ----
+                if k < nni:
+                    j = nbr[i, k]
+                    dx = xi - pos[j, 0]
+                    dy = yi - pos[j, 1]
+                    dz = zi - pos[j, 2]
+                    if anyper:
+                        if periodic[0] != 0:
+                            dx -= box[0] * np.rint(dx / box[0])
+                        if periodic[1] != 0:
+                            dy -= box[1] * np.rint(dy / box[1])
+                        if periodic[2] != 0:
+                            dz -= box[2] * np.rint(dz / box[2])
+                    rsq = dx * dx + dy * dy + dz * dz
+                    radj = radius[j]
+                    radsum = radi + radj
+                    if rsq >= radsum * radsum:
+                        if use_t and update:
+                            shear[i, k, 0] = 0.0
+                            shear[i, k, 1] = 0.0
+                            shear[i, k, 2] = 0.0
+                        continue
+                    r = math.sqrt(rsq)
+                    rinv = 1.0 / r
+                    delta = radsum - r
+                    dl = delta
+                    kj = kind[j]
+                    mj = mass[j]
+                    meff = mi * mj / (mi + mj)
+                    reff = radi * radj / radsum if need_reff else 0.0
+                    kn_ = ptab[ki, kj, P_KN]
+                    zeta = ptab[ki, kj, P_ZETA]
+                    ktr = ptab[ki, kj, P_KT]
+                    gtr = ptab[ki, kj, P_GT]
+                    mu = ptab[ki, kj, P_MU]
+                    mur = ptab[ki, kj, P_MUR]
+                    ovinv = ptab[ki, kj, P_OVINV]
+                    la = radi - 0.5 * delta
+                    lb = radj - 0.5 * delta
+                    vrx = vxi - vel[j, 0]
+                    vry = vyi - vel[j, 1]
+                    vrz = vzi - vel[j, 2]
+                    wjx = omega[j, 0]
+                    wjy = omega[j, 1]
+                    wjz = omega[j, 2]
+                    s0 = shear[i, k, 0]
+                    s1 = shear[i, k, 1]
+                    s2 = shear[i, k, 2]
+                    dmin = 2.0 * min(radi, radj)
+                else:
+                    j = -1
+                    p = k - nni
+                    if p < P:
+                        ux = planes[p, 0]
+                        uy = planes[p, 1]
+                        uz = planes[p, 2]
+                        h = ux * xi + uy * yi + uz * zi - planes[p, 3]
                     else:
-                        en += 0.4 * ptab[ki, kj, P_KN] * math.sqrt(radi * radj / radsum) * delta ** 2.5
-            # ---- walls: planes ----
-            for p in range(P):
-                h = planes[p, 0] * xi + planes[p, 1] * yi + planes[p, 2] * zi - planes[p, 3]
-                if h >= radi:
+                        # cylinder about z: inward normal -(x, y)/rho
+                        rho2 = xi * xi + yi * yi
+                        hin = cyl_r - radi
+                        if hin > 0.0 and rho2 < hin * hin:
+                            h = radi            # clearly inside: no sqrt
+                            ux = 1.0
+                            uy = 0.0
+                        else:
+                            rho = math.sqrt(rho2)
+                            h = cyl_r - rho
+                            if rho > 0.0:
+                                ux = -xi / rho
+                                uy = -yi / rho
+                            else:
+                                ux = 1.0
+                                uy = 0.0
+                        uz = 0.0
+                    if h >= radi:
+                        if use_t and update:
+                            whist[i, p, 0] = 0.0
+                            whist[i, p, 1] = 0.0
+                            whist[i, p, 2] = 0.0
+                        continue
+                    hh = max(h, 1e-3 * radi)
+                    r = hh
+                    rinv = 1.0 / hh
+                    delta = radi - hh
+                    dl = radi - h
+                    dx = ux * hh
+                    dy = uy * hh
+                    dz = uz * hh
+                    meff = mi
+                    reff = radi
+                    kn_ = wtab[ki, P_KN]
+                    zeta = wtab[ki, P_ZETA]
+                    ktr = wtab[ki, P_KT]
+                    gtr = wtab[ki, P_GT]
+                    mu = wtab[ki, P_MU]
+                    mur = wtab[ki, P_MUR]
+                    ovinv = wtab[ki, P_OVINV]
+                    la = hh
+                    lb = 0.0
+                    vrx = vxi
+                    vry = vyi
+                    vrz = vzi
+                    wjx = 0.0
+                    wjy = 0.0
+                    wjz = 0.0
+                    s0 = whist[i, p, 0]
+                    s1 = whist[i, p, 1]
+                    s2 = whist[i, p, 2]
+                    dmin = 2.0 * radi
+                # ---- the contact law (la, lb: lever arms to the contact point) ----
+                rsqinv = rinv * rinv
+                vnnr = vrx * dx + vry * dy + vrz * dz
+                if model == 0:
+                    kn = kn_
+                    fel = kn * delta
+                    cn = 2.0 * zeta * math.sqrt(kn * meff)
+                else:
+                    sq = math.sqrt(reff * delta)
+                    fel = kn_ * sq * delta
+                    kn = 1.5 * kn_ * sq
+                    cn = 1.8257418583505538 * zeta * math.sqrt(kn * meff)  # 2 sqrt(5/6): Tsuji-type
+                ccel = fel * rinv - cn * vnnr * rsqinv
+                fx = dx * ccel
+                fy = dy * ccel
+                fz = dz * ccel
+                ti1 = 0.0
+                ti2 = 0.0
+                ti3 = 0.0
+                tj1 = 0.0
+                tj2 = 0.0
+                tj3 = 0.0
+                if use_t and mu > 0.0:
+                    vtx = vrx - dx * vnnr * rsqinv
+                    vty = vry - dy * vnnr * rsqinv
+                    vtz = vrz - dz * vnnr * rsqinv
+                    wr1 = (la * wxi + lb * wjx) * rinv
+                    wr2 = (la * wyi + lb * wjy) * rinv
+                    wr3 = (la * wzi + lb * wjz) * rinv
+                    vtr1 = vtx - (dz * wr2 - dy * wr3)
+                    vtr2 = vty - (dx * wr3 - dz * wr1)
+                    vtr3 = vtz - (dy * wr1 - dx * wr2)
+                    if update:
+                        s0 += vtr1 * dt
+                        s1 += vtr2 * dt
+                        s2 += vtr3 * dt
+                        rsht = (s0 * dx + s1 * dy + s2 * dz) * rsqinv
+                        s0 -= rsht * dx
+                        s1 -= rsht * dy
+                        s2 -= rsht * dz
+                    kt = ktr * kn
+                    ct = gtr * cn
+                    fs1 = -(kt * s0 + ct * vtr1)
+                    fs2 = -(kt * s1 + ct * vtr2)
+                    fs3 = -(kt * s2 + ct * vtr3)
+                    fs = math.sqrt(fs1 * fs1 + fs2 * fs2 + fs3 * fs3)
+                    fn = mu * abs(ccel * r)
+                    if fs > fn:
+                        if (s0 != 0.0 or s1 != 0.0 or s2 != 0.0) and kt > 0.0:
+                            ratio = fn / fs
+                            a = ct / kt
+                            if update:
+                                s0 = ratio * (s0 + a * vtr1) - a * vtr1
+                                s1 = ratio * (s1 + a * vtr2) - a * vtr2
+                                s2 = ratio * (s2 + a * vtr3) - a * vtr3
+                            fs1 *= ratio
+                            fs2 *= ratio
+                            fs3 *= ratio
+                        else:
+                            fs1 = 0.0
+                            fs2 = 0.0
+                            fs3 = 0.0
+                    fx += fs1
+                    fy += fs2
+                    fz += fs3
+                    tor1 = rinv * (dy * fs3 - dz * fs2)
+                    tor2 = rinv * (dz * fs1 - dx * fs3)
+                    tor3 = rinv * (dx * fs2 - dy * fs1)
+                    ti1 = -la * tor1
+                    ti2 = -la * tor2
+                    ti3 = -la * tor3
+                    tj1 = -lb * tor1
+                    tj2 = -lb * tor2
+                    tj3 = -lb * tor3
+                if use_r and mur > 0.0:
+                    ox = wxi - wjx
+                    oy = wyi - wjy
+                    oz = wzi - wjz
+                    om = math.sqrt(ox * ox + oy * oy + oz * oz)
+                    if om > 0.0:
+                        mr = mur * reff * abs(fel) / om
+                        ti1 -= mr * ox
+                        ti2 -= mr * oy
+                        ti3 -= mr * oz
+                        tj1 += mr * ox
+                        tj2 += mr * oy
+                        tj3 += mr * oz
+                # ---- write back ----
+                if j >= 0:
                     if use_t and update:
-                        whist[i, p, 0] = 0.0
-                        whist[i, p, 1] = 0.0
-                        whist[i, p, 2] = 0.0
-                    continue
-                hh = max(h, 1e-3 * radi)
-                (fx, fy, fz, ti1, ti2, ti3, tj1, tj2, tj3, s0, s1, s2, fel) = _contact(
-                    model, wtab[ki, P_KN], wtab[ki, P_ZETA], wtab[ki, P_KT], wtab[ki, P_GT],
-                    wtab[ki, P_MU], wtab[ki, P_MUR], radi - hh, hh, 1.0 / hh, hh, 0.0, mi, radi,
-                    planes[p, 0] * hh, planes[p, 1] * hh, planes[p, 2] * hh, vxi, vyi, vzi,
-                    wxi, wyi, wzi, 0.0, 0.0, 0.0, whist[i, p, 0], whist[i, p, 1], whist[i, p, 2],
-                    use_t, use_r, update, dt)
-                if use_t and update:
+                        shear[i, k, 0] = s0
+                        shear[i, k, 1] = s1
+                        shear[i, k, 2] = s2
+                    fb[j, 0] -= fx
+                    fb[j, 1] -= fy
+                    fb[j, 2] -= fz
+                    tb[j, 0] += tj1
+                    tb[j, 1] += tj2
+                    tb[j, 2] += tj3
+                elif use_t and update:
                     whist[i, p, 0] = s0
                     whist[i, p, 1] = s1
                     whist[i, p, 2] = s2
@@ -286,54 +327,15 @@ def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, 
                 tix += ti1
                 tiy += ti2
                 tiz += ti3
-                dlt = radi - h
-                ovi = wtab[ki, P_OVINV]
-                if ovi > 0.0:
-                    ov = dlt * ovi / (2.0 * radi)
-                    if ov > omx:
-                        omx = ov
+                # overlap / allowed overlap, without a division unless it is a new maximum
+                dov = dl * ovinv
+                if dov > omx * dmin:
+                    omx = dov / dmin
                 if want_energy:
-                    en += _wall_energy(model, wtab[ki, P_KN], dlt, radi)
-            # ---- walls: cylinder about the z axis ----
-            if cyl_r > 0.0:
-                rho = math.sqrt(xi * xi + yi * yi)
-                h = cyl_r - rho
-                if h >= radi:
-                    if use_t and update:
-                        whist[i, P, 0] = 0.0
-                        whist[i, P, 1] = 0.0
-                        whist[i, P, 2] = 0.0
-                else:
-                    hh = max(h, 1e-3 * radi)
-                    if rho > 0.0:
-                        ux = -xi / rho
-                        uy = -yi / rho
+                    if model == 0:
+                        en += 0.5 * kn_ * dl * dl
                     else:
-                        ux = 1.0
-                        uy = 0.0
-                    (fx, fy, fz, ti1, ti2, ti3, tj1, tj2, tj3, s0, s1, s2, fel) = _contact(
-                        model, wtab[ki, P_KN], wtab[ki, P_ZETA], wtab[ki, P_KT], wtab[ki, P_GT],
-                        wtab[ki, P_MU], wtab[ki, P_MUR], radi - hh, hh, 1.0 / hh, hh, 0.0, mi,
-                        radi, ux * hh, uy * hh, 0.0, vxi, vyi, vzi, wxi, wyi, wzi, 0.0, 0.0, 0.0,
-                        whist[i, P, 0], whist[i, P, 1], whist[i, P, 2], use_t, use_r, update, dt)
-                    if use_t and update:
-                        whist[i, P, 0] = s0
-                        whist[i, P, 1] = s1
-                        whist[i, P, 2] = s2
-                    fix += fx
-                    fiy += fy
-                    fiz += fz
-                    tix += ti1
-                    tiy += ti2
-                    tiz += ti3
-                    dlt = radi - h
-                    ovi = wtab[ki, P_OVINV]
-                    if ovi > 0.0:
-                        ov = dlt * ovi / (2.0 * radi)
-                        if ov > omx:
-                            omx = ov
-                    if want_energy:
-                        en += _wall_energy(model, wtab[ki, P_KN], dlt, radi)
+                        en += 0.4 * kn_ * math.sqrt(reff) * dl ** 2.5
             # ---- body forces ----
             fix += mi * gkind[ki, 0]
             fiy += mi * gkind[ki, 1]
@@ -382,13 +384,6 @@ def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, 
                     en += 0.5 * bonds_k[b] * ext * ext
         ovmax[t] = omx
         energy[t] = en
-
-
-@njit(cache=True, error_model="numpy")
-def _wall_energy(model, kn, dlt, radi):
-    if model == 0:
-        return 0.5 * kn * dlt * dlt
-    return 0.4 * kn * math.sqrt(radi) * dlt ** 2.5
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
