@@ -422,3 +422,23 @@ def test_from_state_with_added_particles_keeps_contact_histories():
     e3 = Engine.from_state(bigger, p2)
     e3.run(1500)
     assert np.abs(bigger.pos[:2] - ref_pos).max() < 1e-12
+
+
+def test_kinds_that_do_not_collide_pass_through_each_other():
+    # Ground truth constructed here: kinds 0 and 1 touch, 1 and 1 do not.
+    # Two kind-1 grains overlapping by 10 % of d feel no force at all (not
+    # even listed as neighbours); the same pair as kinds 0-1 is pushed apart
+    # with F = kn delta (linear law at rest, no damping force).
+    delta = 0.1 * D
+    x = [[0, 0, 0], [D - delta, 0, 0]]
+    coll = np.array([[True, True], [True, False]])
+    for kinds, f_expected in (([1, 1], 0.0), ([0, 1], KN * delta)):
+        st = State.spheres(x, D / 2, RHO, kind=np.array(kinds))
+        p = params(n_kinds=2, collide=coll, overlap_limit=0.5)
+        eng = Engine(st, p)
+        f = eng.forces
+        assert f[0, 0] == pytest.approx(-f_expected, rel=1e-12, abs=1e-15)
+        assert f[1, 0] == pytest.approx(f_expected, rel=1e-12, abs=1e-15)
+        assert (eng._nn.sum() == 0) == (f_expected == 0.0)
+    with pytest.raises(InputError, match="collide must be a symmetric"):
+        params(n_kinds=2, collide=np.array([[True, False], [True, True]]))

@@ -482,9 +482,12 @@ def bin_particles(pos, cell, lo, ncell, periodic, box):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def build_rows(pos, radius, skin, cell, lo, ncell, periodic, box, start, lst, nbr, nn, chunk_b):
+def build_rows(pos, radius, kind, cmask, skin, cell, lo, ncell, periodic, box, start, lst, nbr,
+               nn, chunk_b):
     """Half neighbour list: row i holds every j > i with |x_i - x_j| <
-    r_i + r_j + skin (minimum image on periodic axes). Returns the largest row
+    r_i + r_j + skin (minimum image on periodic axes) whose kinds collide
+    (cmask[kind[i], kind[j]] != 0; pairs of kinds that never touch are not
+    listed at all). Returns the largest row
     length needed; if it exceeds nbr.shape[1] the rows are incomplete and the
     caller must grow nbr and call again."""
     T = chunk_b.shape[0] - 1
@@ -523,13 +526,14 @@ def build_rows(pos, radius, skin, cell, lo, ncell, periodic, box, start, lst, nb
             yi = pos[i, 1]
             zi = pos[i, 2]
             ri = radius[i]
+            cm = cmask[kind[i]]
             for a in range(noff[0]):
                 for b in range(noff[1]):
                     for g in range(noff[2]):
                         cc = (offs[0, a] * ncell[1] + offs[1, b]) * ncell[2] + offs[2, g]
                         for s in range(start[cc], start[cc + 1]):
                             j = lst[s]
-                            if j <= i:
+                            if j <= i or cm[kind[j]] == 0:
                                 continue
                             dx = xi - pos[j, 0]
                             dy = yi - pos[j, 1]
@@ -607,8 +611,8 @@ def fill_history(nbr, nn, shear, hi, hj, hs):
 
 
 @njit(cache=True, error_model="numpy")
-def rebuild(pos, radius, skin, periodic, box, nbr, nn, shear, use_t, chunk_a, chunk_b, disp,
-            scal, rbuild):
+def rebuild(pos, radius, kind, cmask, skin, periodic, box, nbr, nn, shear, use_t, chunk_a,
+            chunk_b, disp, scal, rbuild):
     """Rebuild the half list (cell lists), carry shear histories to the new
     slots, rebalance the force chunks, reset displacements. Returns the
     largest row length needed; when it exceeds nbr.shape[1] nothing is
@@ -640,8 +644,8 @@ def rebuild(pos, radius, skin, periodic, box, nbr, nn, shear, use_t, chunk_a, ch
     start, lst = bin_particles(pos, cell, lo, ncell, periodic, box)
     old_nbr = nbr.copy()
     old_nn = nn.copy()
-    need = build_rows(pos, radius, skin, cell, lo, ncell, periodic, box, start, lst, nbr, nn,
-                      chunk_b)
+    need = build_rows(pos, radius, kind, cmask, skin, cell, lo, ncell, periodic, box, start, lst,
+                      nbr, nn, chunk_b)
     if need > nbr.shape[1]:
         nbr[:] = old_nbr
         nn[:] = old_nn
@@ -658,7 +662,7 @@ def rebuild(pos, radius, skin, periodic, box, nbr, nn, shear, use_t, chunk_a, ch
 
 @njit(cache=True, error_model="numpy")
 def advance(nsteps, first, pending, dt, skin, pos, vel, omega, radius, mass, inertia, inv_mass,
-            inv_inertia, kind, nbr, nn, shear, chunk_a, chunk_b, ptab, wtab, model, use_t,
+            inv_inertia, kind, cmask, nbr, nn, shear, chunk_a, chunk_b, ptab, wtab, model, use_t,
             use_r, box, periodic, planes, cyl_r, whist, gkind, drag, use_drag, bonds_ij,
             bonds_k, bonds_r0, bond_chunk, force, torque, fbuf, tbuf, disp, dmax, ovmax,
             energy, scal, rbuild, counters):
@@ -681,8 +685,8 @@ def advance(nsteps, first, pending, dt, skin, pos, vel, omega, radius, mass, ine
                        inv_mass, inv_inertia, disp, box, periodic, chunk_b, dmax)
         pending = False
         if 2.0 * math.sqrt(dmax.max()) + 2.0 * scal[0] > skin:
-            need = rebuild(pos, radius, skin, periodic, box, nbr, nn, shear, use_t, chunk_a,
-                           chunk_b, disp, scal, rbuild)
+            need = rebuild(pos, radius, kind, cmask, skin, periodic, box, nbr, nn, shear, use_t,
+                           chunk_a, chunk_b, disp, scal, rbuild)
             if need > nbr.shape[1]:
                 counters[2] = need
                 return s, 1

@@ -155,6 +155,10 @@ class Params:
         (inf: not checked); beyond it `run` raises NumericalError.
     wall_* : the same per kind, against walls (m* = m).
     gravity : (K, 3) m/s^2 per kind (voids may have their own, or none).
+    collide : (K, K) bool, which kinds touch (None: all). Pairs of kinds that
+        do not are left out of the neighbour list altogether (voids of one
+        ice network are held by bonds, not contacts), and out of the
+        time-step limit.
     drag : (N,) 1/s viscous drag per particle, F = -c m v, M = -c I w (None: off).
     bonds : (i, j, k, r0) harmonic springs F = -k (r - r0) between rows i, j
         (k in N/m, r0 in m); None: off.
@@ -183,6 +187,7 @@ class Params:
     wall_overlap_limit: np.ndarray
     gravity: np.ndarray
     model: str = "linear"
+    collide: np.ndarray | None = None
     drag: np.ndarray | None = None
     bonds: tuple | None = None
     check_energy: bool = True
@@ -198,8 +203,9 @@ class Params:
              kn=5000.0, restitution=0.5, kt_ratio=2.0 / 7.0, damping_t_ratio=0.5, mu=0.5,
              mu_roll=0.0, overlap_limit=0.1, wall_kn=None, wall_restitution=None,
              wall_kt_ratio=None, wall_damping_t_ratio=None, wall_mu=None, wall_mu_roll=None,
-             wall_overlap_limit=None, gravity=(0.0, 0.0, -9.81), model="linear", drag=None,
-             bonds=None, check_energy=True, check_every=200, energy_tol=0.05) -> "Params":
+             wall_overlap_limit=None, gravity=(0.0, 0.0, -9.81), model="linear", collide=None,
+             drag=None, bonds=None, check_energy=True, check_every=200,
+             energy_tol=0.05) -> "Params":
         """Build and validate parameters; scalars fill every kind pair; the
         wall values default to the kind's self-contact values (diagonal)."""
         Kk = int(n_kinds)
@@ -222,7 +228,8 @@ class Params:
         if g is None:
             raise InputError(f"engine params: gravity must be (3,) or ({Kk}, 3)")
         p = cls(container=container, dt=float(dt), skin=float(skin), **t, **w, gravity=g,
-                model=model, drag=None if drag is None else np.asarray(drag, np.float64),
+                model=model, collide=None if collide is None else np.asarray(collide, bool),
+                drag=None if drag is None else np.asarray(drag, np.float64),
                 bonds=bonds, check_energy=bool(check_energy), check_every=int(check_every),
                 energy_tol=float(energy_tol))
         p.validate()
@@ -239,6 +246,8 @@ class Params:
                 kw["wall_" + name] = _vec(kw["wall_" + name], Kk, "wall_" + name)
         if "gravity" in kw:
             kw["gravity"] = np.broadcast_to(np.asarray(kw["gravity"], np.float64), (Kk, 3)).copy()
+        if kw.get("collide") is not None:
+            kw["collide"] = np.asarray(kw["collide"], bool)
         p = replace(self, **kw)
         p.validate()
         return p
@@ -260,6 +269,11 @@ class Params:
         for name in ("overlap_limit", "wall_overlap_limit"):
             if (getattr(self, name) <= 0).any():
                 raise InputError(f"engine params: {name} must be > 0 (inf: unchecked)")
+        if self.collide is not None:
+            c = np.asarray(self.collide)
+            if c.shape != self.kn.shape or not (c == c.T).all():
+                raise InputError(f"engine params: collide must be a symmetric {self.kn.shape} table "
+                                 f"of booleans, got shape {c.shape}")
         if not (self.dt > 0 and math.isfinite(self.dt)):
             raise InputError(f"engine params: dt = {self.dt}, expected a positive time step in s")
         if not self.skin > 0:
@@ -283,6 +297,12 @@ class Params:
         t[..., K.P_MUR] = self.mu_roll
         t[..., K.P_OVINV] = 1.0 / self.overlap_limit
         return t
+
+    def collide_mask(self) -> np.ndarray:
+        """(K, K) int64: 1 where the two kinds touch."""
+        if self.collide is None:
+            return np.ones(self.kn.shape, np.int64)
+        return np.asarray(self.collide, np.int64).copy()
 
     def wall_table(self) -> np.ndarray:
         t = np.zeros((self.n_kinds, K.NPTAB))
@@ -312,6 +332,8 @@ def stable_dt(params: Params, state: State) -> tuple[float, float]:
         ma = state.mass[state.kind == a].min()
         ra = state.radius[state.kind == a].min()
         for b in kinds:
+            if params.collide is not None and not params.collide[a, b]:
+                continue
             mb = state.mass[state.kind == b].min()
             rb = state.radius[state.kind == b].min()
             kn = params.kn[a, b]
@@ -415,6 +437,7 @@ class Engine:
         s = self._s
         n = s.n
         self._ptab = p.pair_table()
+        self._cmask = p.collide_mask()
         self._wtab = p.wall_table()
         self._model = MODELS[p.model]
         self._use_t = bool((p.mu > 0).any() or (p.wall_mu > 0).any())
@@ -525,7 +548,7 @@ class Engine:
 
     def _rebuild_kernel(self):
         s = self._s
-        return K.rebuild(s.pos, s.radius, self.params.skin, self._per, self._box, self._nbr,
+        return K.rebuild(s.pos, s.radius, s.kind, self._cmask, self.params.skin, self._per, self._box, self._nbr,
                          self._nn, self._shear, self._use_t, self._chunk_a, self._chunk_b,
                          self._disp, self._scal, self._radius_at_build)
 
@@ -628,7 +651,7 @@ class Engine:
             self._ovmax[:] = 0
             k, code = K.advance(nsteps - done, True, pending, p.dt, p.skin, s.pos, s.vel, s.omega,
                                 s.radius, s.mass, s.inertia, self._inv_mass, self._inv_inertia, s.kind,
-                                self._nbr, self._nn, self._shear, self._chunk_a, self._chunk_b,
+                                self._cmask, self._nbr, self._nn, self._shear, self._chunk_a, self._chunk_b,
                                 self._ptab, self._wtab, self._model, self._use_t, self._use_r,
                                 self._box, self._per, self._planes, self._cyl_r, s.wall_hist,
                                 p.gravity, self._drag, self._use_drag, self._bij, self._bk,

@@ -166,20 +166,21 @@ def void_params(scene, cfg, *, drag=None, void_gravity=0.0):
 
     Grain–grain and grain–wall: the scene's law.  Void–grain and void–wall:
     the same stiffness and restitution, friction ``void_friction`` and
-    ``void_rolling_friction``.  Void–void: no contact (stiffness 1e-9 of the
-    grains', no friction, overlap unchecked): the links hold the ice.
+    ``void_rolling_friction``.  Void–void: no contact; two voids are not
+    even neighbours (``collide``: left out of the neighbour list), the links
+    hold the ice.
     """
     base = scene.engine_params(n_kinds=2)
     kn = float(base.kn[0, 0])
     mu, mur = float(base.mu[0, 0]), float(base.mu_roll[0, 0])
     muv, murv = float(cfg.void_friction), float(cfg.void_rolling_friction)
-    kn_t = np.array([[kn, kn], [kn, kn * 1e-9]])
+    kn_t = np.array([[kn, kn], [kn, kn]])
     mu_t = np.array([[mu, muv], [muv, 0.0]])
     mur_t = np.array([[mur, murv], [murv, 0.0]])
     ov = float(base.overlap_limit[0, 0])
     ov_t = np.array([[ov, max(ov, 0.3)], [max(ov, 0.3), np.inf]])
     g = -scene.gravity.g
-    return base.with_(kn=kn_t, restitution=float(base.restitution[0, 0]),
+    return base.with_(kn=kn_t, collide=np.array([[True, True], [True, False]]), restitution=float(base.restitution[0, 0]),
                       kt_ratio=float(base.kt_ratio[0, 0]),
                       damping_t_ratio=float(base.damping_t_ratio[0, 0]), mu=mu_t, mu_roll=mur_t,
                       overlap_limit=ov_t,
