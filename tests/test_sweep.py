@@ -56,6 +56,18 @@ def test_expand_is_a_product_with_stable_names(tmp_path):
     assert {r.name for r in expand(load_sweep(p))} == {r.name for r in runs}
 
 
+def test_seed_placeholder_in_text_overrides(tmp_path):
+    # every setting of one seed names the same pile; the seed itself stays numeric
+    p = _write(tmp_path, 'base = "tiny.toml"\nseeds = [4, 7]\n'
+                         '[grid]\n"contact.kn" = [1000.0, 2000.0]\n'
+                         '[[points]]\n"freeze_thaw.pile" = "/piles/s{seed}/pile.npz"\n')
+    runs = expand(load_sweep(p))
+    got = sorted((r.overrides["seed"], r.overrides["contact.kn"], r.overrides["freeze_thaw.pile"])
+                 for r in runs)
+    assert got == [(4, 1000.0, "/piles/s4/pile.npz"), (4, 2000.0, "/piles/s4/pile.npz"),
+                   (7, 1000.0, "/piles/s7/pile.npz"), (7, 2000.0, "/piles/s7/pile.npz")]
+
+
 def test_bad_sweep_files_say_what(tmp_path):
     p = _write(tmp_path, 'base = "missing.toml"\n')
     with pytest.raises(InputError, match="missing.toml"):

@@ -11,6 +11,11 @@ Sweep file (TOML)::
     "time.dt_fraction" = [0.02, 0.04]
     [[points]]                            # and/or explicit points (each a set of overrides)
     "contact.kn" = 2000.0
+    "freeze_thaw.pile" = "/data/piles/s{seed}/pile.npz"   # "{seed}" in a text value: the run's seed
+
+A text override may name the run's seed as ``{seed}``: every setting of a
+seed then starts from the same prepared pile, so that settings can be
+compared seed by seed (paired) even when they change the pour's own keys.
 
 Each point runs in ``OUT/runs/<name>/`` (``scene.toml``, ``status.json``,
 ``out/`` = the run folder). ``OUT/results.csv`` has one row per run (the
@@ -124,6 +129,8 @@ def expand(spec: SweepSpec) -> list[SweepPoint]:
             for seed in spec.seeds:
                 ov = {**b, **c}
                 if seed is not None:
+                    ov = {k: (v.replace("{seed}", str(seed)) if isinstance(v, str) else v)
+                          for k, v in ov.items()}
                     ov[spec.seed_key] = seed
                 digest = hashlib.sha1(json.dumps(ov, sort_keys=True).encode()).hexdigest()[:10]
                 name = f"p{digest}"
