@@ -143,3 +143,18 @@ def test_bad_input_names_the_problem():
         find_voids(np.zeros((10, 2)), np.ones(10), 1.0, 1.0)
     with pytest.raises(InputError, match="fraction"):
         find_voids(np.random.default_rng(0).random((10, 3)), np.full(10, 0.01), 1.0, 1.0, fraction=0)
+
+
+def test_spatial_order_is_raster_order_of_cells():
+    # Ground truth constructed here: a shuffled 6 x 5 x 4 lattice of spacing 1
+    # (cell 1) comes back in raster order, x fastest, then y, then z.
+    from ftlab.sim.voids import spatial_order
+
+    g = np.stack(np.meshgrid(np.arange(6), np.arange(5), np.arange(4), indexing="ij"), -1)
+    pts = g.reshape(-1, 3).astype(float) + 0.5
+    rng = np.random.default_rng(3)
+    shuffled = pts[rng.permutation(len(pts))]
+    got = shuffled[spatial_order(shuffled, 1.0)]
+    want = pts[np.lexsort((pts[:, 0], pts[:, 1], pts[:, 2]))]
+    np.testing.assert_array_equal(got, want)
+    assert spatial_order(np.zeros((0, 3)), 1.0).shape == (0,)

@@ -232,15 +232,16 @@ def run_cycle(state, scene, cfg, *, threads=None):
     from ftlab.sim.engine import Engine
     from ftlab.sim.measure import top_height
     from ftlab.sim.state import GRAIN, VOID, State
-    from ftlab.sim.voids import find_voids
+    from ftlab.sim.voids import find_voids, spatial_order
 
     R = scene.tube_radius
     d = scene.grains.diameter
     mg = scene.grain_mass
-    st = state.copy()
-    ng = st.n
-    if (st.kind != GRAIN).any():
+    if (state.kind != GRAIN).any():
         raise InputError("run_cycle: the state must hold grains only (kind 0)")
+    # grains in cell order (ids kept): neighbours close in memory
+    st = state.select(spatial_order(state.pos, 2.0 * float(state.radius.max())))
+    ng = st.n
     t0 = _time.perf_counter()
     H0 = top_height(st, R)
     vd = find_voids(st.pos, st.radius, R, H0, z_bottom=0.0, fraction=cfg.void_radius_fraction,
