@@ -164,14 +164,24 @@ def plot(t: pd.DataFrame, path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
     keys = t.attrs.get("keys") or []
-    fig, ax = plt.subplots(figsize=(5.5, 4))
+    ref = t[t["is_ref"]].iloc[0]
+
+    def short(row):
+        """Only what differs from the reference."""
+        if row["is_ref"]:
+            return "reference: " + _label(row, keys)
+        diff = [k for k in keys if not (pd.isna(row[k]) and pd.isna(ref[k])) and row[k] != ref[k]]
+        return _label(row, diff or keys)
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
     ax.axhline(0.0, color="0.6", lw=0.8)
     ax.errorbar(t["wall_s"], t["eta_bulk_final_minus_ref"], yerr=t["eta_bulk_final_minus_ref_se"],
                 fmt="o", capsize=3)
     for _, row in t.iterrows():
-        ax.annotate(_label(row, keys) + (" (ref)" if row["is_ref"] else ""),
-                    (row["wall_s"], row["eta_bulk_final_minus_ref"]), fontsize=7,
-                    xytext=(4, 4), textcoords="offset points")
+        ax.annotate(short(row), (row["wall_s"], row["eta_bulk_final_minus_ref"]), fontsize=7,
+                    xytext=(5, -3), textcoords="offset points")
+    lo, hi = float(t["wall_s"].min()), float(t["wall_s"].max())
+    ax.set_xlim(lo - 0.05 * (hi - lo + 1), hi + 0.45 * (hi - lo + 1))
     ax.set_xlabel("wall seconds per run (1 core)")
     ax.set_ylabel("η_bulk after the last cycle − reference (±1 s.e.)")
     ax.set_title(title)

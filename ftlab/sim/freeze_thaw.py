@@ -86,9 +86,9 @@ class FreezeThawConfig:
     drag_time: float = 1e-3             # s; viscous drag F = -m v / drag_time on all particles while voids exist (0 = off)
     thaw_drag: bool = True              # keep the drag on during the thaw ramp
     settle_drag_time: float = 0.0       # s; drag on the grains while they settle after the thaw (water), 0 = none
-    settle_ke: float = 1e-6             # static when KE per grain < settle_ke m g d
+    settle_ke: float = 1e-4             # static when KE per grain < settle_ke m g d (measured trade: docs/speed_accuracy.md)
     settle_chunk: int = 5000            # time steps between static checks
-    settle_max_steps: int = 150000      # give up settling after this many steps (flagged in cycles.csv)
+    settle_max_steps: int = 100000      # give up settling after this many steps (flagged in cycles.csv)
     bulk_margin: float = 2.0            # d; bulk Voronoi cells are this far from wall, bottom and top
     write_cells: bool = True            # write RUN/voronoi/cells_NNN.csv every cycle
     threads: int = 0                    # numba threads (0 = numba's default); results depend on it
