@@ -56,6 +56,18 @@ NPTAB = 7
 # wall table ``wtab[kind, :]`` uses the same slots
 
 
+@njit(cache=True, error_model="numpy")
+def _min_image(dx, dy, dz, box, periodic):
+    """The separation on periodic axes folded into [-L/2, L/2]."""
+    if periodic[0] != 0:
+        dx -= box[0] * np.rint(dx / box[0])
+    if periodic[1] != 0:
+        dy -= box[1] * np.rint(dy / box[1])
+    if periodic[2] != 0:
+        dz -= box[2] * np.rint(dz / box[2])
+    return dx, dy, dz
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, shear, chunk_a,
                          ptab, wtab, model, use_t, use_r, update, dt,
@@ -120,12 +132,7 @@ def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, 
                     dy = yi - pos[j, 1]
                     dz = zi - pos[j, 2]
                     if anyper:
-                        if periodic[0] != 0:
-                            dx -= box[0] * np.rint(dx / box[0])
-                        if periodic[1] != 0:
-                            dy -= box[1] * np.rint(dy / box[1])
-                        if periodic[2] != 0:
-                            dz -= box[2] * np.rint(dz / box[2])
+                        dx, dy, dz = _min_image(dx, dy, dz, box, periodic)
                     rsq = dx * dx + dy * dy + dz * dz
                     radj = radius[j]
                     radsum = radi + radj
@@ -369,12 +376,7 @@ def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, 
             dy = pos[i, 1] - pos[j, 1]
             dz = pos[i, 2] - pos[j, 2]
             if anyper:
-                if periodic[0] != 0:
-                    dx -= box[0] * np.rint(dx / box[0])
-                if periodic[1] != 0:
-                    dy -= box[1] * np.rint(dy / box[1])
-                if periodic[2] != 0:
-                    dz -= box[2] * np.rint(dz / box[2])
+                dx, dy, dz = _min_image(dx, dy, dz, box, periodic)
             r = math.sqrt(dx * dx + dy * dy + dz * dz)
             if r > 0.0:
                 ext = r - bonds_r0[b]
@@ -500,6 +502,7 @@ def build_rows(pos, radius, kind, cmask, skin, cell, lo, ncell, periodic, box, s
     caller must grow nbr and call again."""
     T = chunk_b.shape[0] - 1
     M = nbr.shape[1]
+    anyper = periodic[0] != 0 or periodic[1] != 0 or periodic[2] != 0
     need = np.zeros(T, np.int64)
     for t in prange(T):
         offs = np.empty((3, 3), np.int64)
@@ -546,12 +549,8 @@ def build_rows(pos, radius, kind, cmask, skin, cell, lo, ncell, periodic, box, s
                             dx = xi - pos[j, 0]
                             dy = yi - pos[j, 1]
                             dz = zi - pos[j, 2]
-                            if periodic[0] != 0:
-                                dx -= box[0] * np.rint(dx / box[0])
-                            if periodic[1] != 0:
-                                dy -= box[1] * np.rint(dy / box[1])
-                            if periodic[2] != 0:
-                                dz -= box[2] * np.rint(dz / box[2])
+                            if anyper:
+                                dx, dy, dz = _min_image(dx, dy, dz, box, periodic)
                             cut = ri + radius[j] + skin
                             if dx * dx + dy * dy + dz * dz < cut * cut:
                                 if cnt < M:
