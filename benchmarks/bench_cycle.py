@@ -77,12 +77,14 @@ def bench(scene_path, pile, threads_list, quiet=False):
     pv = FT.void_params(scene, cfg)
     out = {"scene": str(scene_path), "n_grains": int(st.n), "n_voids": int(vd.n),
            "host_cpus": __import__("os").cpu_count(), "peer_lammps_1core": PEER, "runs": []}
-    # warm-up (compiles): a short cycle
+    # warm-up (compiles): a short cycle with a small dilation (a full one in
+    # 50 steps squeezes grains past the overlap limit)
     numba.set_num_threads(1)
     from dataclasses import replace
 
-    FT.run_cycle(st, scene, replace(cfg, freeze_steps=50, hold_steps=0, thaw_steps=50,
-                                    settle_max_steps=cfg.settle_chunk), threads=1)
+    FT.run_cycle(st, scene, replace(cfg, dilation=1.0 + 0.1 * (cfg.dilation - 1.0), freeze_steps=100,
+                                    hold_steps=0, thaw_steps=100, settle_max_steps=cfg.settle_chunk),
+                 threads=1)
     FT.measure(st, scene, cfg)
     for t in threads_list:
         numba.set_num_threads(t)
