@@ -86,7 +86,7 @@ from ftlab.sim.scene import load_scene
 from ftlab.sim.engine import Engine
 st = read_dump({str(state_path)!r})
 sc = load_scene({str(REPO / 'scenes' / 'bench_pour.toml')!r})
-e = Engine(st, sc.engine_params(), threads={threads})
+e = Engine(st, sc.engine_params(), threads={threads}, sort_every=1000)  # as LAMMPS's atom sort
 e.run(200)
 t0 = time.perf_counter(); e.run({nsteps}); w = time.perf_counter() - t0
 print(w / ({nsteps} * st.n))

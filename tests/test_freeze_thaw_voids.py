@@ -148,7 +148,7 @@ def test_bad_input_names_the_problem():
 def test_spatial_order_is_raster_order_of_cells():
     # Ground truth constructed here: a shuffled 6 x 5 x 4 lattice of spacing 1
     # (cell 1) comes back in raster order, x fastest, then y, then z.
-    from ftlab.sim.voids import spatial_order
+    from ftlab.sim.state import spatial_order
 
     g = np.stack(np.meshgrid(np.arange(6), np.arange(5), np.arange(4), indexing="ij"), -1)
     pts = g.reshape(-1, 3).astype(float) + 0.5

@@ -442,3 +442,52 @@ def test_kinds_that_do_not_collide_pass_through_each_other():
         assert (eng._nn.sum() == 0) == (f_expected == 0.0)
     with pytest.raises(InputError, match="collide must be a symmetric"):
         params(n_kinds=2, collide=np.array([[True, False], [True, True]]))
+
+
+def _shuffled_box_of_grains(n_side=4, seed=5):
+    """Grains on a jittered lattice in a cylinder, rows in random order,
+    random velocities and spins: collisions with friction and walls."""
+    rng = np.random.default_rng(seed)
+    pos, vel, om = _gas(n_side=n_side, spacing=1.05, vscale=0.3, seed=seed)
+    pos[:, :2] -= pos[:, :2].mean(0)
+    pos[:, 2] += 0.6 * D
+    perm = rng.permutation(len(pos))
+    return State.spheres(pos[perm], D / 2, RHO, vel=vel[perm], omega=om[perm])
+
+
+def test_spatial_sort_changes_rows_not_physics():
+    # Reference: the same run without sorting. Sorting permutes rows (ids
+    # travel along) and must leave every particle's trajectory unchanged up
+    # to round-off in the summation order (tolerance 1e-9 d after 1500 steps
+    # of collisions with friction, walls, a bond and per-particle drag).
+    cont = Container(kind="cylinder", radius=3 * D, bottom=0.0)
+    runs = {}
+    for every in (0, 100):
+        st = _shuffled_box_of_grains()
+        n = st.n
+        lo, hi = int(np.argmin(st.id)), int(np.argmax(st.id))  # bond ids 0 and n-1
+        drag = np.where(st.id % 3 == 0, 20.0, 0.0)
+        p = params(container=cont, g=(0, 0, -9.81), mu=0.5, drag=drag,
+                   bonds=([lo], [hi], [50.0], [float(np.linalg.norm(st.pos[lo] - st.pos[hi]))]))
+        eng = Engine(st, p, sort_every=every)
+        eng.run(1500)
+        byid = np.argsort(st.id)
+        runs[every] = (st.pos[byid].copy(), st.vel[byid].copy(), eng)
+        assert st.n == n
+    (p0, v0, _), (p1, v1, e1) = runs[0], runs[100]
+    assert np.abs(p1 - p0).max() < 1e-9 * D
+    assert np.abs(v1 - v0).max() < 1e-6 * np.abs(v0).max()
+    # and the rows really are in cell order now, the bond still on ids 0 and n-1
+    s = e1.state
+    cell = 2 * s.radius.max() + e1.params.skin
+    from ftlab.sim.state import spatial_order
+    assert (spatial_order(s.pos, cell) == np.arange(s.n)).sum() > 0.9 * s.n
+    i, j = e1.params.bonds[0][0], e1.params.bonds[1][0]
+    assert {int(s.id[i]), int(s.id[j])} == {0, s.n - 1}
+    assert e1.params.drag[np.argsort(s.id)][::3].min() == 20.0
+
+
+def test_sort_every_must_be_non_negative():
+    st = _shuffled_box_of_grains(n_side=2)
+    with pytest.raises(InputError, match="sort_every"):
+        Engine(st, params(), sort_every=-1)

@@ -14,7 +14,7 @@ import numpy as np
 
 from ftlab.errors import InputError, NumericalError
 from ftlab.sim import _kernels as K
-from ftlab.sim.state import State
+from ftlab.sim.state import PARTICLE_FIELDS, State, spatial_order
 
 MODELS = {"linear": 0, "hertz": 1}
 PARALLEL_MIN_PER_THREAD = 400  # particles per thread below which fewer threads are used
@@ -372,10 +372,21 @@ class Engine:
     results.
     """
 
-    def __init__(self, state: State, params: Params, *, threads: int | None = None):
+    def __init__(self, state: State, params: Params, *, threads: int | None = None,
+                 sort_every: int = 0):
+        """``sort_every`` > 0: every time the step count passes a multiple of
+        it, `sort_spatially` puts the particles back in cell order (as LAMMPS
+        sorts its atoms every 1000 steps): a pour scrambles the rows, and
+        neighbours far apart in memory cost cache misses on one thread and
+        cache-line traffic between threads. The rows of ``state`` are then
+        permuted in place (ids, histories, bonds and drag travel along):
+        leave it 0 when the caller keeps row indices."""
         import numba
 
         self.params = params
+        self.sort_every = int(sort_every)
+        if self.sort_every < 0:
+            raise InputError(f"engine: sort_every = {sort_every}, expected >= 0 (0 = never)")
         self._threads_given = threads
         self._threads = int(threads or numba.get_num_threads())
         self._load_state(state)
@@ -534,6 +545,54 @@ class Engine:
         if self._scal[0] * 2 > self.params.skin:
             self._dmax[:] = np.inf
         self._forces_ok = False
+
+    def sort_spatially(self) -> bool:
+        """Permute the particles into cell order (z, then y, then x; cells
+        of 2 r_max + skin), in place: the rows of the State this engine
+        advances are reordered, ids, contact and wall histories, bonds and
+        per-particle drag travel with them, and the forces stay valid (no
+        recomputation: the run continues as if unsorted, up to round-off in
+        the summation order). Returns False if the order was already right."""
+        s = self._s
+        n = s.n
+        if n < 2:
+            return False
+        order = spatial_order(s.pos, 2.0 * float(s.radius.max()) + self.params.skin)
+        if (order == np.arange(n)).all():
+            return False
+        if not self._hist_pending:
+            self._export_history()
+        for name in PARTICLE_FIELDS:
+            a = getattr(s, name)
+            a[...] = a[order]
+        inv = np.empty(n, np.int64)
+        inv[order] = np.arange(n)
+        p = self.params
+        kw = {}
+        if p.drag is not None:
+            kw["drag"] = np.asarray(p.drag)[order]
+        if p.bonds is not None and len(p.bonds[0]):
+            i, j, k, _ = p.bonds
+            kw["bonds"] = (inv[np.asarray(i, np.int64)], inv[np.asarray(j, np.int64)], k,
+                           self._br0.copy())
+        if kw:
+            self.params = replace(p, **kw)
+        forces_ok = self._forces_ok
+        keep = (self._energy.copy(), self._ovmax.copy(), self._E_prev,
+                getattr(self, "_scale_prev", None), getattr(self, "_grow_count", 0))
+        s.forces_valid = False
+        self._load_state(s)
+        self._set_params_arrays()
+        # the energy check carries on across the permutation
+        self._energy[:], self._ovmax[:] = keep[0], keep[1]
+        self._E_prev, self._scale_prev, self._grow_count = keep[2], keep[3], keep[4]
+        if forces_ok:
+            # the permuted force/torque arrays are still the current forces:
+            # only the list and the histories in it are rebuilt
+            self._rebuild_now()
+            self._import_history()
+            self._forces_ok = True
+        return True
 
     # ------------------------------------------------------------ histories
     def _rebuild_now(self):
@@ -709,6 +768,9 @@ class Engine:
                 s.step += k
                 s.time += k * p.dt
                 self.stats["steps"] += k
+                if self.sort_every and code == 0 and \
+                        s.step // self.sort_every > (s.step - k) // self.sort_every:
+                    self.sort_spatially()
                 if bar is not None:
                     bar.update(k)
                     bar.set_postfix_str(f"t={s.time:.4g}s KE/grain={self.kinetic_energy() / s.n:.3g}J",

@@ -232,7 +232,8 @@ def run_cycle(state, scene, cfg, *, threads=None):
     from ftlab.sim.engine import Engine
     from ftlab.sim.measure import top_height
     from ftlab.sim.state import GRAIN, VOID, State
-    from ftlab.sim.voids import find_voids, spatial_order
+    from ftlab.sim.state import spatial_order
+    from ftlab.sim.voids import find_voids
 
     R = scene.tube_radius
     d = scene.grains.diameter

@@ -204,7 +204,8 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
     final_params = scene.engine_params()
     same = (mu_prep == scene.contact.friction and muw_prep == final_params.wall_mu[0]
             and mur_prep == scene.contact.rolling_friction)
-    eng = Engine(st, params if phase == "deposit" else final_params)
+    # rows back in cell order every 1000 steps (the rain scrambles them; ids kept)
+    eng = Engine(st, params if phase == "deposit" else final_params, sort_every=1000)
     t0 = _time.perf_counter()
     last_ck = [st.step]
 

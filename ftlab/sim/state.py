@@ -162,3 +162,17 @@ class State:
 ARRAY_FIELDS = ("pos", "vel", "omega", "radius", "mass", "inertia", "kind", "id", "force",
                 "torque", "pair_ids", "pair_shear", "wall_hist")
 SCALAR_FIELDS = ("forces_valid", "step", "time", "rng_state")
+
+# one row per particle (permuted together by Engine.sort_spatially)
+PARTICLE_FIELDS = ("pos", "vel", "omega", "radius", "mass", "inertia", "kind", "id", "force",
+                   "torque", "wall_hist")
+
+
+def spatial_order(pos, cell):
+    """Indices that sort points by cell (z, then y, then x; cubic cells of
+    side ``cell``): points close in space end up close in the arrays."""
+    pos = np.asarray(pos, np.float64)
+    if len(pos) == 0:
+        return np.zeros(0, np.int64)
+    c = np.floor((pos - pos.min(axis=0)) / cell).astype(np.int64)
+    return np.lexsort((c[:, 0], c[:, 1], c[:, 2]))

@@ -42,6 +42,7 @@ import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
 from ftlab.errors import InputError
+from ftlab.sim.state import spatial_order
 
 __all__ = ["Voids", "find_voids", "find_links", "pile_top", "spatial_order"]
 
@@ -214,16 +215,6 @@ def find_voids(pos, radius, tube_radius, z_top, *, z_bottom=0.0, fraction=1.0,
     links, rest = find_links(cen, r) if link else (np.zeros((0, 2), np.int64), np.zeros(0))
     return Voids(centres=cen, radii=r, grains=simp, links=links, rest=rest,
                  n_tetrahedra=int(len(tri.simplices)), min_gap=float(min_gap))
-
-
-def spatial_order(pos, cell):
-    """Indices that sort points by cell (z, then y, then x; cubic cells of
-    side ``cell``): points close in space end up close in the arrays."""
-    pos = np.asarray(pos, np.float64)
-    if len(pos) == 0:
-        return np.zeros(0, np.int64)
-    c = np.floor((pos - pos.min(axis=0)) / cell).astype(np.int64)
-    return np.lexsort((c[:, 0], c[:, 1], c[:, 2]))
 
 
 def _merge(cen, r, dmin):
