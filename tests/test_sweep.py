@@ -157,6 +157,20 @@ def test_gather_takes_the_pile_summary_keys(tmp_path):
     assert row["steps"] == 1000
 
 
+def test_gather_counts_cycles_that_did_not_settle(tmp_path):
+    # constructed run folder: cycles 1 and 3 of 3 hit the settle cap (static 0)
+    from ftlab.sweep.sweep import gather
+
+    run = tmp_path / "runs" / "p0123456789"
+    (run / "out").mkdir(parents=True)
+    (run / "overrides.json").write_text('{"freeze_thaw.settle_ke": 1e-4}')
+    (run / "status.json").write_text('{"state": "done", "wall_s": 1.5}')
+    (run / "out" / "cycles.csv").write_text(
+        "cycle,eta_bulk,static\n0,0.57,\n1,0.58,0\n2,0.585,1\n3,0.59,0\n")
+    row = gather(tmp_path).iloc[0]
+    assert row["cycles_not_static"] == 2 and row["cycles"] == 3
+
+
 def test_freeze_thaw_typo_stops_before_running(tmp_path):
     # a misspelt [freeze_thaw] key must fail the sweep before any run starts,
     # as a misspelt [contact] key does (the check called a method that does not exist)

@@ -356,6 +356,10 @@ def gather(out: str | os.PathLike, *, parquet: bool = False) -> pd.DataFrame:
                     row[f"{col}_0"] = float(c[col].iloc[0])
                     row[f"{col}_final"] = float(last[col])
             row["cycles"] = int(last["cycle"]) if "cycle" in c else len(c) - 1
+            if "static" in c:
+                # cycles whose settle hit settle_max_steps (cycle 0, the pour, has no entry)
+                flags = pd.to_numeric(c["static"], errors="coerce").iloc[1:]
+                row["cycles_not_static"] = int((flags == 0).sum())
             row.update(_fit_columns(c))
             c.insert(0, "run", run_dir.name)
             cyc.append(c)
