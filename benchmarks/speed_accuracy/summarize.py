@@ -39,7 +39,12 @@ def _parse_ref(items):
 
 
 def _setting_keys(res):
-    return [c for c in res.columns if "." in c and c != "seed" and res[c].nunique(dropna=False) > 1]
+    """The swept keys, less text keys that only follow the seed (a per-seed pile)."""
+    keys = [c for c in res.columns if "." in c and c != "seed" and res[c].nunique(dropna=False) > 1]
+    if "seed" in res:
+        keys = [c for c in keys if not (not pd.api.types.is_numeric_dtype(res[c])
+                                        and res.groupby("seed")[c].nunique(dropna=False).max() == 1)]
+    return keys
 
 
 def _label(row, keys):

@@ -43,6 +43,12 @@ import math
 import numpy as np
 from numba import njit, prange
 
+# LLVM may fuse a*b+c into one FMA (more accurate, not bit-identical to the
+# unfused form), use reciprocals and ignore the sign of zero in the force
+# pass: -13 % per particle-step. NaN and inf keep their IEEE meaning (no
+# 'nnan'/'ninf'), so a blown-up run is still caught.
+_FAST = {"contract", "arcp", "nsz"}
+
 # indices into the per-kind-pair table ``ptab[ki, kj, :]``
 P_KN = 0        # normal stiffness: N/m (linear) or K_h = 4/3 E* in Pa (Hertz)
 P_ZETA = 1      # damping ratio from restitution
@@ -68,7 +74,7 @@ def _min_image(dx, dy, dz, box, periodic):
     return dx, dy, dz
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@njit(cache=True, parallel=True, error_model="numpy", fastmath=_FAST)
 def pair_and_body_forces(pos, vel, omega, radius, mass, inertia, kind, nbr, nn, shear, chunk_a,
                          ptab, wtab, model, use_t, use_r, update, dt,
                          box, periodic, planes, cyl_r, whist,
@@ -414,10 +420,16 @@ def kick_drift(first, dt, pos, vel, omega, force, torque, fbuf, tbuf, inv_mass, 
                     q = 0.0
                     for b_ in range(nb):
                         b = np.uint64(b_)
-                        f += fbuf[b, i, c]
-                        q += tbuf[b, i, c]
-                        fbuf[b, i, c] = 0.0
-                        tbuf[b, i, c] = 0.0
+                        fb = fbuf[b, i, c]
+                        tq = tbuf[b, i, c]
+                        f += fb
+                        q += tq
+                        # zero only what was written: a store to a line the
+                        # other thread never touched would pull it over
+                        if fb != 0.0:
+                            fbuf[b, i, c] = 0.0
+                        if tq != 0.0:
+                            tbuf[b, i, c] = 0.0
                     force[i, c] = f
                     torque[i, c] = q
                     vel[i, c] += h * f * inv_mass[i]
@@ -689,7 +701,7 @@ def advance(nsteps, first, pending, dt, skin, pos, vel, omega, radius, mass, ine
     while s < nsteps:
         if not pending:
             kick_drift(first and s == 0, dt, pos, vel, omega, force, torque, fbuf, tbuf,
-                       inv_mass, inv_inertia, disp, box, periodic, chunk_b, dmax)
+                       inv_mass, inv_inertia, disp, box, periodic, chunk_a, dmax)
         pending = False
         if 2.0 * math.sqrt(dmax.max()) + 2.0 * scal[0] > skin:
             need = rebuild(pos, radius, kind, cmask, skin, periodic, box, nbr, nn, shear, use_t,
@@ -707,5 +719,5 @@ def advance(nsteps, first, pending, dt, skin, pos, vel, omega, radius, mass, ine
         if ovmax.max() > 1.0:
             code = 2
             break
-    reduce_kick(True, dt, vel, omega, force, torque, fbuf, tbuf, inv_mass, inv_inertia, chunk_b)
+    reduce_kick(True, dt, vel, omega, force, torque, fbuf, tbuf, inv_mass, inv_inertia, chunk_a)
     return s, code
