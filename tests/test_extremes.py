@@ -386,3 +386,19 @@ def test_tube_too_narrow_for_the_height_measure_is_refused_before_pouring(tmp_pa
     with pytest.raises(InputError, match=r"diameter >= 0\.003414 m"):
         make_pile(scene_from_dict(d, "narrow"), out_dir=tmp_path / "run", quiet=True)
     assert not (tmp_path / "run").exists()
+
+
+def test_ice_that_crushes_the_pile_stops_naming_the_protocol_keys(tiny_pile):
+    # Constructed extreme: the largest dilation allowed (2.0) reached in 100
+    # steps drives grains deeper into each other and the wall than the void
+    # phase allows (0.2 d): the run stops with the protocol's knobs named, not
+    # with advice about the time step, and no NaN is passed on.
+    from ftlab.errors import NumericalError
+    from ftlab.sim import freeze_thaw as FT
+
+    sc, pile = tiny_pile
+    cfg = FT.FreezeThawConfig.from_table(dict(
+        freeze_steps=100, hold_steps=0, thaw_steps=100, settle_chunk=2500, settle_max_steps=2500,
+        settle_ke=1e-5, ramp_chunk=10, bulk_margin=1.0, threads=1, dilation=2.0))
+    with pytest.raises(NumericalError, match=r"during the freeze .*freeze_thaw\.dilation"):
+        FT.run_cycle(pile, sc, cfg, threads=1)

@@ -161,6 +161,28 @@ def _kn_link(scene, cfg):
     return float(cfg.link_stiffness) if cfg.link_stiffness > 0 else float(scene.contact.kn)
 
 
+VOID_PHASE_OVERLAP = 0.2   # d: grain-grain and grain-wall overlap allowed while voids exist
+
+
+def _grain_overlap_max(eng) -> float:
+    """Largest grain-grain or grain-wall overlap now, in grain diameters."""
+    from ftlab.sim.state import GRAIN
+
+    s = eng.state
+    i, j, ovl = eng.contacts()
+    g = (s.kind[i] == GRAIN) & (s.kind[j] == GRAIN)
+    best = float((ovl[g] / (2 * s.radius[i[g]])).max(initial=0.0))
+    sel = s.kind == GRAIN
+    r = s.radius[sel]
+    for pl in eng._planes:
+        h = s.pos[sel] @ pl[:3] - pl[3]
+        best = max(best, float(((r - h) / (2 * r)).max(initial=0.0)))
+    if eng._cyl_r > 0:
+        h = eng._cyl_r - np.hypot(s.pos[sel, 0], s.pos[sel, 1])
+        best = max(best, float(((r - h) / (2 * r)).max(initial=0.0)))
+    return best
+
+
 def void_params(scene, cfg, *, drag=None, void_gravity=0.0):
     """Engine parameters with two kinds, grains (0) and voids (1).
 
@@ -177,7 +199,12 @@ def void_params(scene, cfg, *, drag=None, void_gravity=0.0):
     kn_t = np.array([[kn, kn], [kn, kn]])
     mu_t = np.array([[mu, muv], [muv, 0.0]])
     mur_t = np.array([[mur, murv], [murv, 0.0]])
-    ov = float(base.overlap_limit[0, 0])
+    # the ice squeezes grains together and against the wall far harder than
+    # gravity does: grain overlaps up to VOID_PHASE_OVERLAP (of d) are allowed
+    # while voids exist (the linear law is as stable there; the guard is
+    # against grains passing through each other), and each cycle records the
+    # largest one at full freeze (overlap_hold_d in cycles.csv)
+    ov = max(float(base.overlap_limit[0, 0]), VOID_PHASE_OVERLAP)
     ov_t = np.array([[ov, max(ov, 0.3)], [max(ov, 0.3), np.inf]])
     g = -scene.gravity.g
     return base.with_(kn=kn_t, collide=np.array([[True, True], [True, False]]), restitution=float(base.restitution[0, 0]),
@@ -190,7 +217,8 @@ def void_params(scene, cfg, *, drag=None, void_gravity=0.0):
                       wall_damping_t_ratio=np.array([float(base.wall_damping_t_ratio[0])] * 2),
                       wall_mu=np.array([float(base.wall_mu[0]), muv]),
                       wall_mu_roll=np.array([float(base.wall_mu_roll[0]), murv]),
-                      wall_overlap_limit=np.array([float(base.wall_overlap_limit[0]), max(ov, 0.3)]),
+                      wall_overlap_limit=np.array([max(float(base.wall_overlap_limit[0]), VOID_PHASE_OVERLAP),
+                                                   max(ov, 0.3)]),
                       gravity=np.array([[0.0, 0.0, g], [0.0, 0.0, g * void_gravity]]),
                       drag=drag, check_energy=False)
 
@@ -288,16 +316,27 @@ def run_cycle(state, scene, cfg, *, threads=None):
 
     t1 = _time.perf_counter()
     F = cfg.dilation
-    ramp(1.0, F, cfg.freeze_steps)
-    H_ramp = top_height(eng.state, R)
-    if cfg.hold_steps:
-        eng.run(cfg.hold_steps)
-    H_hold = top_height(eng.state, R)
-    t_freeze = _time.perf_counter() - t1
-    t2 = _time.perf_counter()
-    if not cfg.thaw_drag and drag is not None:
-        eng.set_params(replace(eng.params, drag=None))
-    ramp(F, 1.0, cfg.thaw_steps)
+    phase = "freeze"
+    try:
+        ramp(1.0, F, cfg.freeze_steps)
+        H_ramp = top_height(eng.state, R)
+        if cfg.hold_steps:
+            eng.run(cfg.hold_steps)
+        H_hold = top_height(eng.state, R)
+        ov_hold = _grain_overlap_max(eng)
+        t_freeze = _time.perf_counter() - t1
+        t2 = _time.perf_counter()
+        phase = "thaw"
+        if not cfg.thaw_drag and drag is not None:
+            eng.set_params(replace(eng.params, drag=None))
+        ramp(F, 1.0, cfg.thaw_steps)
+    except NumericalError as exc:
+        # name the protocol's knobs: in the void phase it is the ice, not dt
+        raise NumericalError(
+            f"freeze_thaw: during the {phase} (dilation {F:g}, grain overlaps allowed up to "
+            f"{VOID_PHASE_OVERLAP:g} d while voids exist): {exc}. The ice squeezes this pile too "
+            f"hard: lower freeze_thaw.dilation, lengthen freeze_thaw.freeze_steps, or soften "
+            f"the links (freeze_thaw.link_stiffness)") from None
     H_thaw = top_height(eng.state, R)
     steps_void = cfg.freeze_steps + cfg.hold_steps + cfg.thaw_steps
     grains = eng.state.select(eng.state.kind == GRAIN)
@@ -317,6 +356,7 @@ def run_cycle(state, scene, cfg, *, threads=None):
         "H_thaw_mm": 1e3 * H_thaw, "voids_per_grain": nv / ng, "links_per_grain": len(rest0) / ng,
         "n_voids": nv, "n_links": int(len(rest0)), "n_tetrahedra": vd.n_tetrahedra,
         "void_radius_median_d": float(np.median(r0) / d), "min_gap_d": float(vd.min_gap / d),
+        "overlap_hold_d": ov_hold,
         "settle_steps": int(nset), "static": bool(static), "ke_end_mgd": float(ke),
         "steps": int(steps_void + nset), "t_voids_s": t_voids, "t_freeze_s": t_freeze,
         "t_thaw_s": t_thaw, "t_settle_s": t_settle, "steps_void": int(steps_void),
