@@ -491,3 +491,17 @@ def test_sort_every_must_be_non_negative():
     st = _shuffled_box_of_grains(n_side=2)
     with pytest.raises(InputError, match="sort_every"):
         Engine(st, params(), sort_every=-1)
+
+
+def test_max_overlap_of_one_kind():
+    # Constructed: two grains (kind 0, d) 0.98 d apart (overlap 0.02 d); a
+    # small kind-1 sphere (d/5) at 0.57 d from grain 0 (overlap 0.03 d = 0.15
+    # of its own diameter); grain 1 sits 0.05 d into the floor.
+    # All kinds: 0.15; kind 0 only: 0.05 (the floor beats the pair).
+    cont = Container(kind="cylinder", radius=10 * D, bottom=0.0)
+    dx1 = float(np.sqrt((0.98 * D) ** 2 - (0.1 * D) ** 2))
+    x = [[0, 0, 0.55 * D], [dx1, 0, 0.45 * D], [-0.57 * D, 0, 0.55 * D]]
+    st = State.spheres(x, [D / 2, D / 2, D / 10], RHO, kind=np.array([0, 0, 1]))
+    eng = Engine(st, params(container=cont, n_kinds=2, overlap_limit=0.5, meff=M / 126, g=(0, 0, 0)))
+    assert eng.max_overlap(kind=0) == pytest.approx(0.05, rel=1e-9)
+    assert eng.max_overlap() == pytest.approx(0.03 / 0.2, rel=1e-9)

@@ -888,16 +888,22 @@ class Engine:
         m = ov > 0
         return i[m], j[m], ov[m]
 
-    def max_overlap(self) -> float:
+    def max_overlap(self, kind: int | None = None) -> float:
         """Largest overlap over touching pairs and walls now, as a fraction of
-        the smaller diameter of the pair (for a wall: the particle's)."""
+        the smaller diameter of the pair (for a wall: the particle's).
+        ``kind``: only pairs of two particles of that kind, and their walls."""
         s = self._s
         i, j, ov = self.contacts()
+        if kind is not None:
+            both = (s.kind[i] == kind) & (s.kind[j] == kind)
+            i, j, ov = i[both], j[both], ov[both]
         best = float((ov / (2 * np.minimum(s.radius[i], s.radius[j]))).max(initial=0.0))
+        sel = slice(None) if kind is None else (s.kind == kind)
+        pos, r = s.pos[sel], s.radius[sel]
         for pl in self._planes:
-            h = s.pos @ pl[:3] - pl[3]
-            best = max(best, float(((s.radius - h) / (2 * s.radius)).max(initial=0.0)))
+            h = pos @ pl[:3] - pl[3]
+            best = max(best, float(((r - h) / (2 * r)).max(initial=0.0)))
         if self._cyl_r > 0:
-            h = self._cyl_r - np.hypot(s.pos[:, 0], s.pos[:, 1])
-            best = max(best, float(((s.radius - h) / (2 * s.radius)).max(initial=0.0)))
+            h = self._cyl_r - np.hypot(pos[:, 0], pos[:, 1])
+            best = max(best, float(((r - h) / (2 * r)).max(initial=0.0)))
         return best

@@ -164,25 +164,6 @@ def _kn_link(scene, cfg):
 VOID_PHASE_OVERLAP = 0.2   # d: grain-grain and grain-wall overlap allowed while voids exist
 
 
-def _grain_overlap_max(eng) -> float:
-    """Largest grain-grain or grain-wall overlap now, in grain diameters."""
-    from ftlab.sim.state import GRAIN
-
-    s = eng.state
-    i, j, ovl = eng.contacts()
-    g = (s.kind[i] == GRAIN) & (s.kind[j] == GRAIN)
-    best = float((ovl[g] / (2 * s.radius[i[g]])).max(initial=0.0))
-    sel = s.kind == GRAIN
-    r = s.radius[sel]
-    for pl in eng._planes:
-        h = s.pos[sel] @ pl[:3] - pl[3]
-        best = max(best, float(((r - h) / (2 * r)).max(initial=0.0)))
-    if eng._cyl_r > 0:
-        h = eng._cyl_r - np.hypot(s.pos[sel, 0], s.pos[sel, 1])
-        best = max(best, float(((r - h) / (2 * r)).max(initial=0.0)))
-    return best
-
-
 def void_params(scene, cfg, *, drag=None, void_gravity=0.0):
     """Engine parameters with two kinds, grains (0) and voids (1).
 
@@ -207,7 +188,8 @@ def void_params(scene, cfg, *, drag=None, void_gravity=0.0):
     ov = max(float(base.overlap_limit[0, 0]), VOID_PHASE_OVERLAP)
     ov_t = np.array([[ov, max(ov, 0.3)], [max(ov, 0.3), np.inf]])
     g = -scene.gravity.g
-    return base.with_(kn=kn_t, collide=np.array([[True, True], [True, False]]), restitution=float(base.restitution[0, 0]),
+    return base.with_(kn=kn_t, collide=np.array([[True, True], [True, False]]),
+                      restitution=float(base.restitution[0, 0]),
                       kt_ratio=float(base.kt_ratio[0, 0]),
                       damping_t_ratio=float(base.damping_t_ratio[0, 0]), mu=mu_t, mu_roll=mur_t,
                       overlap_limit=ov_t,
@@ -323,7 +305,7 @@ def run_cycle(state, scene, cfg, *, threads=None):
         if cfg.hold_steps:
             eng.run(cfg.hold_steps)
         H_hold = top_height(eng.state, R)
-        ov_hold = _grain_overlap_max(eng)
+        ov_hold = eng.max_overlap(kind=GRAIN)
         t_freeze = _time.perf_counter() - t1
         t2 = _time.perf_counter()
         phase = "thaw"

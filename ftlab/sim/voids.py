@@ -44,7 +44,7 @@ from scipy.spatial import Delaunay, cKDTree
 from ftlab.errors import InputError
 from ftlab.sim.state import spatial_order
 
-__all__ = ["Voids", "find_voids", "find_links", "pile_top", "spatial_order"]
+__all__ = ["Voids", "find_voids", "find_links", "pile_top"]
 
 
 @dataclass(frozen=True)
