@@ -505,3 +505,17 @@ def test_max_overlap_of_one_kind():
     eng = Engine(st, params(container=cont, n_kinds=2, overlap_limit=0.5, meff=M / 126, g=(0, 0, 0)))
     assert eng.max_overlap(kind=0) == pytest.approx(0.05, rel=1e-9)
     assert eng.max_overlap() == pytest.approx(0.03 / 0.2, rel=1e-9)
+
+
+def test_kinetic_energy_per_kind_and_underflow_is_harmless():
+    # Analytic: KE = 1/2 m v^2 + 1/2 I w^2 per particle; kind 1's particle
+    # moves at 1e-170 m/s (a grain that has decayed to rest): its square
+    # underflows to 0, which must not raise (this module raises on every
+    # floating-point warning) and must not matter.
+    st = State.spheres([[0, 0, 0], [3 * D, 0, 0]], D / 2, RHO, kind=np.array([0, 1]),
+                       vel=[[0.2, 0, 0], [1e-170, 0, 0]], omega=[[0, 0, 10.0], [0, 0, 0]])
+    eng = Engine(st, params(n_kinds=2))
+    ke0 = 0.5 * M * 0.2**2 + 0.5 * (0.4 * M * (D / 2) ** 2) * 10.0**2
+    assert eng.kinetic_energy(kind=0) == pytest.approx(ke0, rel=1e-12)
+    assert eng.kinetic_energy(kind=1) == 0.0
+    assert eng.kinetic_energy() == pytest.approx(ke0, rel=1e-12)

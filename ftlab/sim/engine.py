@@ -848,10 +848,16 @@ class Engine:
             self._setup_forces()
         return self._s.torque
 
-    def kinetic_energy(self) -> float:
-        """Translational + rotational kinetic energy (J)."""
+    def kinetic_energy(self, kind: int | None = None) -> float:
+        """Translational + rotational kinetic energy (J), of all particles or
+        of those of one ``kind``."""
         s = self._s
-        return 0.5 * float((s.mass * (s.vel**2).sum(1)).sum() + (s.inertia * (s.omega**2).sum(1)).sum())
+        sel = slice(None) if kind is None else (s.kind == kind)
+        # a grain at rest for long decays to ~1e-160 m/s: its square underflows
+        # to 0, which is harmless (and must not raise under np.seterr(all="raise"))
+        with np.errstate(under="ignore"):
+            return 0.5 * float((s.mass[sel] * (s.vel[sel] ** 2).sum(1)).sum()
+                               + (s.inertia[sel] * (s.omega[sel] ** 2).sum(1)).sum())
 
     def elastic_energy(self) -> float:
         """Energy stored in normal springs (pairs, walls) and bonds (J), at the current positions."""

@@ -206,11 +206,8 @@ def void_params(scene, cfg, *, drag=None, void_gravity=0.0):
 
 
 def _ke_mgd(eng, scene, n_grains):
-    s = eng.state
     g = scene.gravity.g if scene.gravity.g > 0 else 1.0
-    sel = s.kind == 0
-    ke = 0.5 * float((s.mass[sel] * (s.vel[sel] ** 2).sum(1)).sum()
-                     + (s.inertia[sel] * (s.omega[sel] ** 2).sum(1)).sum())
+    ke = eng.kinetic_energy(kind=0)
     return ke / (max(n_grains, 1) * scene.grain_mass * g * scene.grains.diameter)
 
 
