@@ -205,24 +205,12 @@ friction = 0.5
 def tiny_pile():
     """80 grains in a 5 mm tube: a jittered simple-cubic column (no overlap
     by construction) collapsed under gravity."""
+    from conftest import collapsed_lattice_pile
+
     from ftlab.sim.scene import scene_from_dict
 
     sc = scene_from_dict(tomllib.loads(_FT_SCENE))
-    a, R = 0.5e-3, 2.5e-3
-    s = 1.04 * 2 * a
-    g = np.arange(-R, R, s) + 0.5 * s
-    X, Y, Z = np.meshgrid(g, g, a * 1.02 + s * np.arange(40), indexing="ij")
-    P = np.c_[X.ravel(), Y.ravel(), Z.ravel()]
-    P = P[np.hypot(P[:, 0], P[:, 1]) < R - 1.03 * a]
-    P = P[np.lexsort((P[:, 1], P[:, 0], P[:, 2]))][:80]
-    P += np.random.default_rng(5).uniform(-0.015, 0.015, P.shape) * 2 * a
-    st = State.spheres(P, a, 2500.0, seed=3)
-    eng = Engine(st, sc.engine_params(), threads=1)
-    for _ in range(30):
-        eng.run(2500)
-        if eng.kinetic_energy() / (st.n * sc.grain_mass * 9.81 * 2 * a) < 1e-5:
-            break
-    return sc, eng.state
+    return sc, collapsed_lattice_pile(sc, 80, 2.5e-3)
 
 
 def _cycle(tiny_pile, dilation):

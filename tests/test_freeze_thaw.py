@@ -57,28 +57,15 @@ def pile_dir(tmp_path_factory):
     settle (cheaper than a pour; the pile is random after the collapse)."""
     import tomllib
 
-    from ftlab.sim.engine import Engine
+    from conftest import collapsed_lattice_pile
+
     from ftlab.sim.io import save_snapshot
     from ftlab.sim.scene import scene_from_dict
-    from ftlab.sim.state import State
 
     d = tmp_path_factory.mktemp("ftpile")
     sc = scene_from_dict(tomllib.loads(SCENE.format(n=N_SMALL)))
-    a, R = 0.5e-3, 3e-3
-    s = 1.04 * 2 * a
-    g = np.arange(-R, R, s) + 0.5 * s
-    X, Y, Z = np.meshgrid(g, g, a * 1.02 + s * np.arange(40), indexing="ij")
-    P = np.c_[X.ravel(), Y.ravel(), Z.ravel()]
-    P = P[np.hypot(P[:, 0], P[:, 1]) < R - 1.03 * a]
-    P = P[np.lexsort((P[:, 1], P[:, 0], P[:, 2]))][:N_SMALL]
-    P += np.random.default_rng(5).uniform(-0.015, 0.015, P.shape) * 2 * a
-    st = State.spheres(P, a, 2500.0, seed=3)
-    eng = Engine(st, sc.engine_params(), threads=1)
-    for _ in range(30):
-        eng.run(2500)
-        if eng.kinetic_energy() / (st.n * sc.grain_mass * 9.81 * 2 * a) < 1e-5:
-            break
-    save_snapshot(d / "pile.npz", eng.state)
+    pile = collapsed_lattice_pile(sc, N_SMALL, 3e-3)
+    save_snapshot(d / "pile.npz", pile)
     return d
 
 
