@@ -166,9 +166,10 @@ def test_gather_counts_cycles_that_did_not_settle(tmp_path):
     (run / "overrides.json").write_text('{"freeze_thaw.settle_ke": 1e-4}')
     (run / "status.json").write_text('{"state": "done", "wall_s": 1.5}')
     (run / "out" / "cycles.csv").write_text(
-        "cycle,eta_bulk,static\n0,0.57,\n1,0.58,0\n2,0.585,1\n3,0.59,0\n")
+        "cycle,eta_bulk,static,cpu_s\n0,0.57,,9.0\n1,0.58,0,1.25\n2,0.585,1,2.5\n3,0.59,0,0.25\n")
     row = gather(tmp_path).iloc[0]
     assert row["cycles_not_static"] == 2 and row["cycles"] == 3
+    assert row["cpu_s"] == 4.0          # the cycles' CPU seconds, the start (cycle 0) left out
 
 
 def test_freeze_thaw_typo_stops_before_running(tmp_path):

@@ -3,7 +3,7 @@
     python benchmarks/speed_accuracy/summarize.py SWEEP_OUT [--ref KEY=VALUE ...] [--plot FILE]
 
 Groups the runs of ``SWEEP_OUT/results.csv`` by their overridden keys (the
-seed aside) and prints, per setting: runs, wall seconds per run (median),
+seed aside) and prints, per setting: runs, CPU seconds of the cycles per run (median; wall seconds for runs that did not record them),
 eta_bulk at cycle 0 and at the last cycle (mean and seed-to-seed standard
 deviation), the change over the run, and its difference from the reference
 setting (``--ref``; default the smallest time step).
@@ -84,6 +84,10 @@ def summarize(out: Path, ref: dict | None = None) -> pd.DataFrame:
     cyc = pd.read_csv(out / "cycles.csv") if (out / "cycles.csv").exists() else pd.DataFrame()
     keys = _setting_keys(res)
     res["d_eta"] = res["eta_bulk_final"] - res["eta_bulk_0"]
+    # the cost: CPU seconds of the cycles where the runs recorded them (a busy
+    # machine does not inflate those), else the run's wall seconds
+    use_cpu = "cpu_s" in res and res["cpu_s"].notna().all()
+    res["cost_s"] = res["cpu_s"] if use_cpu else res["wall_s"]
     if not ref:
         ref = {"time.dt_fraction": res["time.dt_fraction"].min()} if "time.dt_fraction" in res else {}
     is_ref = np.ones(len(res), bool)
@@ -105,7 +109,7 @@ def summarize(out: Path, ref: dict | None = None) -> pd.DataFrame:
         vals = vals if isinstance(vals, tuple) else (vals,)
         row = dict(zip(keys, vals))
         row["runs"] = len(g)
-        row["wall_s"] = float(np.median(g["wall_s"]))
+        row["cost_s"] = float(np.median(g["cost_s"]))
         row["is_ref"] = g.index.equals(ref_runs.index)
         for col in ("eta_bulk_0", "eta_bulk_final", "d_eta"):
             row[col] = float(g[col].mean())
@@ -128,8 +132,9 @@ def summarize(out: Path, ref: dict | None = None) -> pd.DataFrame:
             row.update({f"fit_{k}": v for k, v in _seed_mean_fit(cyc, set(g["run"])).items()})
         rows.append(row)
     t = pd.DataFrame(rows)
-    t["cost_vs_ref"] = t["wall_s"] / float(t.loc[t["is_ref"], "wall_s"].iloc[0])
+    t["cost_vs_ref"] = t["cost_s"] / float(t.loc[t["is_ref"], "cost_s"].iloc[0])
     t.attrs["keys"] = keys
+    t.attrs["cost"] = "CPU s/run" if use_cpu else "wall s/run"
     return t
 
 
@@ -145,13 +150,13 @@ def markdown(t: pd.DataFrame) -> str:
     """The table for docs/speed_accuracy.md."""
     keys = t.attrs.get("keys") or [c for c in t.columns if "." in c]
     fits = "fit_eta_inf" in t
-    head = ["setting", "runs", "wall s/run", "cost vs ref", "η0", "η last", "η last − ref",
+    head = ["setting", "runs", t.attrs.get("cost", "wall s/run"), "cost vs ref", "η0", "η last", "η last − ref",
             "change − ref"] + (["η∞ (seed mean)", "τ (seed mean)"] if fits else [])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for _, r in t.iterrows():
         lab = _label(r, keys) + (" (ref)" if r["is_ref"] else "")
         p = "" if r["paired"] else " (unpaired)"
-        cells = [lab, f"{int(r['runs'])}", f"{r['wall_s']:.0f}", f"{r['cost_vs_ref']:.2f}",
+        cells = [lab, f"{int(r['runs'])}", f"{r['cost_s']:.0f}", f"{r['cost_vs_ref']:.2f}",
                  _pm(r["eta_bulk_0"], r["eta_bulk_0_sd"]), _pm(r["eta_bulk_final"], r["eta_bulk_final_sd"]),
                  _pm(r["eta_bulk_final_minus_ref"], r["eta_bulk_final_minus_ref_se"], "+.4f") + p,
                  _pm(r["d_eta_minus_ref"], r["d_eta_minus_ref_se"], "+.4f") + p]
@@ -180,14 +185,15 @@ def plot(t: pd.DataFrame, path: Path, title: str) -> None:
 
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
     ax.axhline(0.0, color="0.6", lw=0.8)
-    ax.errorbar(t["wall_s"], t["eta_bulk_final_minus_ref"], yerr=t["eta_bulk_final_minus_ref_se"],
+    ax.errorbar(t["cost_s"], t["eta_bulk_final_minus_ref"], yerr=t["eta_bulk_final_minus_ref_se"],
                 fmt="o", capsize=3)
     for _, row in t.iterrows():
-        ax.annotate(short(row), (row["wall_s"], row["eta_bulk_final_minus_ref"]), fontsize=7,
+        ax.annotate(short(row), (row["cost_s"], row["eta_bulk_final_minus_ref"]), fontsize=7,
                     xytext=(5, -3), textcoords="offset points")
-    lo, hi = float(t["wall_s"].min()), float(t["wall_s"].max())
+    lo, hi = float(t["cost_s"].min()), float(t["cost_s"].max())
     ax.set_xlim(lo - 0.05 * (hi - lo + 1), hi + 0.45 * (hi - lo + 1))
-    ax.set_xlabel("wall seconds per run (1 core)")
+    ax.set_xlabel(("CPU" if t.attrs.get("cost", "").startswith("CPU") else "wall")
+                  + " seconds per run (1 core)")
     ax.set_ylabel("η_bulk after the last cycle − reference (±1 s.e.)")
     ax.set_title(title)
     fig.tight_layout()

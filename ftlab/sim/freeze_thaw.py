@@ -54,7 +54,7 @@ __all__ = ["FreezeThawConfig", "run_protocol", "run_cycle", "void_params", "CYCL
 CYCLE_COLUMNS = ("cycle", "eta_bulk", "eta_height", "eta_core", "sigma_v", "mu_v", "k", "n_bulk",
                  "H_top_mm", "rise_mm", "rise_ramp_mm", "voids_per_grain", "links_per_grain",
                  "n_voids", "n_links", "n_grains", "void_radius_median_d", "min_gap_d",
-                 "settle_steps", "static", "ke_end_mgd", "steps", "wall_s", "t_voids_s",
+                 "settle_steps", "static", "ke_end_mgd", "steps", "wall_s", "cpu_s", "t_voids_s",
                  "t_freeze_s", "t_thaw_s", "t_settle_s", "t_measure_s")
 
 
@@ -471,7 +471,9 @@ def _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads):
     man = json.loads(man_path.read_text()) if (resume and man_path.exists()) else {}
     timings = man.get("timings_s", {})
     wall_before = float(man.get("wall_s", 0.0)) if rows else 0.0
+    cpu_before = float(man.get("cpu_s", 0.0)) if rows else 0.0
     t_start = _time.perf_counter()
+    c_start = _time.process_time()
     total_steps = sum(int(float(r["steps"])) for r in rows)
 
     def manifest(done):
@@ -479,12 +481,16 @@ def _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads):
             "kind": "freeze_thaw", "versions": versions(), "seed": scene.seed,
             "scene": str(scene_path), "scene_resolved": toml, "cycles_done": done,
             "cycles_planned": cfg.cycles, "steps": total_steps, "dt_s": scene.resolved_dt(),
-            "wall_s": wall_before + _time.perf_counter() - t_start, "timings_s": timings,
+            "wall_s": wall_before + _time.perf_counter() - t_start,
+            # CPU seconds of this process (all its threads): the cost measure that a
+            # busy machine does not inflate
+            "cpu_s": cpu_before + _time.process_time() - c_start, "timings_s": timings,
             "threads": _threads(threads), "host": host(),
             "complete": done >= cfg.cycles})
 
     if not rows:
         t0 = _time.perf_counter()
+        c0 = _time.process_time()
         if cfg.pile:
             p = Path(cfg.pile)
             if not p.is_absolute():
@@ -501,7 +507,8 @@ def _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads):
         t1 = _time.perf_counter()
         row, cells = measure(st, scene, cfg)
         t_meas = _time.perf_counter() - t1
-        row.update(cycle=0, steps=pile_steps, wall_s=t_pile + t_meas, t_measure_s=t_meas,
+        row.update(cycle=0, steps=pile_steps, wall_s=t_pile + t_meas,
+                   cpu_s=_time.process_time() - c0, t_measure_s=t_meas,
                    t_settle_s=t_pile)
         save_snapshot(out / "snapshots" / "cycle_000.npz", st, extra={"cycle": 0})
         if cfg.write_cells:
@@ -524,6 +531,7 @@ def _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads):
     try:
         for n in range(done + 1, cfg.cycles + 1):
             tc = _time.perf_counter()
+            cc = _time.process_time()
             st, _ = load_snapshot(out / "snapshots" / f"cycle_{n - 1:03d}.npz")
             st2, info = run_cycle(st, scene, cfg, threads=threads)
             t1 = _time.perf_counter()
@@ -532,6 +540,7 @@ def _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads):
             row.update(info)
             row["cycle"] = n
             row["wall_s"] = _time.perf_counter() - tc
+            row["cpu_s"] = _time.process_time() - cc
             all_static &= bool(info["static"])
             save_snapshot(out / "snapshots" / f"cycle_{n:03d}.npz", st2, extra={"cycle": n})
             if cfg.write_cells:

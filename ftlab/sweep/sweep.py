@@ -356,6 +356,10 @@ def gather(out: str | os.PathLike, *, parquet: bool = False) -> pd.DataFrame:
                     row[f"{col}_0"] = float(c[col].iloc[0])
                     row[f"{col}_final"] = float(last[col])
             row["cycles"] = int(last["cycle"]) if "cycle" in c else len(c) - 1
+            if "cpu_s" in c:
+                # CPU seconds of the cycles (the pour or the loaded pile, cycle 0, excluded)
+                row["cpu_s"] = float(c.loc[c["cycle"] > 0, "cpu_s"].sum()) if "cycle" in c \
+                    else float(c["cpu_s"].iloc[1:].sum())
             if "static" in c:
                 # cycles whose settle hit settle_max_steps (cycle 0, the pour, has no entry)
                 flags = pd.to_numeric(c["static"], errors="coerce").iloc[1:]
