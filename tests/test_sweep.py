@@ -199,3 +199,45 @@ def test_relative_pile_of_the_base_scene_still_found(tmp_path):
     for _, run_dir in runs:
         pile = tomllib.loads((run_dir / "scene.toml").read_text())["freeze_thaw"]["pile"]
         assert Path(pile) == (tmp_path / "base" / "pile.npz").resolve()
+
+
+def _alive(pid):
+    """True while pid runs (a zombie waiting for its reaper counts as gone)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            state = [ln for ln in f if ln.startswith("State:")][0]
+        return "zombie" not in state and "Z" not in state.split()[1]
+    except (FileNotFoundError, IndexError):
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_workers_die_with_a_killed_sweep(tmp_path):
+    # a point that runs long (its static test never passes before max_time)
+    p = _write(tmp_path, 'base = "tiny.toml"\nrunner = "pile"\nseeds = [1]\n'
+                         '[[points]]\n"prep.ke_threshold" = 1e-30\n"prep.max_time" = 30.0\n')
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "ftlab", "sweep", str(p), "--out", str(out), "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        pid = None
+        deadline = time.time() + 120
+        while pid is None and time.time() < deadline and proc.poll() is None:
+            for d in (out / "runs").glob("p*"):
+                try:
+                    pid = json.loads((d / "status.json").read_text()).get("pid")
+                except (FileNotFoundError, json.JSONDecodeError):
+                    pass
+            time.sleep(0.2)
+        assert pid is not None and _alive(pid), "the run never started"
+        os.kill(proc.pid, signal.SIGKILL)       # the sweep alone, not its process group
+        proc.wait()
+        deadline = time.time() + 20
+        while _alive(pid) and time.time() < deadline:
+            time.sleep(0.2)
+        assert not _alive(pid), "the worker outlived its sweep"
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass

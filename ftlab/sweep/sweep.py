@@ -29,6 +29,8 @@ import hashlib
 import itertools
 import json
 import os
+import signal
+import sys
 import time
 import tomllib
 from concurrent.futures import ProcessPoolExecutor
@@ -158,6 +160,37 @@ def apply_overrides(scene: dict, overrides: dict, where: str = "sweep") -> dict:
 
 # ---------------------------------------------------------------- running
 
+def _worker_init(parent_pid: int) -> None:
+    """A local worker dies with the sweep that started it.
+
+    Killing the sweep alone (``kill PID``, a batch system's time limit) would
+    otherwise leave its workers running their points, orphaned, and a resumed
+    sweep would start a second writer on the same run folders. Linux: the
+    kernel sends SIGTERM when the parent dies (PR_SET_PDEATHSIG); elsewhere a
+    thread looks for a new parent every 2 s. The run's checkpoints keep what
+    it had finished.
+    """
+    import threading
+
+    armed = False
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            armed = ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            armed = False
+    if os.getppid() != parent_pid:  # the sweep died before this worker got here
+        os._exit(1)
+    if not armed:
+        def watch():
+            while os.getppid() == parent_pid:
+                time.sleep(2.0)
+            os._exit(1)
+
+        threading.Thread(target=watch, daemon=True, name="ftlab-parent-watch").start()
+
+
 def _execute(run_dir: str, runner: str, threads: int | None) -> dict:
     """Run one point in `run_dir` (top-level so that it pickles to any worker).
 
@@ -171,7 +204,8 @@ def _execute(run_dir: str, runner: str, threads: int | None) -> dict:
     out_dir = run_dir / "out"
     t0 = time.time()
     resume = out_dir.exists()
-    write_json(status_path, {"state": "running", "started": t0, "host": socket.gethostname(), "resumed": resume})
+    write_json(status_path, {"state": "running", "started": t0, "host": socket.gethostname(),
+                             "pid": os.getpid(), "resumed": resume})
     try:
         if threads:
             import numba
@@ -293,7 +327,8 @@ def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int | None = 
         elif todo:
             import multiprocessing as mp
 
-            with ProcessPoolExecutor(max_workers=n_parallel, mp_context=mp.get_context("spawn")) as ex:
+            with ProcessPoolExecutor(max_workers=n_parallel, mp_context=mp.get_context("spawn"),
+                                     initializer=_worker_init, initargs=(os.getpid(),)) as ex:
                 futs = {ex.submit(_execute, str(d), spec.runner, threads): (p, d) for p, d in todo}
                 for fut in cf_as_completed(futs):
                     _collect(fut, futs[fut][1], bar)
