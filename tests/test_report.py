@@ -360,3 +360,23 @@ def test_a_crash_in_fit_global_is_a_note(inputs, tmp_path, monkeypatch):
                        tmp_path / "r")
     assert any("fit_global raised AttributeError" in n for n in res["notes"])
     assert len(res["fits"]) == 2 and res["global_fits"] == {}  # the single fits are still there
+
+
+def test_rebuild_drops_the_old_report_s_stale_figures(inputs, tmp_path):
+    # first with a simulation (its figures and tables), then --force without one
+    out = tmp_path / "r"
+    first = build_report([ExperimentInput(inputs["eta_loose"])], [SimulationInput(inputs["run_loose"])], out)
+    gone_f = sorted(set(first["figures"]) - {"eta_experiment"})
+    assert gone_f and all((out / "figures" / f"{n}.png").exists() for n in gone_f)
+    (out / "figures" / "mine.png").write_bytes(b"not ftlab's")      # a user's file stays
+    second = build_report([ExperimentInput(inputs["eta_loose"])], [], out, force=True)
+    stale_f = set(first["figures"]) - set(second["figures"])
+    stale_t = set(first["tables"]) - set(second["tables"])
+    assert stale_f and stale_t
+    for n in stale_f:
+        assert not (out / "figures" / f"{n}.png").exists() and not (out / "figures" / f"{n}.pdf").exists()
+    for n in stale_t:
+        assert not (out / "tables" / f"{n}.csv").exists()
+    for n in second["figures"]:
+        assert (out / "figures" / f"{n}.png").exists()
+    assert (out / "figures" / "mine.png").read_bytes() == b"not ftlab's"

@@ -67,6 +67,28 @@ def _guard_out(out: Path, record: dict, force: bool) -> None:
                          "choose another --out, or pass --force to write into it")
 
 
+def _previous_outputs(out: Path) -> tuple[list[str], list[str]]:
+    """The figures and tables a previous report in ``out`` listed (its report.json)."""
+    try:
+        old = json.loads((out / "report.json").read_text())
+    except (FileNotFoundError, NotADirectoryError, json.JSONDecodeError):
+        return [], []
+    return list(old.get("figures") or []), list(old.get("tables") or [])
+
+
+def _drop_stale(out: Path, previous: tuple[list[str], list[str]], figures: list[str],
+                tables: list[str]) -> None:
+    """Remove what an earlier report in ``out`` wrote and this one did not (a
+    section now left out must not leave its old figure beside the new page).
+    Only files that report listed are touched."""
+    old_figs, old_tabs = previous
+    for name in set(old_figs) - set(figures):
+        for ext in ("png", "pdf"):
+            (out / "figures" / f"{name}.{ext}").unlink(missing_ok=True)
+    for name in set(old_tabs) - set(tables):
+        (out / "tables" / f"{name}.csv").unlink(missing_ok=True)
+
+
 def _pcell(pd_: dict | None) -> str:
     """A parameter of a fit JSON as 'value ± stderr', '0 (fixed)' or '—'."""
     pd_ = pd_ or {}
@@ -576,6 +598,7 @@ def build_report(experiments=(), simulations=(), out=".", *, paper_reference: bo
     record = _inputs_record(exps, sims, options)
     key = record["digest"]  # what the guard compares: the inputs named, and the options
     _guard_out(out, record, force)
+    previous = _previous_outputs(out)
     out.mkdir(parents=True, exist_ok=True)
     R = _Report(out, paper_reference)
     for s in [*exps, *sims]:
@@ -621,6 +644,7 @@ def build_report(experiments=(), simulations=(), out=".", *, paper_reference: bo
         "global_fits": {k: v["dict"] for k, v in R.global_fits.items()},
         "figures": R.figures, "tables": R.tables, "notes": R.notes, "versions": versions(),
     })
+    _drop_stale(out, previous, R.figures, R.tables)
     return {"html": out / "report.html", "fits": fits_json,
             "global_fits": {k: v["dict"] for k, v in R.global_fits.items()},
             "figures": R.figures, "tables": R.tables, "notes": R.notes}
