@@ -153,10 +153,10 @@ def _read_heights(path):
     import json
     from pathlib import Path
 
-    from ftlab.imaging.io import _read_csv
+    from ftlab.tables import read_table
 
     p = Path(path)
-    df = _read_csv(p, ("time_s", "h_grain_mm", "grain_ok"), "heights")
+    df = read_table(p, ("time_s", "h_grain_mm", "grain_ok"), "a heights table")
     for col in ("grain_ok", "water_ok"):
         if col in df:
             df[col] = df[col].astype(str).str.lower().isin(["true", "1", "1.0"])

@@ -11,11 +11,12 @@ import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Iterator
 
 import numpy as np
 
 from ftlab.errors import InputError
+from ftlab.tables import read_table
 
 IMAGE_EXT = (".png", ".tif", ".tiff")
 VIDEO_EXT = (".avi", ".mp4", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".wmv")
@@ -165,26 +166,6 @@ def read_frame(path) -> tuple[np.ndarray | None, str]:
     return decode(raw)
 
 
-def _read_csv(path, required: Sequence[str], what: str):
-    import pandas as pd
-
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{p}: {what} file not found")
-    try:
-        df = pd.read_csv(p)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise InputError(f"{p}: not a readable CSV ({str(exc).splitlines()[0]})") from None
-    df.columns = [str(c).strip() for c in df.columns]
-    missing = [c for c in required if c not in df.columns]
-    if missing:
-        raise InputError(f"{p}: column '{missing[0]}' is missing; expected {', '.join(required)}; "
-                         f"columns found: {', '.join(df.columns) or '(none)'}")
-    if len(df) == 0:
-        raise InputError(f"{p}: no rows")
-    return df
-
-
 def _numeric(df, col, path):
     import pandas as pd
 
@@ -210,7 +191,7 @@ def frame_times(source: FrameSource, times=None, fps: float | None = None) -> np
             raise InputError(f"times: expected {n} values (one per frame), got shape {t.shape}")
         return t
     if times is not None:
-        df = _read_csv(times, ("file", "time_s"), "times")
+        df = read_table(times, ("file", "time_s"), "a frame times table")
         t = _numeric(df, "time_s", times)
         lut = {}
         for f, v in zip(df["file"].astype(str), t):
@@ -238,7 +219,7 @@ def frame_times(source: FrameSource, times=None, fps: float | None = None) -> np
 
 def read_temperature(path):
     """Temperature log ``time_s, T_pile_C[, T_air_C]`` -> DataFrame sorted by time."""
-    df = _read_csv(path, ("time_s", "T_pile_C"), "temperature")
+    df = read_table(path, ("time_s", "T_pile_C"), "a temperature table")
     import pandas as pd
 
     out = pd.DataFrame({"time_s": _numeric(df, "time_s", path), "T_pile_C": _numeric(df, "T_pile_C", path)})

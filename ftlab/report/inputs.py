@@ -19,6 +19,7 @@ import pandas as pd
 from ftlab.errors import FtlabError, InputError
 from ftlab.provenance import sha256
 from ftlab.reference import classify_start
+from ftlab.tables import read_table
 
 ETA_COLUMNS = ("cycle", "eta")
 HEIGHTS_COLUMNS = ("time_s", "h_grain_mm", "h_water_mm")
@@ -59,26 +60,6 @@ class InputFile:
     def of(cls, role: str, path: Path) -> "InputFile":
         path = Path(path)
         return cls(role, path, sha256(path), path.stat().st_size)
-
-
-def read_csv(path: Path, required: tuple[str, ...], what: str) -> pd.DataFrame:
-    """Read a CSV table, checking that its required columns are there."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: {what} not found")
-    try:
-        df = pd.read_csv(path)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot be read as a CSV table ({str(exc).splitlines()[0]})") from None
-    missing = [c for c in required if c not in df.columns]
-    if missing:
-        raise InputError(
-            f"{path}: column {missing[0]!r} is missing for {what}; "
-            f"expected {', '.join(required)}; columns found: {', '.join(map(str, df.columns))}"
-        )
-    if len(df) == 0:
-        raise InputError(f"{path}: {what} has no rows")
-    return df
 
 
 def _finite(df: pd.DataFrame, cols, path: Path) -> None:
@@ -182,14 +163,14 @@ def load_experiment(inp: ExperimentInput) -> ExperimentSeries:
     heights = None
     kind = table_kind(path)
     if kind == "eta":
-        eta = read_csv(path, ETA_COLUMNS, "an eta table")
+        eta = read_table(path, ETA_COLUMNS, "an eta table")
         files.append(InputFile.of("eta(n) table", path))
         source = f"{path.name}: columns cycle, eta" + (", eta_err" if "eta_err" in eta.columns else "")
         if inp.heights is not None:
-            heights = read_csv(Path(inp.heights), HEIGHTS_COLUMNS, "a heights table")
+            heights = read_table(Path(inp.heights), HEIGHTS_COLUMNS, "a heights table")
             files.append(InputFile.of("heights table", Path(inp.heights)))
     else:
-        heights = read_csv(path, HEIGHTS_COLUMNS, "a heights table")
+        heights = read_table(path, HEIGHTS_COLUMNS, "a heights table")
         files.append(InputFile.of("heights table", path))
         if inp.eta0 is None and inp.grain_mass_g is None:
             raise InputError(f"{path}: a heights table needs --eta0 X or --grain-mass-g M to give eta(n)")
@@ -274,7 +255,7 @@ def load_simulation(inp: SimulationInput) -> SimulationRun:
     if not run.is_dir():
         raise InputError(f"{run}: simulation RUN folder not found (expected the --out folder of `ftlab sim run`)")
     cpath = run / "cycles.csv"
-    cycles = read_csv(cpath, ("cycle", inp.eta_col), f"a simulation's cycles table (--sim-eta {inp.eta_col})")
+    cycles = read_table(cpath, ("cycle", inp.eta_col), f"a simulation's cycles table (--sim-eta {inp.eta_col})")
     _finite(cycles, ("cycle", inp.eta_col), cpath)
     cycles = cycles.sort_values("cycle").reset_index(drop=True)
     files = [InputFile.of("simulation cycles", cpath)]
@@ -310,6 +291,6 @@ def load_simulation(inp: SimulationInput) -> SimulationRun:
 
 
 def read_cells(path: Path) -> pd.DataFrame:
-    df = read_csv(path, ("volume", "bulk"), "a Voronoi cells table")
+    df = read_table(path, ("volume", "bulk"), "a Voronoi cells table")
     _finite(df, ("volume", "bulk"), path)
     return df
