@@ -1,6 +1,6 @@
 """Summarise a speed-accuracy sweep: CPU time against the error in eta.
 
-    python benchmarks/speed_accuracy/summarize.py SWEEP_OUT [--ref KEY=VALUE ...] [--plot FILE]
+    python benchmarks/speed_accuracy/summarize.py SWEEP_OUT [SWEEP_OUT ...] [--ref KEY=VALUE ...] [--plot FILE]
 
 Groups the runs of ``SWEEP_OUT/results.csv`` by their overridden keys (the
 seed aside) and prints, per setting: runs, CPU seconds of the cycles per run (median; wall seconds for runs that did not record them),
@@ -78,10 +78,14 @@ def _seed_mean_fit(cyc: pd.DataFrame, runs) -> dict:
     return out
 
 
-def summarize(out: Path, ref: dict | None = None) -> pd.DataFrame:
-    res = pd.read_csv(out / "results.csv")
+def summarize(out, ref: dict | None = None) -> pd.DataFrame:
+    """``out``: one sweep folder or several (their runs are pooled: a key one
+    sweep did not override is blank there, i.e. its base scene's value)."""
+    outs = [Path(out)] if isinstance(out, (str, Path)) else [Path(o) for o in out]
+    res = pd.concat([pd.read_csv(o / "results.csv") for o in outs], ignore_index=True)
     res = res[res["status"] == "done"].copy()
-    cyc = pd.read_csv(out / "cycles.csv") if (out / "cycles.csv").exists() else pd.DataFrame()
+    cyc = [pd.read_csv(o / "cycles.csv") for o in outs if (o / "cycles.csv").exists()]
+    cyc = pd.concat(cyc, ignore_index=True) if cyc else pd.DataFrame()
     keys = _setting_keys(res)
     res["d_eta"] = res["eta_bulk_final"] - res["eta_bulk_0"]
     # the cost: CPU seconds of the cycles where the runs recorded them (a busy
@@ -202,7 +206,7 @@ def plot(t: pd.DataFrame, path: Path, title: str) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("out", type=Path)
+    ap.add_argument("out", type=Path, nargs="+", help="sweep folder(s); several are pooled")
     ap.add_argument("--ref", action="append", metavar="KEY=VALUE",
                     help="the reference setting (repeat for several keys)")
     ap.add_argument("--plot", type=Path, default=None)
@@ -212,7 +216,7 @@ def main() -> None:
     print(markdown(t))
     if a.plot:
         plot(t, a.plot, a.title)
-    (a.out / "summary.json").write_text(json.dumps(t.to_dict(orient="records"), indent=1, default=float))
+    (a.out[0] / "summary.json").write_text(json.dumps(t.to_dict(orient="records"), indent=1, default=float))
 
 
 if __name__ == "__main__":
