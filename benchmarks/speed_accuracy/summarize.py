@@ -50,7 +50,7 @@ def _setting_keys(res):
 def _label(row, keys):
     """The setting's name: its swept keys, less the step counts scaled with dt."""
     main = [k for k in keys if not k.endswith(("_steps", "_chunk"))] or keys
-    return ", ".join(f"{k.split('.')[-1]}={row[k]:g}" for k in main if pd.notna(row[k]))
+    return ", ".join(f"{k.split('.')[-1].removesuffix('_steps')}={row[k]:g}" for k in main if pd.notna(row[k]))
 
 
 def _seed_mean_fit(cyc: pd.DataFrame, runs) -> dict:
