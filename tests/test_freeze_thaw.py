@@ -133,7 +133,8 @@ def test_one_cycle_end_to_end(pile_dir):
     man = json.loads((run / "manifest.json").read_text())
     assert man["steps"] == sum(int(r["steps"]) for r in rows) and man["seed"] == 3
     assert man["complete"] is True
-    # CPU seconds: the manifest's total is the cycles' sum plus the start (pile + measure)
+    # CPU seconds: the manifest's total is the sum of the rows (cycle 0: loading the pile and
+    # measuring it), up to the bookkeeping between them
     cpu = [float(r["cpu_s"]) for r in rows]
     assert all(c >= 0 for c in cpu) and cpu[1] > 0
     assert man["cpu_s"] == pytest.approx(sum(cpu), rel=0.05, abs=0.5)

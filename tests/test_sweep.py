@@ -206,7 +206,7 @@ def _alive(pid):
     try:
         with open(f"/proc/{pid}/status") as f:
             state = [ln for ln in f if ln.startswith("State:")][0]
-        return "zombie" not in state and "Z" not in state.split()[1]
+        return state.split()[1] != "Z"
     except (FileNotFoundError, IndexError):
         return False
 
