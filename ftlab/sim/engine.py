@@ -13,11 +13,13 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ftlab.errors import InputError, NumericalError
+from ftlab.sim import _contacts as KC
 from ftlab.sim import _kernels as K
 from ftlab.sim.state import PARTICLE_FIELDS, State, spatial_order
 
 MODELS = {"linear": 0, "hertz": 1}
 PARALLEL_MIN_PER_THREAD = 400  # particles per thread below which fewer threads are used
+INNER_SKIN_DIV = 15.0  # default inner_skin = skin / this (0.01 d at the paper scenes' 0.15 d skin)
 
 
 def zeta_from_restitution(e):
@@ -373,15 +375,27 @@ class Engine:
     """
 
     def __init__(self, state: State, params: Params, *, threads: int | None = None,
-                 sort_every: int = 0):
+                 sort_every: int = 0, contact_list: bool = True, inner_skin: float | None = None):
         """``sort_every`` > 0: every time the step count passes a multiple of
         it, `sort_spatially` puts the particles back in cell order (as LAMMPS
         sorts its atoms every 1000 steps): a pour scrambles the rows, and
         neighbours far apart in memory cost cache misses on one thread and
         cache-line traffic between threads. The rows of ``state`` are then
         permuted in place (ids, histories, bonds and drag travel along):
-        leave it 0 when the caller keeps row indices."""
+        leave it 0 when the caller keeps row indices.
+
+        ``contact_list`` (default True): step with the inner contact list of
+        `ftlab.sim._contacts` (same physics, vectorised contact law; the
+        results agree with the neighbour-list pass of `ftlab.sim._kernels`,
+        ``contact_list=False``, to round-off). ``inner_skin`` (m, default
+        skin / 15): the inner list's skin; it sets only the speed."""
         import numba
+
+        self.contact_list = bool(contact_list)
+        self._inner_skin_given = inner_skin
+        if inner_skin is not None and not (inner_skin > 0 and inner_skin <= params.skin):
+            raise InputError(f"engine: inner_skin = {inner_skin}, expected 0 < inner_skin <= skin "
+                             f"({params.skin:g} m)")
 
         self.params = params
         self.sort_every = int(sort_every)
@@ -431,7 +445,10 @@ class Engine:
         self._ovmax = np.zeros(T)
         self._energy = np.zeros(T)
         self._scal = np.zeros(1)
-        self._counters = np.zeros(3, np.int64)
+        self._counters = np.zeros(5, np.int64)
+        self._disp_in = np.zeros((n, 3))
+        self._dmax_in = np.zeros(T)
+        self._cl = None          # inner contact-list arrays, allocated on first use
         self._M = 16
         self._nbr = np.zeros((n, self._M), np.int64)
         self._nn = np.zeros(n, np.int64)
@@ -702,7 +719,28 @@ class Engine:
         finally:
             numba.set_num_threads(prev)
 
+    @property
+    def inner_skin(self) -> float:
+        """The inner contact list's skin (m)."""
+        g = self._inner_skin_given
+        return float(g) if g is not None else self.params.skin / INNER_SKIN_DIV
+
+    def _cl_arrays(self, npair, nwall):
+        """(Re)allocate the inner contact-list blocks for at least npair pair
+        and nwall wall slots."""
+        B = KC.BLK
+        cl = self._cl
+        nbp = max(1, -(-int(npair) // B))
+        nbw = max(1, -(-int(nwall) // B))
+        if cl is None or cl["pw"].shape[0] < nbp or cl["ww"].shape[0] < nbw:
+            cl = {"pw": np.zeros((nbp, KC.NF * B)), "pi": np.zeros((nbp, KC.NI * B), np.int64),
+                  "ww": np.zeros((nbw, KC.NF * B)), "wi": np.zeros((nbw, KC.NI * B), np.int64)}
+            self._cl = cl
+        return cl
+
     def _advance_inner(self, nsteps):
+        if self.contact_list:
+            return self._advance_contacts(nsteps)
         s, p = self._s, self.params
         done = 0
         pending = False
@@ -728,6 +766,46 @@ class Engine:
                 return done, 2
         self.stats["list_builds"] += int(self._counters[0])
         self._counters[0] = 0
+        return done, 0
+
+    def _advance_contacts(self, nsteps):
+        s, p = self._s, self.params
+        if self._cl is None:
+            # room for every list entry and one wall slot per particle and wall:
+            # grown on demand (code 3)
+            self._cl_arrays(int(self._nn.sum()) + 64, s.n * max(1, p.container.n_walls) // 4 + 64)
+        done = 0
+        pending = False
+        while done < nsteps:
+            self._ovmax[:] = 0
+            cl = self._cl_arrays(0, 0)
+            k, code = KC.advance_c(
+                nsteps - done, True, pending, p.dt, p.skin, self.inner_skin, s.pos, s.vel, s.omega,
+                s.radius, s.mass, s.inertia, self._inv_mass, self._inv_inertia, s.kind,
+                self._cmask, self._nbr, self._nn, self._shear, self._chunk_a, self._chunk_b,
+                self._ptab, self._wtab, self._model, self._use_t, self._use_r, self._box,
+                self._per, self._planes, self._cyl_r, s.wall_hist, p.gravity, self._drag,
+                self._use_drag, self._bij, self._bk, self._br0, s.force, s.torque, self._disp,
+                self._disp_in, self._dmax, self._dmax_in, self._ovmax, self._energy, self._scal,
+                self._radius_at_build, self._counters, cl["pw"], cl["pi"], cl["ww"], cl["wi"],
+                self._fbuf, self._tbuf, self._bchunk)
+            done += k
+            if code == 1:
+                self._grow(int(self._counters[2]))
+                self._rebuild_now()
+                pending = True
+                continue
+            if code == 3:
+                self._cl_arrays(int(self._counters[3] * 1.25) + 64, int(self._counters[4] * 1.25) + 64)
+                pending = True
+                continue
+            pending = False
+            if code == 2:
+                return done, 2
+        self.stats["list_builds"] += int(self._counters[0])
+        self.stats["inner_builds"] = self.stats.get("inner_builds", 0) + int(self._counters[1])
+        self._counters[0] = 0
+        self._counters[1] = 0
         return done, 0
 
     def run(self, nsteps: int, *, callback=None, every: int | None = None,
