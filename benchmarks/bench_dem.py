@@ -75,9 +75,11 @@ def analyze(work: Path, dump: Path) -> dict:
                               "overlap_gg_mean_over_d")}
 
 
-def ftlab_run_on(state_path: Path, nsteps: int, threads: int, base=None) -> float:
+def ftlab_run_on(state_path: Path, nsteps: int, threads: int, base=None,
+                 contact_list: bool = True) -> float:
     """Seconds per particle-step of ftlab on a dump, in a fresh process
-    (numba thread count fixed at start, cache warm)."""
+    (numba thread count fixed at start, cache warm); ``contact_list=False``:
+    the neighbour-list force pass instead of the default inner contact list."""
     code = f"""
 import sys, time
 sys.path.insert(0, {str(HERE)!r})
@@ -86,7 +88,8 @@ from ftlab.sim.scene import load_scene
 from ftlab.sim.engine import Engine
 st = read_dump({str(state_path)!r})
 sc = load_scene({str(REPO / 'scenes' / 'bench_pour.toml')!r})
-e = Engine(st, sc.engine_params(), threads={threads}, sort_every=1000)  # as LAMMPS's atom sort
+e = Engine(st, sc.engine_params(), threads={threads}, sort_every=1000,  # as LAMMPS's atom sort
+           contact_list={bool(contact_list)})
 e.run(200)
 t0 = time.perf_counter(); e.run({nsteps}); w = time.perf_counter() - t0
 print(w / ({nsteps} * st.n))
@@ -180,6 +183,8 @@ def markdown(res: dict) -> str:
     L.append(f"| LAMMPS (serial / 2 MPI ranks), us per particle-step | {m['lammps_1']:.3f} | {m['lammps_2']:.3f} | {st['speedup_2_over_1_lammps']:.2f}x |")
     L.append(f"| ftlab (1 / 2 numba threads), us per particle-step | {m['ftlab_1']:.3f} | {m['ftlab_2']:.3f} | {st['speedup_2_over_1_ftlab']:.2f}x |")
     L.append(f"| ratio ftlab / LAMMPS | {st['ratio_ftlab_over_lammps_1core']:.2f} | {st['ratio_ftlab_over_lammps_2core']:.2f} | |")
+    if "ftlab_1_nl" in m:
+        L.append(f"| ftlab, neighbour-list pass (`contact_list=False`), 1 thread | {m['ftlab_1_nl']:.3f} | | |")
     L.append("")
     L.append("| N (same tube, 1 thread) | " + " | ".join(str(n) for n in res["scaling"]) + " |")
     L.append("|---|" + "---|" * len(res["scaling"]))
@@ -242,7 +247,8 @@ def main(argv=None):
     print(json.dumps({"pour": {k: res[k] for k in ("lammps_pour", "ftlab_pour")}}, indent=1), flush=True)
 
     # ---- 2. settled pile, 1 and 2 cores, interleaved ----
-    times = {k: [] for k in ("lammps_1", "lammps_2", "ftlab_1", "ftlab_2")}
+    # ftlab_1_nl: the neighbour-list force pass (Engine(contact_list=False)), 1 thread
+    times = {k: [] for k in ("lammps_1", "lammps_2", "ftlab_1", "ftlab_2", "ftlab_1_nl")}
     loads = []
     for rep in range(a.repeats):
         for k in times:
@@ -253,6 +259,8 @@ def main(argv=None):
                 lammps(work, ["-in", "bench.in", "-var", "rst", "settled_N1850.restart", "-var", "D", "0.010",
                               "-var", "nsteps", str(a.steps), "-log", logf.name, "-screen", "none"], np_=npr)
                 times[k].append(loop_time(logf) / (a.steps * 1850))
+            elif k == "ftlab_1_nl":
+                times[k].append(ftlab_run_on(lmp_dump, a.steps, 1, contact_list=False))
             else:
                 times[k].append(ftlab_run_on(lmp_dump, a.steps, int(k[-1])))
             print(k, rep, f"{1e6 * times[k][-1]:.4f} us/pstep (load {loads[-1]})", flush=True)

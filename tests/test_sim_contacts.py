@@ -119,7 +119,7 @@ def test_inner_list_grows_when_full():
     # the blocks on demand and gives the run of a roomy start, bit for bit.
     ref = _run("linear_friction_bond_drag", True, inner_skin=0.15 * D)
     st, p = _case("linear_friction_bond_drag")
-    eng = Engine(st, p, inner_skin=0.15 * D)
+    eng = Engine(st, p, contact_list=True, inner_skin=0.15 * D)
     eng.run(1)
     eng._cl = None
     eng._cl_arrays(1, 1)
@@ -134,3 +134,27 @@ def test_inner_skin_validated():
         Engine(st, p, inner_skin=0.0)
     with pytest.raises(InputError, match="inner_skin"):
         Engine(st, p, inner_skin=2 * p.skin)
+    with pytest.raises(InputError, match="contact_list"):
+        Engine(st, p, contact_list="yes")
+
+
+def test_auto_picks_the_contact_list_for_a_pile_and_the_neighbour_pass_for_a_gas():
+    # A dilute gas (64 grains 0.5 d apart): no inner-list entry touches.
+    pos, vel, om = _grains(spacing=1.5, vscale=0.05)
+    gas = Engine(State.spheres(pos, D / 2, RHO, vel=vel), Params.make(
+        container=Container(kind="none"), dt=_dt(), skin=0.15 * D, gravity=(0, 0, 0)))
+    gas.run(400)
+    assert gas.stats.get("neighbour_pass_steps", 0) == 400
+    # A pile: a touching column of grains resting on the floor under gravity
+    # (every inner-list entry touches), the same run as with the neighbour pass.
+    st = State.spheres([[0, 0, (0.5 - 1e-6 + 0.999999 * k) * D] for k in range(12)], D / 2, RHO)
+    p = Params.make(container=CYL.__class__(kind="cylinder", radius=3 * D, bottom=0.0), dt=_dt(),
+                    skin=0.15 * D, mu=0.5)
+    runs = {}
+    for cl in ("auto", False):
+        s2 = State.spheres(st.pos.copy(), D / 2, RHO)
+        eng = Engine(s2, p, contact_list=cl)
+        eng.run(600)
+        runs[cl] = eng
+    assert runs["auto"].stats["contact_list_steps"] == 600
+    assert np.abs(runs["auto"].state.pos - runs[False].state.pos).max() < 1e-9 * D

@@ -4,29 +4,36 @@ Same physics, integrator and contact law as `ftlab.sim._kernels` (see its
 docstring); a different data layout, made for one core's vector units.
 
 Two lists. The half neighbour list of `_kernels` (skin ``skin``, rebuilt from
-cell lists) stays the source of truth for pairs and their shear histories.
-From it an *inner contact list* is drawn: the list entries closer than
-``r_i + r_j + inner_skin`` and the wall candidates closer than ``r_i +
-inner_skin``. While no particle has moved more than ``inner_skin / 2`` since
-that draw, no pair or wall outside it can touch, so the force pass looks at
-the inner list only. In a settled pile it holds 1.2 entries per touching
-contact, against 1.8 for the skin-0.15 d list; whether an entry touches
-becomes predictable, and the per-step work is the contact law itself.
+cell lists) stays the owner of the pairs and their shear histories. From it
+an *inner contact list* is drawn: the list entries closer than r_i + r_j +
+``inner_skin`` and the walls closer than r_i + ``inner_skin``. Until some
+particle has moved ``inner_skin / 2`` since that draw, nothing outside it
+can touch, so the force pass looks at the inner list only. In the settled
+bench pile (skin 0.15 d, inner skin 0.01 d) it holds 2.5 pairs per grain,
+against 3.7 list entries for 2.0 touching pairs: whether an entry touches
+is no longer a coin flip for the branch predictor, and the per-step work is
+the contact law itself.
 
-The inner list is stored in blocks of ``BLK`` contacts, each block one row of
-a float array with every field at a constant offset (``F_* * BLK + c``).
-Per step and block: a scalar loop gathers the particle data of its contacts
-(positions, velocities, spins) into the block; one branch-free loop, which
-LLVM vectorises, evaluates the contact law for all of them and writes each
-contact's force and torques into the block; the kick then adds to each
-particle the forces of its contacts (those where it is ``i`` contiguously,
-those where it is ``j`` through an index list). No force buffers, no
-scatter: the pass writes only its own blocks, the kick only its own rows,
-so the result does not depend on the thread count at all.
+The inner list is stored in blocks of ``BLK`` contacts. A block is one row
+of a float array, each field at a constant offset (``F_* * BLK + c``), so
+LLVM sees every access of a loop as the same base plus constants and needs
+no run-time alias checks. Per step and block, four loops:
+1. gather (scalar): the positions, velocities and spins of the block's
+   particles into the block;
+2. the contact law, branch-free (selects only), which LLVM vectorises
+   (AVX2 on this machine's CPU); sliding is only flagged here;
+3. the Coulomb limit on the flagged (sliding) contacts, scalar: no square
+   root or division for the contacts that stick;
+4. scatter (scalar) into the thread's force buffer, as `_kernels` does.
+The model flags (linear/Hertz, friction, rolling, wall or pair) are
+compile-time constants of the law (`numba.literally`): as run-time values
+they cost a quarter of it.
 
-Histories live in the blocks while the inner list is valid and are written
-back to the neighbour list's slots before any rebuild and at the end of
-every ``advance`` call, so `_kernels` sees them as if it had run.
+The histories live in the blocks while an inner list is in use and are
+written back to the neighbour list's slots before any rebuild and at the end
+of every ``advance_c`` call, so the rest of the engine sees them where
+`_kernels` keeps them. Results depend on the thread count only through the
+order in which the force buffers are summed, as in `_kernels`.
 """
 from __future__ import annotations
 
@@ -35,38 +42,44 @@ import math
 import numpy as np
 from numba import literally, njit, prange
 
-from ftlab.sim._kernels import (NPTAB, P_GT, P_KN, P_KT, P_MU, P_MUR, P_OVINV, P_ZETA,
+from ftlab.sim._kernels import (P_GT, P_KN, P_KT, P_MU, P_MUR, P_OVINV, P_ZETA,
                                 _FAST, _min_image, rebuild)
 
 BLK = 64
 # float fields of a block (each BLK long)
-F_DX = 0        # contact vector (pairs: x_i - x_j; walls: inward normal * h)
-F_DY = 1
-F_DZ = 2
-F_VX = 3        # relative velocity v_i - v_j
-F_VY = 4
-F_VZ = 5
-F_WIX = 6       # spins
-F_WIY = 7
-F_WIZ = 8
-F_WJX = 9
-F_WJY = 10
-F_WJZ = 11
-F_RW = 12       # distance: pairs |x_i - x_j|, walls the clamped h
-F_DLX = 13      # walls: overlap beyond the clamp (hh - h), for the overlap check
-F_RA = 14       # r_i
-F_RB = 15       # r_j (walls: 0)
-F_KN = 16       # k_n (linear) or K_h (Hertz)
-F_CN = 17       # damping: linear c_n; Hertz c_n / (R* delta)^(1/4)
-F_KT = 18       # kt / kn
-F_GT = 19       # c_t / c_n
-F_MU = 20
-F_MUR = 21
-F_OVD = 22      # 1 / (allowed overlap * smaller diameter)
-F_REFF = 23     # R*
-F_S0 = 24       # shear history
-F_S1 = 25
-F_S2 = 26
+# fields kept from step to step (the first NPF: the per-contact constants
+# and the shear history), in the contact list's blocks
+F_RA = 0        # r_i
+F_RB = 1        # r_j (walls: 0)
+F_KN = 2        # k_n (linear) or K_h (Hertz)
+F_CN = 3        # damping: linear c_n; Hertz c_n / (R* delta)^(1/4)
+F_KT = 4        # kt / kn
+F_GT = 5        # c_t / c_n
+F_MU = 6
+F_MUR = 7
+F_OVD = 8       # 1 / (allowed overlap * smaller diameter)
+F_REFF = 9      # R*
+F_S0 = 10       # shear history
+F_S1 = 11
+F_S2 = 12
+NPF = 13
+# scratch fields of one step, in a per-thread work block (stays in L1: a
+# block of all fields for every contact is 360 B a contact, more than the
+# caches hold beyond ~5000 grains)
+F_DX = 13       # contact vector (pairs: x_i - x_j; walls: inward normal * h)
+F_DY = 14
+F_DZ = 15
+F_VX = 16       # relative velocity v_i - v_j
+F_VY = 17
+F_VZ = 18
+F_WIX = 19      # spins
+F_WIY = 20
+F_WIZ = 21
+F_WJX = 22
+F_WJY = 23
+F_WJZ = 24
+F_RW = 25       # distance: pairs |x_i - x_j|, walls the clamped h
+F_DLX = 26      # walls: overlap beyond the clamp (hh - h), for the overlap check
 F_FX = 27       # outputs: force on i
 F_FY = 28
 F_FZ = 29
@@ -77,15 +90,14 @@ F_TJ1 = 33      # torque on j
 F_TJ2 = 34
 F_TJ3 = 35
 F_DOV = 36      # overlap / allowed overlap
-F_EN = 37       # (unused)
+F_DL = 37       # overlap (0 if not touching)
 F_FT1 = 38      # tangential force before the Coulomb limit
 F_FT2 = 39
 F_FT3 = 40
 F_SL = 41       # 1: sliding, the Coulomb limit is applied after the vector loop
 F_KTE = 42      # tangential stiffness of this step
 F_FNM = 43      # mu |F_n| of this step
-F_DL = 44       # overlap (0 if not touching)
-NF = 45
+NF = 44
 # int fields
 I_I = 0
 I_J = 1         # pairs: j; walls: the wall index p
@@ -328,10 +340,6 @@ def _constants(w, iw, c, kn_, zeta, ktr, gtr, mu, mur, ovinv, ra, rb, meff, mode
     dmin = 2.0 * min(ra, rb) if rb > 0.0 else 2.0 * ra
     w[F_OVD * B + c] = ovinv / dmin
     w[F_REFF * B + c] = ra * rb / (ra + rb) if rb > 0.0 else ra
-    w[F_DLX * B + c] = 0.0
-    w[F_WJX * B + c] = 0.0
-    w[F_WJY * B + c] = 0.0
-    w[F_WJZ * B + c] = 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -437,6 +445,30 @@ def build_inner(pos, radius, mass, kind, nbr, nn, shear, whist, ptab, wtab, mode
 
 
 @njit(cache=True, error_model="numpy")
+def touching_share(pos, radius, nbr, nn, inner_skin, box, periodic):
+    """(touching pairs, inner-list pairs) of the neighbour list now: the
+    engine's choice between the two force paths."""
+    anyper = periodic[0] != 0 or periodic[1] != 0 or periodic[2] != 0
+    touch = 0
+    inner = 0
+    for i in range(pos.shape[0]):
+        for k in range(nn[i]):
+            j = nbr[i, k]
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            dz = pos[i, 2] - pos[j, 2]
+            if anyper:
+                dx, dy, dz = _min_image(dx, dy, dz, box, periodic)
+            rsq = dx * dx + dy * dy + dz * dz
+            rs = radius[i] + radius[j]
+            if rsq < (rs + inner_skin) ** 2:
+                inner += 1
+                if rsq < rs * rs:
+                    touch += 1
+    return touch, inner
+
+
+@njit(cache=True, error_model="numpy")
 def write_back(npair, nwall, pw, pi_, ww, wi, shear, whist):
     """Histories from the blocks back into the neighbour-list slots."""
     B = BLK
@@ -477,6 +509,7 @@ def _gather_pairs(n, w, iw, pos, vel, omega, spin, anyper, box, periodic):
         w[F_VX * B + c] = vel[i, 0] - vel[j, 0]
         w[F_VY * B + c] = vel[i, 1] - vel[j, 1]
         w[F_VZ * B + c] = vel[i, 2] - vel[j, 2]
+        w[F_DLX * B + c] = 0.0
         if spin:
             w[F_WIX * B + c] = omega[i, 0]
             w[F_WIY * B + c] = omega[i, 1]
@@ -509,6 +542,31 @@ def _gather_walls(n, w, iw, pos, vel, omega, spin, planes, cyl_r):
             w[F_WIX * B + c] = omega[i, 0]
             w[F_WIY * B + c] = omega[i, 1]
             w[F_WIZ * B + c] = omega[i, 2]
+            w[F_WJX * B + c] = 0.0
+            w[F_WJY * B + c] = 0.0
+            w[F_WJZ * B + c] = 0.0
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _load(n, w, pb):
+    """The kept fields of a contact-list block into the work block."""
+    B = BLK
+    for f in range(NPF):
+        o = np.uint64(f * B)
+        for c_ in range(n):
+            c = np.uint64(c_)
+            w[o + c] = pb[o + c]
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _store_history(n, w, pb):
+    """The updated shear histories back into the contact-list block."""
+    B = BLK
+    for f in range(F_S0, F_S2 + 1):
+        o = np.uint64(f * B)
+        for c_ in range(n):
+            c = np.uint64(c_)
+            pb[o + c] = w[o + c]
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
@@ -585,25 +643,28 @@ def contact_pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, model, use_t, u
         tb = tbuf[t]
         omx = ovmax[t]
         en = 0.0
+        w = np.empty(NF * B)
         for b in range((nbp * t) // T, (nbp * (t + 1)) // T):
-            w = pw[b]
             iw = pi_[b]
             n = min(B, npair - b * B)
+            _load(n, w, pw[b])
             _gather_pairs(n, w, iw, pos, vel, omega, spin, anyper, box, periodic)
             _law(n, w, False, model, use_t, use_r, dt)
             if use_t:
                 _coulomb(n, w, False)
+                _store_history(n, w, pw[b])
             omx = _scatter(n, w, iw, fb, tb, False, spin, omx)
             if want_energy:
                 en += _energy(n, w, model)
         for b in range((nbw * t) // T, (nbw * (t + 1)) // T):
-            w = ww[b]
             iw = wi[b]
             n = min(B, nwall - b * B)
+            _load(n, w, ww[b])
             _gather_walls(n, w, iw, pos, vel, omega, spin, planes, cyl_r)
             _law(n, w, True, model, use_t, use_r, dt)
             if use_t:
                 _coulomb(n, w, True)
+                _store_history(n, w, ww[b])
             omx = _scatter(n, w, iw, fb, tb, True, spin, omx)
             if want_energy:
                 en += _energy(n, w, model)

@@ -1,7 +1,8 @@
 """The DEM engine: validated parameters around the numba kernels.
 
 `Engine(state, params)` advances a `State` in place with `run(nsteps)`.
-Contact law, integrator and parallel scheme: see `ftlab.sim._kernels`.
+Contact law, integrator and parallel scheme: see `ftlab.sim._kernels`; the
+default force path (inner contact list, vectorised law): `ftlab.sim._contacts`.
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from ftlab.sim.state import PARTICLE_FIELDS, State, spatial_order
 
 MODELS = {"linear": 0, "hertz": 1}
 PARALLEL_MIN_PER_THREAD = 400  # particles per thread below which fewer threads are used
+CONTACT_LIST_MIN_TOUCHING = 0.4  # "auto": the contact list when this share of its entries touch
 INNER_SKIN_DIV = 15.0  # default inner_skin = skin / this (0.01 d at the paper scenes' 0.15 d skin)
 
 
@@ -375,7 +377,8 @@ class Engine:
     """
 
     def __init__(self, state: State, params: Params, *, threads: int | None = None,
-                 sort_every: int = 0, contact_list: bool = True, inner_skin: float | None = None):
+                 sort_every: int = 0, contact_list: bool | str = "auto",
+                 inner_skin: float | None = None):
         """``sort_every`` > 0: every time the step count passes a multiple of
         it, `sort_spatially` puts the particles back in cell order (as LAMMPS
         sorts its atoms every 1000 steps): a pour scrambles the rows, and
@@ -384,14 +387,20 @@ class Engine:
         permuted in place (ids, histories, bonds and drag travel along):
         leave it 0 when the caller keeps row indices.
 
-        ``contact_list`` (default True): step with the inner contact list of
-        `ftlab.sim._contacts` (same physics, vectorised contact law; the
-        results agree with the neighbour-list pass of `ftlab.sim._kernels`,
-        ``contact_list=False``, to round-off). ``inner_skin`` (m, default
-        skin / 15): the inner list's skin; it sets only the speed."""
+        ``contact_list``: True steps with the inner contact list of
+        `ftlab.sim._contacts` (same physics, vectorised contact law; results
+        agree with the neighbour-list pass of `ftlab.sim._kernels`, False,
+        to round-off); "auto" (default) picks one of the two before every
+        stretch of ``check_every`` steps: the contact list when at least
+        `CONTACT_LIST_MIN_TOUCHING` of its entries touch (a pile), the
+        neighbour-list pass otherwise (a gas, a pour in free fall), where
+        each was measured faster (docs/performance.md). ``inner_skin`` (m,
+        default skin / 15): the inner list's skin; it sets only the speed."""
         import numba
 
-        self.contact_list = bool(contact_list)
+        if contact_list not in (True, False, "auto"):
+            raise InputError(f"engine: contact_list = {contact_list!r}, expected True, False or 'auto'")
+        self.contact_list = contact_list
         self._inner_skin_given = inner_skin
         if inner_skin is not None and not (inner_skin > 0 and inner_skin <= params.skin):
             raise InputError(f"engine: inner_skin = {inner_skin}, expected 0 < inner_skin <= skin "
@@ -733,13 +742,26 @@ class Engine:
         nbp = max(1, -(-int(npair) // B))
         nbw = max(1, -(-int(nwall) // B))
         if cl is None or cl["pw"].shape[0] < nbp or cl["ww"].shape[0] < nbw:
-            cl = {"pw": np.zeros((nbp, KC.NF * B)), "pi": np.zeros((nbp, KC.NI * B), np.int64),
-                  "ww": np.zeros((nbw, KC.NF * B)), "wi": np.zeros((nbw, KC.NI * B), np.int64)}
+            cl = {"pw": np.zeros((nbp, KC.NPF * B)), "pi": np.zeros((nbp, KC.NI * B), np.int64),
+                  "ww": np.zeros((nbw, KC.NPF * B)), "wi": np.zeros((nbw, KC.NI * B), np.int64)}
             self._cl = cl
         return cl
 
+    def _use_contact_list(self) -> bool:
+        if self.contact_list != "auto":
+            return bool(self.contact_list)
+        s = self._s
+        if self._hist_pending or not np.isfinite(self._dmax).all():
+            return False
+        touch, inner = KC.touching_share(s.pos, s.radius, self._nbr, self._nn, self.inner_skin,
+                                         self._box, self._per)
+        return inner > 0 and touch >= CONTACT_LIST_MIN_TOUCHING * inner
+
     def _advance_inner(self, nsteps):
-        if self.contact_list:
+        use = self._use_contact_list()
+        key = "contact_list_steps" if use else "neighbour_pass_steps"
+        self.stats[key] = self.stats.get(key, 0) + int(nsteps)
+        if use:
             return self._advance_contacts(nsteps)
         s, p = self._s, self.params
         done = 0
