@@ -377,7 +377,7 @@ class Engine:
     """
 
     def __init__(self, state: State, params: Params, *, threads: int | None = None,
-                 sort_every: int = 0, contact_list: bool | str = "auto",
+                 sort_every: int = 0, contact_list: bool | str = True,
                  inner_skin: float | None = None):
         """``sort_every`` > 0: every time the step count passes a multiple of
         it, `sort_spatially` puts the particles back in cell order (as LAMMPS
@@ -387,15 +387,15 @@ class Engine:
         permuted in place (ids, histories, bonds and drag travel along):
         leave it 0 when the caller keeps row indices.
 
-        ``contact_list``: True steps with the inner contact list of
-        `ftlab.sim._contacts` (same physics, vectorised contact law; results
-        agree with the neighbour-list pass of `ftlab.sim._kernels`, False,
-        to round-off); "auto" (default) picks one of the two before every
+        ``contact_list``: True (default) steps with the inner contact list
+        of `ftlab.sim._contacts` (same physics, vectorised contact law;
+        results agree with the neighbour-list pass of `ftlab.sim._kernels`,
+        False, to round-off); "auto" picks one of the two before every
         stretch of ``check_every`` steps: the contact list when at least
         `CONTACT_LIST_MIN_TOUCHING` of its entries touch (a pile), the
-        neighbour-list pass otherwise (a gas, a pour in free fall), where
-        each was measured faster (docs/performance.md). ``inner_skin`` (m,
-        default skin / 15): the inner list's skin; it sets only the speed."""
+        neighbour-list pass otherwise (a dilute gas), where each was
+        measured faster (docs/performance.md). ``inner_skin`` (m, default
+        skin / 15): the inner list's skin; it sets only the speed."""
         import numba
 
         if contact_list not in (True, False, "auto"):
