@@ -142,7 +142,8 @@ def test_auto_picks_the_contact_list_for_a_pile_and_the_neighbour_pass_for_a_gas
     # A dilute gas (64 grains 0.5 d apart): no inner-list entry touches.
     pos, vel, om = _grains(spacing=1.5, vscale=0.05)
     gas = Engine(State.spheres(pos, D / 2, RHO, vel=vel), Params.make(
-        container=Container(kind="none"), dt=_dt(), skin=0.15 * D, gravity=(0, 0, 0)))
+        container=Container(kind="none"), dt=_dt(), skin=0.15 * D, gravity=(0, 0, 0)),
+        contact_list="auto")
     gas.run(400)
     assert gas.stats.get("neighbour_pass_steps", 0) == 400
     # A pile: a touching column of grains resting on the floor under gravity
