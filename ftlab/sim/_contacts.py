@@ -132,7 +132,11 @@ def _law(n, w, wall, model, use_t, use_r, dt):
             delta = ra + rb - r
             w[F_RW * B + c] = r
         touch = delta > 0.0
-        dp = delta if touch else 0.0
+        # masks as 0/1 factors, not conditional expressions: LLVM merges
+        # those into one branch with the stores on both sides, which it
+        # vectorises as masked stores (microcoded on AMD Zen: 4x slower)
+        tm = np.float64(touch)
+        dp = max(delta, 0.0)
         rinv = 1.0 / r
         rsqinv = rinv * rinv
         vrx = w[F_VX * B + c]
@@ -204,21 +208,23 @@ def _law(n, w, wall, model, use_t, use_r, dt):
             # back after this loop (`_coulomb`): no sqrt or division for
             # the contacts that stick
             slide = fs1 * fs1 + fs2 * fs2 + fs3 * fs3 > fn * fn
-            w[F_SL * B + c] = 1.0 if (slide and on and touch) else 0.0
-            fs1 = fs1 if on else 0.0
-            fs2 = fs2 if on else 0.0
-            fs3 = fs3 if on else 0.0
+            w[F_SL * B + c] = np.float64(slide & on & touch)
+            mon = np.float64(on)
+            fs1 = fs1 * mon
+            fs2 = fs2 * mon
+            fs3 = fs3 * mon
             w[F_FT1 * B + c] = fs1
             w[F_FT2 * B + c] = fs2
             w[F_FT3 * B + c] = fs3
             w[F_KTE * B + c] = kt
             # mu = 0 for this pair: the history is carried unchanged, as in _kernels
-            s0 = s0 if on else o0
-            s1 = s1 if on else o1
-            s2 = s2 if on else o2
-            w[F_S0 * B + c] = s0 if touch else 0.0
-            w[F_S1 * B + c] = s1 if touch else 0.0
-            w[F_S2 * B + c] = s2 if touch else 0.0
+            moff = 1.0 - mon
+            s0 = s0 * mon + o0 * moff
+            s1 = s1 * mon + o1 * moff
+            s2 = s2 * mon + o2 * moff
+            w[F_S0 * B + c] = s0 * tm
+            w[F_S1 * B + c] = s1 * tm
+            w[F_S2 * B + c] = s2 * tm
             fx += fs1
             fy += fs2
             fz += fs3
@@ -237,26 +243,26 @@ def _law(n, w, wall, model, use_t, use_r, dt):
             oy = w[F_WIY * B + c] - w[F_WJY * B + c]
             oz = w[F_WIZ * B + c] - w[F_WJZ * B + c]
             om = math.sqrt(ox * ox + oy * oy + oz * oz)
-            mr = mur * w[F_REFF * B + c] * abs(fel) / om
-            mr = mr if (om > 0.0 and mur > 0.0) else 0.0
+            # om = 0: the spin difference is zero, so is the torque
+            mr = mur * w[F_REFF * B + c] * abs(fel) / (om + np.float64(om == 0.0))
             ti1 -= mr * ox
             ti2 -= mr * oy
             ti3 -= mr * oz
             tj1 += mr * ox
             tj2 += mr * oy
             tj3 += mr * oz
-        w[F_FX * B + c] = fx if touch else 0.0
-        w[F_FY * B + c] = fy if touch else 0.0
-        w[F_FZ * B + c] = fz if touch else 0.0
-        w[F_TI1 * B + c] = ti1 if touch else 0.0
-        w[F_TI2 * B + c] = ti2 if touch else 0.0
-        w[F_TI3 * B + c] = ti3 if touch else 0.0
-        w[F_TJ1 * B + c] = tj1 if touch else 0.0
-        w[F_TJ2 * B + c] = tj2 if touch else 0.0
-        w[F_TJ3 * B + c] = tj3 if touch else 0.0
+        w[F_FX * B + c] = fx * tm
+        w[F_FY * B + c] = fy * tm
+        w[F_FZ * B + c] = fz * tm
+        w[F_TI1 * B + c] = ti1 * tm
+        w[F_TI2 * B + c] = ti2 * tm
+        w[F_TI3 * B + c] = ti3 * tm
+        w[F_TJ1 * B + c] = tj1 * tm
+        w[F_TJ2 * B + c] = tj2 * tm
+        w[F_TJ3 * B + c] = tj3 * tm
         dl = dp + w[F_DLX * B + c]
-        w[F_DL * B + c] = dl if touch else 0.0
-        w[F_DOV * B + c] = dl * w[F_OVD * B + c] if touch else 0.0
+        w[F_DL * B + c] = dl * tm
+        w[F_DOV * B + c] = dl * w[F_OVD * B + c] * tm
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
@@ -570,15 +576,19 @@ def _store_history(n, w, pb):
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _scatter(n, w, iw, fb, tb, wall, spin, omx):
+def _scatter(n, w, iw, fb, tb, wall, spin, omx, rlo, rhi):
     """Add the block's forces and torques into the thread's buffers (the
     zeros of the entries that do not touch too: cheaper than a branch on
-    them); returns the running maximum overlap ratio."""
+    them); returns the running maximum overlap ratio and the range of rows
+    written so far, [rlo, rhi)."""
     literally(wall)
     B = BLK
     for c_ in range(n):
         c = np.uint64(c_)
-        i = np.uint64(iw[I_I * B + c])
+        i_ = iw[I_I * B + c]
+        rlo = min(rlo, i_)
+        rhi = max(rhi, i_ + 1)
+        i = np.uint64(i_)
         fx = w[F_FX * B + c]
         fy = w[F_FY * B + c]
         fz = w[F_FZ * B + c]
@@ -590,7 +600,10 @@ def _scatter(n, w, iw, fb, tb, wall, spin, omx):
             tb[i, 1] += w[F_TI2 * B + c]
             tb[i, 2] += w[F_TI3 * B + c]
         if not wall:
-            j = np.uint64(iw[I_J * B + c])
+            j_ = iw[I_J * B + c]
+            rlo = min(rlo, j_)
+            rhi = max(rhi, j_ + 1)
+            j = np.uint64(j_)
             fb[j, 0] -= fx
             fb[j, 1] -= fy
             fb[j, 2] -= fz
@@ -599,7 +612,7 @@ def _scatter(n, w, iw, fb, tb, wall, spin, omx):
                 tb[j, 1] += w[F_TJ2 * B + c]
                 tb[j, 2] += w[F_TJ3 * B + c]
         omx = max(omx, w[F_DOV * B + c])
-    return omx
+    return omx, rlo, rhi
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
@@ -621,9 +634,10 @@ def _energy(n, w, model):
 @njit(cache=True, parallel=True, error_model="numpy", fastmath=_FAST)
 def contact_pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, model, use_t, use_r, dt, box,
                  periodic, planes, cyl_r, bonds_ij, bonds_k, bonds_r0, bond_chunk, fbuf, tbuf,
-                 ovmax, energy, want_energy):
+                 rows, ovmax, energy, want_energy):
     """Forces of every inner-list contact (and bond) at the current state,
-    added into thread t's buffers fbuf[t], tbuf[t] (zero on entry). Thread t
+    added into thread t's buffers fbuf[t], tbuf[t] (zero on entry); rows[t]:
+    the rows it wrote, [rows[t, 0], rows[t, 1]). Thread t
     takes a contiguous share of the pair blocks and of the wall blocks (the
     blocks are in row order, so it writes mostly its own rows); ovmax[t]
     keeps its running maximum overlap ratio, energy[t] its elastic energy
@@ -642,6 +656,8 @@ def contact_pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, model, use_t, u
         fb = fbuf[t]
         tb = tbuf[t]
         omx = ovmax[t]
+        rlo = fbuf.shape[1]
+        rhi = 0
         en = 0.0
         w = np.empty(NF * B)
         for b in range((nbp * t) // T, (nbp * (t + 1)) // T):
@@ -653,7 +669,7 @@ def contact_pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, model, use_t, u
             if use_t:
                 _coulomb(n, w, False)
                 _store_history(n, w, pw[b])
-            omx = _scatter(n, w, iw, fb, tb, False, spin, omx)
+            omx, rlo, rhi = _scatter(n, w, iw, fb, tb, False, spin, omx, rlo, rhi)
             if want_energy:
                 en += _energy(n, w, model)
         for b in range((nbw * t) // T, (nbw * (t + 1)) // T):
@@ -665,13 +681,15 @@ def contact_pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, model, use_t, u
             if use_t:
                 _coulomb(n, w, True)
                 _store_history(n, w, ww[b])
-            omx = _scatter(n, w, iw, fb, tb, True, spin, omx)
+            omx, rlo, rhi = _scatter(n, w, iw, fb, tb, True, spin, omx, rlo, rhi)
             if want_energy:
                 en += _energy(n, w, model)
         # harmonic bonds of this chunk
         for q in range(bond_chunk[t], bond_chunk[t + 1]):
             i = bonds_ij[q, 0]
             j = bonds_ij[q, 1]
+            rlo = min(rlo, min(i, j))
+            rhi = max(rhi, max(i, j) + 1)
             dx = pos[i, 0] - pos[j, 0]
             dy = pos[i, 1] - pos[j, 1]
             dz = pos[i, 2] - pos[j, 2]
@@ -691,94 +709,114 @@ def contact_pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, model, use_t, u
                     en += 0.5 * bonds_k[q] * ext * ext
         ovmax[t] = omx
         energy[t] = en
+        rows[t, 0] = rlo
+        rows[t, 1] = rhi
 
 
 @njit(cache=True, error_model="numpy")
 def _pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, model, use_t, use_r, dt, box, periodic,
-          planes, cyl_r, bonds_ij, bonds_k, bonds_r0, bond_chunk, fbuf, tbuf, ovmax, energy,
-          want_energy):
+          planes, cyl_r, bonds_ij, bonds_k, bonds_r0, bond_chunk, fbuf, tbuf, rows, ovmax,
+          energy, want_energy):
     """`contact_pass` with the model flags as compile-time constants."""
     if model == 0:
         if use_t:
             if use_r:
                 contact_pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, 0, True, True, dt,
                              box, periodic, planes, cyl_r, bonds_ij, bonds_k, bonds_r0,
-                             bond_chunk, fbuf, tbuf, ovmax, energy, want_energy)
+                             bond_chunk, fbuf, tbuf, rows, ovmax, energy, want_energy)
             else:
                 contact_pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, 0, True, False, dt,
                              box, periodic, planes, cyl_r, bonds_ij, bonds_k, bonds_r0,
-                             bond_chunk, fbuf, tbuf, ovmax, energy, want_energy)
+                             bond_chunk, fbuf, tbuf, rows, ovmax, energy, want_energy)
         elif use_r:
             contact_pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, 0, False, True, dt,
                          box, periodic, planes, cyl_r, bonds_ij, bonds_k, bonds_r0,
-                         bond_chunk, fbuf, tbuf, ovmax, energy, want_energy)
+                         bond_chunk, fbuf, tbuf, rows, ovmax, energy, want_energy)
         else:
             contact_pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, 0, False, False, dt,
                          box, periodic, planes, cyl_r, bonds_ij, bonds_k, bonds_r0,
-                         bond_chunk, fbuf, tbuf, ovmax, energy, want_energy)
+                         bond_chunk, fbuf, tbuf, rows, ovmax, energy, want_energy)
     elif use_t:
         if use_r:
             contact_pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, 1, True, True, dt,
                          box, periodic, planes, cyl_r, bonds_ij, bonds_k, bonds_r0,
-                         bond_chunk, fbuf, tbuf, ovmax, energy, want_energy)
+                         bond_chunk, fbuf, tbuf, rows, ovmax, energy, want_energy)
         else:
             contact_pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, 1, True, False, dt,
                          box, periodic, planes, cyl_r, bonds_ij, bonds_k, bonds_r0,
-                         bond_chunk, fbuf, tbuf, ovmax, energy, want_energy)
+                         bond_chunk, fbuf, tbuf, rows, ovmax, energy, want_energy)
     elif use_r:
         contact_pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, 1, False, True, dt,
                      box, periodic, planes, cyl_r, bonds_ij, bonds_k, bonds_r0,
-                     bond_chunk, fbuf, tbuf, ovmax, energy, want_energy)
+                     bond_chunk, fbuf, tbuf, rows, ovmax, energy, want_energy)
     else:
         contact_pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, 1, False, False, dt,
                      box, periodic, planes, cyl_r, bonds_ij, bonds_k, bonds_r0,
-                     bond_chunk, fbuf, tbuf, ovmax, energy, want_energy)
+                     bond_chunk, fbuf, tbuf, rows, ovmax, energy, want_energy)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def kick_drift_c(first, drift, dt, pos, vel, omega, force, torque, fbuf, tbuf, inv_mass,
+def kick_drift_c(first, drift, dt, pos, vel, omega, force, torque, fbuf, tbuf, rows, inv_mass,
                  inv_inertia, mass, inertia, kind, gkind, drag, use_drag, disp, disp_in, box,
                  periodic, chunk_b, dmax, dmax_in):
     """`_kernels.kick_drift` for the contact pass, which leaves out the body
-    forces: unless ``first``, reduce the buffers, add gravity and drag into
-    force/torque and finish the previous step's kick (zeroing the buffer
-    entries that were written). If ``drift``: start this step's kick and
-    drift; dmax[t] / dmax_in[t]: the largest squared displacement in chunk
-    t since the last neighbour-list / inner-list build."""
+    forces: unless ``first``, gravity and drag into force/torque, the force
+    buffers added in and zeroed, and the previous step's kick finished.
+    Buffer b is read only over the rows the pass wrote, rows[b, 0] to
+    rows[b, 1]: with the rows in cell order each thread's buffer covers
+    about its own chunk, so no thread reads (or pulls over) the whole of
+    the others'. The sum is in buffer order, as in `_kernels`. If
+    ``drift``: start this step's kick and drift; dmax[t] / dmax_in[t]: the
+    largest squared displacement in chunk t since the last neighbour-list
+    / inner-list build."""
     T = chunk_b.shape[0] - 1
     nb = fbuf.shape[0]
     h = 0.5 * dt
+    anyper = periodic[0] != 0 or periodic[1] != 0 or periodic[2] != 0
     for t in prange(T):
-        dm = 0.0
-        dmi = 0.0
-        for i_ in range(chunk_b[t], chunk_b[t + 1]):
-            i = np.uint64(i_)
-            if not first:
+        lo = chunk_b[t]
+        hi = chunk_b[t + 1]
+        if not first:
+            for i_ in range(lo, hi):
+                i = np.uint64(i_)
                 ki = np.uint64(kind[i])
                 mi = mass[i]
-                cd = drag[i] if use_drag else 0.0
+                force[i, 0] = mi * gkind[ki, 0]
+                force[i, 1] = mi * gkind[ki, 1]
+                force[i, 2] = mi * gkind[ki, 2]
+                torque[i, 0] = 0.0
+                torque[i, 1] = 0.0
+                torque[i, 2] = 0.0
+                if use_drag:
+                    cd = drag[i]
+                    if cd != 0.0:
+                        for c_ in range(3):
+                            c = np.uint64(c_)
+                            force[i, c] -= cd * mi * vel[i, c]
+                            torque[i, c] -= cd * inertia[i] * omega[i, c]
+            for b_ in range(nb):
+                b = np.uint64(b_)
+                fb = fbuf[b]
+                tb = tbuf[b]
+                for i_ in range(max(lo, rows[b, 0]), min(hi, rows[b, 1])):
+                    i = np.uint64(i_)
+                    for c_ in range(3):
+                        c = np.uint64(c_)
+                        force[i, c] += fb[i, c]
+                        torque[i, c] += tb[i, c]
+                        fb[i, c] = 0.0
+                        tb[i, c] = 0.0
+            for i_ in range(lo, hi):
+                i = np.uint64(i_)
                 for c_ in range(3):
                     c = np.uint64(c_)
-                    f = mi * gkind[ki, c]
-                    q = 0.0
-                    if cd != 0.0:
-                        f -= cd * mi * vel[i, c]
-                        q -= cd * inertia[i] * omega[i, c]
-                    for b_ in range(nb):
-                        b = np.uint64(b_)
-                        fv = fbuf[b, i, c]
-                        tv = tbuf[b, i, c]
-                        f += fv
-                        q += tv
-                        if fv != 0.0:
-                            fbuf[b, i, c] = 0.0
-                        if tv != 0.0:
-                            tbuf[b, i, c] = 0.0
-                    force[i, c] = f
-                    torque[i, c] = q
-                    vel[i, c] += h * f * inv_mass[i]
-                    omega[i, c] += h * q * inv_inertia[i]
-            if drift:
+                    vel[i, c] += h * force[i, c] * inv_mass[i]
+                    omega[i, c] += h * torque[i, c] * inv_inertia[i]
+        if drift:
+            dm = 0.0
+            dmi = 0.0
+            for i_ in range(lo, hi):
+                i = np.uint64(i_)
                 for c_ in range(3):
                     c = np.uint64(c_)
                     vel[i, c] += h * force[i, c] * inv_mass[i]
@@ -787,15 +825,15 @@ def kick_drift_c(first, drift, dt, pos, vel, omega, force, torque, fbuf, tbuf, i
                     pos[i, c] += dxc
                     disp[i, c] += dxc
                     disp_in[i, c] += dxc
-                    if periodic[c] != 0:
-                        pos[i, c] -= box[c] * math.floor(pos[i, c] / box[c])
+                if anyper:
+                    for c_ in range(3):
+                        c = np.uint64(c_)
+                        if periodic[c] != 0:
+                            pos[i, c] -= box[c] * math.floor(pos[i, c] / box[c])
                 d2 = disp[i, 0] ** 2 + disp[i, 1] ** 2 + disp[i, 2] ** 2
-                if d2 > dm:
-                    dm = d2
+                dm = max(dm, d2)
                 d2 = disp_in[i, 0] ** 2 + disp_in[i, 1] ** 2 + disp_in[i, 2] ** 2
-                if d2 > dmi:
-                    dmi = d2
-        if drift:
+                dmi = max(dmi, d2)
             dmax[t] = dm
             dmax_in[t] = dmi
 
@@ -805,7 +843,7 @@ def advance_c(nsteps, first, pending, dt, skin, inner_skin, pos, vel, omega, rad
               inertia, inv_mass, inv_inertia, kind, cmask, nbr, nn, shear, chunk_a, chunk_b,
               ptab, wtab, model, use_t, use_r, box, periodic, planes, cyl_r, whist, gkind, drag,
               use_drag, bonds_ij, bonds_k, bonds_r0, force, torque, disp, disp_in, dmax,
-              dmax_in, ovmax, energy, scal, rbuild, counters, pw, pi_, ww, wi, fbuf, tbuf,
+              dmax_in, ovmax, energy, scal, rbuild, counters, pw, pi_, ww, wi, fbuf, tbuf, rows,
               bond_chunk):
     """`_kernels.advance` on the inner contact list. Returns (steps done,
     code): 0 all done; 1 the neighbour list needs counters[2] slots per row;
@@ -820,8 +858,8 @@ def advance_c(nsteps, first, pending, dt, skin, inner_skin, pos, vel, omega, rad
     while s < nsteps:
         if not pending:
             f0 = first and s == 0
-            kick_drift_c(f0, True, dt, pos, vel, omega, force, torque, fbuf, tbuf, inv_mass,
-                         inv_inertia, mass, inertia, kind, gkind, drag, use_drag, disp, disp_in,
+            kick_drift_c(f0, True, dt, pos, vel, omega, force, torque, fbuf, tbuf, rows,
+                         inv_mass, inv_inertia, mass, inertia, kind, gkind, drag, use_drag, disp, disp_in,
                          box, periodic, chunk_b, dmax, dmax_in)
         pending = False
         outer = 2.0 * math.sqrt(dmax.max()) + 2.0 * scal[0] > skin
@@ -850,7 +888,7 @@ def advance_c(nsteps, first, pending, dt, skin, inner_skin, pos, vel, omega, rad
             dmax_in[:] = 0.0
         last = s == nsteps - 1
         _pass(npair, nwall, pw, pi_, ww, wi, pos, vel, omega, model, use_t, use_r, dt, box,
-              periodic, planes, cyl_r, bonds_ij, bonds_k, bonds_r0, bond_chunk, fbuf, tbuf,
+              periodic, planes, cyl_r, bonds_ij, bonds_k, bonds_r0, bond_chunk, fbuf, tbuf, rows,
               ovmax, energy, last)
         s += 1
         if ovmax.max() > 1.0:
@@ -858,8 +896,8 @@ def advance_c(nsteps, first, pending, dt, skin, inner_skin, pos, vel, omega, rad
             break
     # finish the last step: its forces into force/torque, the second half kick
     if built:
-        kick_drift_c(False, False, dt, pos, vel, omega, force, torque, fbuf, tbuf, inv_mass,
-                     inv_inertia, mass, inertia, kind, gkind, drag, use_drag, disp, disp_in,
+        kick_drift_c(False, False, dt, pos, vel, omega, force, torque, fbuf, tbuf, rows,
+                     inv_mass, inv_inertia, mass, inertia, kind, gkind, drag, use_drag, disp, disp_in,
                      box, periodic, chunk_b, dmax, dmax_in)
     if built and use_t:
         write_back(npair, nwall, pw, pi_, ww, wi, shear, whist)

@@ -379,8 +379,8 @@ class Engine:
     def __init__(self, state: State, params: Params, *, threads: int | None = None,
                  sort_every: int = 0, contact_list: bool | str = True,
                  inner_skin: float | None = None):
-        """``sort_every`` > 0: every time the step count passes a multiple of
-        it, `sort_spatially` puts the particles back in cell order (as LAMMPS
+        """``sort_every`` > 0: at the start of the first `run` and every time
+        the step count passes a multiple of it, `sort_spatially` puts the particles back in cell order (as LAMMPS
         sorts its atoms every 1000 steps): a pour scrambles the rows, and
         neighbours far apart in memory cost cache misses on one thread and
         cache-line traffic between threads. The rows of ``state`` are then
@@ -408,6 +408,7 @@ class Engine:
 
         self.params = params
         self.sort_every = int(sort_every)
+        self._sorted_once = False
         if self.sort_every < 0:
             raise InputError(f"engine: sort_every = {sort_every}, expected >= 0 (0 = never)")
         self._threads_given = threads
@@ -447,6 +448,9 @@ class Engine:
         self._T = T
         self._fbuf = np.zeros((T, n, 3))
         self._tbuf = np.zeros((T, n, 3))
+        # rows of the force buffers the last contact pass wrote, per thread
+        self._rows = np.zeros((T, 2), np.int64)
+        self._rows[:, 1] = n
         self._chunk_b = np.linspace(0, n, T + 1).round().astype(np.int64)
         self._chunk_a = self._chunk_b.copy()
         self._disp = np.zeros((n, 3))
@@ -810,7 +814,7 @@ class Engine:
                 self._use_drag, self._bij, self._bk, self._br0, s.force, s.torque, self._disp,
                 self._disp_in, self._dmax, self._dmax_in, self._ovmax, self._energy, self._scal,
                 self._radius_at_build, self._counters, cl["pw"], cl["pi"], cl["ww"], cl["wi"],
-                self._fbuf, self._tbuf, self._bchunk)
+                self._fbuf, self._tbuf, self._rows, self._bchunk)
             done += k
             if code == 1:
                 self._grow(int(self._counters[2]))
@@ -849,6 +853,12 @@ class Engine:
             s.time += nsteps * p.dt
             return
         t0 = _time.perf_counter()
+        if self.sort_every and not self._sorted_once:
+            # as LAMMPS sorts its atoms in the setup of every run: a state
+            # read from a file (a dump in id order, a pour) is rarely in
+            # cell order, and the first sort_every steps would run unsorted
+            self._sorted_once = True
+            self.sort_spatially()
         if not self._forces_ok or self._hist_pending:
             self._setup_forces()
             self._check(0, initial=True)
