@@ -159,3 +159,40 @@ def test_auto_picks_the_contact_list_for_a_pile_and_the_neighbour_pass_for_a_gas
         runs[cl] = eng
     assert runs["auto"].stats["contact_list_steps"] == 600
     assert np.abs(runs["auto"].state.pos - runs[False].state.pos).max() < 1e-9 * D
+
+
+@pytest.mark.skipif(__import__("numba").config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
+def test_two_threads_on_sorted_rows_match_one_thread_of_the_neighbour_pass():
+    # With the rows in cell order each thread's force buffer covers only
+    # part of the rows, and the kick reads each buffer over that part only.
+    # A column of 3 jittered, slightly compressed 4x4x4 lattices (192
+    # grains, touching at the start, then flying apart) with friction,
+    # drag on every third grain and a bond near the bottom. Reference: the
+    # neighbour-list pass on one thread. The sorts (at the start and every
+    # 400 steps) permute the rows, bonds and drag along, so particles are
+    # compared by id: positions to 1e-9 d, the rest to 1e-6.
+    pos, vel, om = _grains(spacing=0.995, vscale=0.05, lift=0.5 * D)
+    pos = np.concatenate([pos + [0, 0, k * 3.98 * D] for k in range(3)])
+    vel, om = np.concatenate([vel] * 3), np.concatenate([om] * 3)
+    n = len(pos)
+    low = np.argsort(pos[:, 2])[:2]
+    kw = dict(container=Container(kind="cylinder", radius=3 * D, bottom=0.0, lid=16 * D),
+              dt=_dt(), skin=0.15 * D, restitution=0.5, gravity=(0, 0, -9.81), mu=0.5,
+              drag=np.where(np.arange(n) % 3 == 0, 20.0, 0.0),
+              bonds=([low[0]], [low[1]], [50.0], [float(np.linalg.norm(pos[low[0]] - pos[low[1]]))]))
+    eng = {}
+    for cl, threads in ((False, 1), (True, 2)):
+        st = State.spheres(pos, D / 2, RHO, vel=vel, omega=om)
+        eng[cl] = Engine(st, Params.make(**kw), contact_list=cl, threads=threads, sort_every=400)
+        seen = []   # the rows each thread's buffer covered in the last pass
+        eng[cl].run(1500, every=100, callback=lambda e: seen.append(e._rows.copy()))
+    a, b = eng[False], eng[True]
+    # the kick skipped a quarter of the buffer rows or more, at some point
+    assert any((r[:, 1] - r[:, 0]).clip(0).sum() <= 1.75 * n for r in seen)
+    sa, sb = a.state, b.state
+    ia, ib = np.argsort(sa.id), np.argsort(sb.id)
+    assert np.abs(sa.pos[ia] - sb.pos[ib]).max() < 1e-9 * D
+    for f in ("vel", "omega", "force", "torque"):
+        x, y = getattr(sa, f)[ia], getattr(sb, f)[ib]
+        assert np.abs(x - y).max() <= 1e-6 * np.abs(x).max(), f
+    assert a.elastic_energy() == pytest.approx(b.elastic_energy(), rel=1e-6)
