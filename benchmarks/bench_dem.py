@@ -44,6 +44,25 @@ sys.path.insert(0, str(HERE))
 from lammps_io import read_dump  # noqa: E402
 
 
+def cpu() -> str:
+    """The CPU as /proc/cpuinfo and LLVM (numba's target) name it: timings
+    and their ratios differ between CPUs (docs/performance.md)."""
+    model = "unknown"
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        import llvmlite.binding as llvm
+        model += f" (LLVM: {llvm.get_host_cpu_name()})"
+    except Exception:  # noqa: BLE001 - the name is informative only
+        pass
+    return model
+
+
 def load1():
     return float(open("/proc/loadavg").read().split()[0])
 
@@ -190,7 +209,8 @@ def markdown(res: dict) -> str:
     L.append("|---|" + "---|" * len(res["scaling"]))
     L.append("| ftlab us per particle-step | " + " | ".join(f"{v['us_per_pstep_1thread']:.3f}" for v in res["scaling"].values()) + " |")
     L.append("")
-    L.append(f"load average (1 min) at start {res['load1_start']}, at end {res['load1_end']}; "
+    L.append(f"CPU: {res.get('cpu', 'not recorded')}, {res['nproc']} cores; "
+             f"load average (1 min) at start {res['load1_start']}, at end {res['load1_end']}; "
              f"during the settled-pile runs {min(st['load1'])}-{max(st['load1'])}.")
     return "\n".join(L)
 
@@ -218,7 +238,7 @@ def main(argv=None):
     work.mkdir(parents=True, exist_ok=True)
     for f in ("pour.in", "scene.in", "bench.in", "analyze.py"):
         shutil.copy(LMP_DIR / f, work / f)
-    res = {"load1_start": load1(), "nproc": os.cpu_count()}
+    res = {"load1_start": load1(), "nproc": os.cpu_count(), "cpu": cpu()}
 
     # ---- 1. pour and settle ----
     lmp_dump = work / "settled_N1850.dump"
