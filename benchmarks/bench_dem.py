@@ -194,6 +194,10 @@ def markdown(res: dict) -> str:
         L.append(f"| {name} | {r['steps']} | {r['us_per_pstep']:.3f} | {r['H_top_over_d']:.2f} | {r['phi_pile']:.4f} | "
                  f"{r['phi_slab']:.4f} | {r['phi_core']:.4f} ± {r['phi_core_err']:.4f} | "
                  f"{r['z_mean_gg_contacts_per_grain']:.2f} | {r['overlap_gg_max_over_d']:.1e} |")
+    if "static" in fp:
+        L.append("")
+        L.append(f"ftlab's pile static (KE per grain < 1e-6 m g d) at the end: {fp['static']} "
+                 f"(KE {fp.get('ke_per_grain_mgd') or float('nan'):.2g} m g d after {fp['steps']} steps)")
     st = res["settled"]
     m = st["us_per_pstep_median"]
     L.append("")
@@ -258,12 +262,18 @@ def main(argv=None):
         if frun.exists():
             shutil.rmtree(frun)
         env = dict(os.environ, NUMBA_NUM_THREADS="1")
-        subprocess.run([sys.executable, "-m", "ftlab", "sim", "pile", str(REPO / "scenes" / "bench_pour.toml"),
-                        "--out", str(frun), "--quiet"], env=env, check=True, stdout=subprocess.DEVNULL)
+        # exit status 1: the step budget ended before the pile was static
+        # (recorded in the manifest and the result, still a timing)
+        rc = subprocess.run([sys.executable, "-m", "ftlab", "sim", "pile",
+                             str(REPO / "scenes" / "bench_pour.toml"), "--out", str(frun), "--quiet"],
+                            env=env, stdout=subprocess.DEVNULL).returncode
+        if rc not in (0, 1) or not (frun / "manifest.json").exists():
+            raise SystemExit(f"bench_dem: ftlab sim pile failed (exit status {rc}), see {frun}")
     man = json.loads((frun / "manifest.json").read_text())
     res["ftlab_pour"] = {"steps": man["steps"], "wall_s": man["wall_s"],
                          "us_per_pstep": 1e6 * man["wall_s"] / (man["steps"] * 1850),
-                         "static": man["static"], **analyze(work, frun / "pile.dump")}
+                         "static": man["static"], "ke_per_grain_mgd": man.get("ke_per_grain_mgd"),
+                         **analyze(work, frun / "pile.dump")}
     print(json.dumps({"pour": {k: res[k] for k in ("lammps_pour", "ftlab_pour")}}, indent=1), flush=True)
 
     # ---- 2. settled pile, 1 and 2 cores, interleaved ----
