@@ -118,3 +118,29 @@ def test_resume_after_the_deposit_keeps_its_outcome(tmp_path, monkeypatch):
     b = strict(tmp_path / "part" / "manifest.json")
     for k in ("static", "deposit_static", "ke_per_grain_mgd", "deposit_time_s", "steps"):
         assert a[k] == b[k], k
+
+
+def test_ke_hotspot_names_the_spinning_rattler():
+    # Reference built here: 10 grains, one spinning at w about z and moving
+    # at v; the others at rest but one, with a small velocity u. Its share
+    # of the total and the rotational part follow from E = m v^2/2 + I w^2/2.
+    from ftlab.sim.pile import ke_hotspot
+    from ftlab.sim.state import State
+
+    d, rho = 1e-3, 2500.0
+    pos = np.column_stack([np.arange(10) * 2 * d, np.zeros(10), np.full(10, d / 2)])
+    st = State.spheres(pos, d / 2, rho)
+    st.omega[3] = [0.0, 0.0, 20.0]
+    st.vel[3] = [1e-3, 0.0, 0.0]
+    st.vel[7] = [0.0, 2e-4, 0.0]
+    m, inertia = st.mass[0], st.inertia[0]
+    assert inertia == pytest.approx(0.1 * m * d**2, rel=1e-12)
+    e3 = 0.5 * m * 1e-6 + 0.5 * inertia * 400.0
+    e7 = 0.5 * m * 4e-8
+    hot = ke_hotspot(st)
+    assert hot["id"] == st.id[3] and hot["z_over_d"] == pytest.approx(0.5)
+    assert hot["share"] == pytest.approx(e3 / (e3 + e7), rel=1e-12)
+    assert hot["rotational_share"] == pytest.approx(0.5 * inertia * 400.0 / e3, rel=1e-12)
+    st.vel[:] = 0.0
+    st.omega[:] = 0.0
+    assert ke_hotspot(st) == {"share": 0.0}

@@ -101,6 +101,23 @@ def ke_per_grain(engine, scene: Scene) -> float:
     return engine.kinetic_energy() / (max(s.n, 1) * scene.grain_mass * g * scene.grains.diameter)
 
 
+def ke_hotspot(state: State) -> dict:
+    """Where the kinetic energy of a pile sits: the grain holding the most
+    (its id, height over its diameter, share of the total and the
+    rotational part of that share). A pile that will not go static is often
+    one rattler: with no rolling friction nothing damps a grain that rolls,
+    or spins about its contact normal, on the floor."""
+    e_t = 0.5 * state.mass * (state.vel ** 2).sum(1)
+    e_r = 0.5 * state.inertia * (state.omega ** 2).sum(1)
+    e = e_t + e_r
+    tot = float(e.sum())
+    if state.n == 0 or not tot > 0.0:
+        return {"share": 0.0}
+    i = int(np.argmax(e))
+    return {"id": int(state.id[i]), "z_over_d": float(state.pos[i, 2] / (2 * state.radius[i])),
+            "share": float(e[i] / tot), "rotational_share": float(e_r[i] / e[i])}
+
+
 def settle(engine, scene: Scene, *, max_time: float, chunk: int, threshold: float,
            on_chunk=None, quiet: bool = True, desc: str = "settle") -> tuple[bool, float]:
     """Run in chunks of ``chunk`` steps until KE per grain < threshold m g d
@@ -242,9 +259,15 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
     deposit_static = static
     static = static2 if not same else static  # the final pile is what counts
     static2 = True
+    hot = ke_hotspot(st)
     if not static and not quiet:
+        what = ""
+        if hot["share"] > 0.5:
+            what = (f"; one grain (id {hot['id']}, at z = {hot['z_over_d']:.2f} d) holds "
+                    f"{100 * hot['share']:.0f} % of it, {100 * hot['rotational_share']:.0f} % of "
+                    "that as spin: a rattler, which contact.rolling_friction > 0 would damp")
         print(f"ftlab: warning: pile not static after {p.max_time:g} s of simulated time "
-              f"(KE per grain {ke:.3g} m g d > prep.ke_threshold {p.ke_threshold:g}); "
+              f"(KE per grain {ke:.3g} m g d > prep.ke_threshold {p.ke_threshold:g}{what}); "
               "raise prep.max_time", file=sys.stderr)
     summary = pile_summary(st, scene.tube_radius) if scene.container.kind == "cylinder" else {}
     if out is not None:
@@ -259,6 +282,7 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
             "us_per_particle_step": 1e6 * eng.stats["wall_s"] / max(1, eng.stats["steps"] * st.n),
             "threads": eng._T, "list_builds": eng.stats["list_builds"],
             "static": bool(static), "deposit_static": bool(deposit_static), "ke_per_grain_mgd": ke,
+            "ke_top_grain": hot,
             "prep_friction": mu_prep, "prep_wall_friction": muw_prep,
             "prep_rolling_friction": mur_prep, "pile": summary, "host": host()})
         if ckpt is not None and ckpt.exists():
