@@ -806,12 +806,13 @@ def kick_drift_c(first, drift, dt, pos, vel, omega, force, torque, fbuf, tbuf, r
                         torque[i, c] += tb[i, c]
                         fb[i, c] = 0.0
                         tb[i, c] = 0.0
-            for i_ in range(lo, hi):
-                i = np.uint64(i_)
-                for c_ in range(3):
-                    c = np.uint64(c_)
-                    vel[i, c] += h * force[i, c] * inv_mass[i]
-                    omega[i, c] += h * torque[i, c] * inv_inertia[i]
+            if not drift:
+                for i_ in range(lo, hi):
+                    i = np.uint64(i_)
+                    for c_ in range(3):
+                        c = np.uint64(c_)
+                        vel[i, c] += h * force[i, c] * inv_mass[i]
+                        omega[i, c] += h * torque[i, c] * inv_inertia[i]
         if drift:
             dm = 0.0
             dmi = 0.0
@@ -819,8 +820,14 @@ def kick_drift_c(first, drift, dt, pos, vel, omega, force, torque, fbuf, tbuf, r
                 i = np.uint64(i_)
                 for c_ in range(3):
                     c = np.uint64(c_)
-                    vel[i, c] += h * force[i, c] * inv_mass[i]
-                    omega[i, c] += h * torque[i, c] * inv_inertia[i]
+                    dv = h * force[i, c] * inv_mass[i]
+                    dw = h * torque[i, c] * inv_inertia[i]
+                    if not first:
+                        # the previous step's second half kick, with the same forces
+                        vel[i, c] += dv
+                        omega[i, c] += dw
+                    vel[i, c] += dv
+                    omega[i, c] += dw
                     dxc = dt * vel[i, c]
                     pos[i, c] += dxc
                     disp[i, c] += dxc
