@@ -380,8 +380,9 @@ class Engine:
                  sort_every: int = 0, contact_list: bool | str = True,
                  inner_skin: float | None = None):
         """``sort_every`` > 0: at the start of the first `run` and every time
-        the step count passes a multiple of it, `sort_spatially` puts the particles back in cell order (as LAMMPS
-        sorts its atoms every 1000 steps): a pour scrambles the rows, and
+        the step count passes a multiple of it, `sort_spatially` puts the
+        particles back in cell order (as LAMMPS sorts its atoms at the setup
+        of a run and every 1000 steps): a pour scrambles the rows, and
         neighbours far apart in memory cost cache misses on one thread and
         cache-line traffic between threads. The rows of ``state`` are then
         permuted in place (ids, histories, bonds and drag travel along):
