@@ -1,6 +1,5 @@
 """Pile preparation: a small pour, its outputs, resume, and the paper piles (slow)."""
 import json
-import math
 
 import numpy as np
 import pytest

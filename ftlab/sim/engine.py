@@ -9,7 +9,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time as _time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
