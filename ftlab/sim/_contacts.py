@@ -134,7 +134,8 @@ def _law(n, w, wall, model, use_t, use_r, dt):
         touch = delta > 0.0
         # masks as 0/1 factors, not conditional expressions: LLVM merges
         # those into one branch with the stores on both sides, which it
-        # vectorises as masked stores (microcoded on AMD Zen: 4x slower)
+        # vectorises as masked stores, microcoded on AMD Zen 3 (the law ran
+        # 2.9x slower there, docs/performance.md)
         tm = np.float64(touch)
         dp = max(delta, 0.0)
         rinv = 1.0 / r
