@@ -625,6 +625,22 @@ class Engine:
             self._forces_ok = True
         return True
 
+    def restart(self) -> None:
+        """Derive everything again from the state alone, as a new Engine on
+        `state` would: the neighbour and contact lists (their contact
+        histories are exported to the state first), the sort of the first
+        run and the energy check's memory are dropped; ``stats`` are kept.
+
+        Why: a run's arithmetic depends on such derived state (when the list
+        was last built, the order of its entries), which a checkpoint file
+        does not hold. A run that restarts right after each checkpoint and a
+        run killed and resumed from that checkpoint then take the same steps
+        bit for bit."""
+        st, stats = self.state, self.stats
+        self.__init__(st, self.params, threads=self._threads_given, sort_every=self.sort_every,
+                      contact_list=self.contact_list, inner_skin=self._inner_skin_given)
+        self.stats = stats
+
     # ------------------------------------------------------------ histories
     def _rebuild_now(self):
         while True:

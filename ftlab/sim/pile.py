@@ -119,16 +119,23 @@ def ke_hotspot(state: State) -> dict:
 
 
 def settle(engine, scene: Scene, *, max_time: float, chunk: int, threshold: float,
-           on_chunk=None, quiet: bool = True, desc: str = "settle") -> tuple[bool, float]:
+           on_chunk=None, quiet: bool = True, desc: str = "settle",
+           t_end: float | None = None) -> tuple[bool, float]:
     """Run in chunks of ``chunk`` steps until KE per grain < threshold m g d
-    or ``max_time`` s of simulated time pass. Returns (static, ke)."""
-    t_end = engine.state.time + max_time
+    or ``max_time`` s of simulated time pass (or, if given, until the
+    simulated time ``t_end`` s: a resumed settle keeps its original
+    deadline). ``on_chunk()`` is called after every chunk that did not end
+    the settle, so a checkpoint written there is never the last state.
+    Returns (static, ke)."""
+    if t_end is None:
+        t_end = engine.state.time + max_time
     ke = ke_per_grain(engine, scene)
     bar = None
     if not quiet:
-        from tqdm import tqdm
+        from tqdm.auto import tqdm
 
-        bar = tqdm(total=int(math.ceil(max_time / engine.params.dt)), desc=desc, unit="step",
+        left = max(t_end - engine.state.time, 0.0)
+        bar = tqdm(total=math.ceil(left / engine.params.dt), desc=desc, unit="step",
                    unit_scale=True, file=sys.stderr, mininterval=1.0)
     try:
         t0 = _time.perf_counter()
@@ -140,10 +147,10 @@ def settle(engine, scene: Scene, *, max_time: float, chunk: int, threshold: floa
                 el = _time.perf_counter() - t0
                 bar.set_postfix_str(f"t={engine.state.time:.4f}s KE/mgd={ke:.2e} "
                                     f"{engine.stats['steps'] / max(el, 1e-9):.0f} steps/s", refresh=False)
-            if on_chunk is not None:
-                on_chunk()
             if ke < threshold:
                 return True, ke
+            if on_chunk is not None:
+                on_chunk()
     finally:
         if bar is not None:
             bar.close()
@@ -161,23 +168,8 @@ def initial_state(scene: Scene) -> State:
     return st
 
 
-def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) -> State:
-    """Prepare a static pile for ``scene`` (a Scene or a path to one).
-
-    Writes, when ``out_dir`` is given: ``scene.toml`` (resolved),
-    ``snapshots/pile_checkpoint.npz`` (every ``output.snapshot_every``
-    steps, atomic), ``pile.npz`` (final snapshot), ``pile.dump`` (LAMMPS text
-    dump), ``manifest.json`` (versions, seed, resolved scene, ``steps``,
-    ``wall_s``, host, ``static``, ``ke_per_grain``, packing fractions).
-    ``resume``: continue from the checkpoint of a killed run in ``out_dir``.
-    Returns the final State.
-    """
-    from ftlab.sim.engine import Engine
-    from ftlab.sim.io import load_snapshot, save_snapshot, write_xyz
-    from ftlab.sim.measure import pile_summary
-
-    if not isinstance(scene, Scene):
-        scene = load_scene(scene)
+def _check_pile_scene(scene: Scene) -> None:
+    """Refuse scenes that cannot give a pile, before anything is written."""
     if scene.grains.count < 1:
         raise InputError(f"{scene.source or scene.name}: [grains] count = {scene.grains.count}: "
                          "a pile needs at least one grain (set grains.count >= 1)")
@@ -188,28 +180,57 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
         raise InputError(f"{scene.source or scene.name}: [container] diameter = {scene.container.diameter:g} m "
                          f"is too narrow for grains of {d_max:g} m: the pile height (eta_height) needs "
                          f"diameter >= {2 * (0.5 * math.sqrt(2) + 1) * d_max:.4g} m")
-    out = Path(out_dir) if out_dir is not None else None
-    ckpt = out / "snapshots" / "pile_checkpoint.npz" if out else None
-    toml = scene.to_toml()
-    if out is not None:
-        if (out / "manifest.json").exists() and not resume:
-            raise InputError(f"{out}: already holds a run (manifest.json); choose another --out or use --resume")
-        if (out / "scene.toml").exists():
-            if (out / "scene.toml").read_text() != toml:
-                raise InputError(f"{out}: holds a run of a different scene (scene.toml differs); "
-                                 "choose another --out")
-            if (out / "manifest.json").exists() and resume:
-                st, _ = load_snapshot(out / "pile.npz")
-                return st
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / "scene.toml", toml)
+
+
+def _claim_out(out: Path, toml: str, resume: bool) -> State | None:
+    """Check that ``out`` may take this pile and write ``scene.toml``.
+    Returns the finished pile when ``out`` already holds it (``resume``)."""
+    from ftlab.sim.io import load_snapshot
+
+    if (out / "manifest.json").exists() and not resume:
+        raise InputError(f"{out}: already holds a run (manifest.json); choose another --out or use --resume")
+    if (out / "scene.toml").exists():
+        if (out / "scene.toml").read_text() != toml:
+            raise InputError(f"{out}: holds a run of a different scene (scene.toml differs); "
+                             "choose another --out")
+        if (out / "manifest.json").exists() and resume:
+            return load_snapshot(out / "pile.npz")[0]
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "scene.toml", toml)
+    return None
+
+
+def prep_friction(scene: Scene) -> tuple[float, float, float]:
+    """The preparation's (friction, wall friction, rolling friction): the
+    ``[prep]`` values, negative ones meaning "the scene's"."""
     p = scene.prep
-    mu_prep = p.friction if p.friction >= 0 else scene.contact.friction
-    muw_prep = p.wall_friction if p.wall_friction >= 0 else mu_prep
-    mur_prep = p.rolling_friction if p.rolling_friction >= 0 else scene.contact.rolling_friction
-    phase = "deposit"
-    wall_before = 0.0
-    dep = {}  # the deposit's outcome, carried in the checkpoint across a resume
+    mu = p.friction if p.friction >= 0 else scene.contact.friction
+    muw = p.wall_friction if p.wall_friction >= 0 else mu
+    mur = p.rolling_friction if p.rolling_friction >= 0 else scene.contact.rolling_friction
+    return mu, muw, mur
+
+
+def _pour(scene: Scene, ckpt: Path | None, resume: bool, quiet: bool) -> dict:
+    """Deposit, then (when the preparation friction differs from the
+    scene's) resettle at the scene's friction.
+
+    Bit-exact resume: every ``output.snapshot_every`` steps, and at the
+    switch from deposit to resettle, the state is checkpointed (when
+    ``ckpt`` is given) and the engine restarts from it (`Engine.restart`),
+    whether or not a file is written. A run resumed from a checkpoint
+    therefore repeats the uninterrupted run exactly; deadlines are absolute
+    simulated times (deposit: ``prep.max_time``; resettle: the deposit's end
+    plus its budget), so a resume does not extend them."""
+    from ftlab.sim.engine import Engine
+    from ftlab.sim.io import load_snapshot, save_snapshot
+
+    p = scene.prep
+    mu, muw, mur = prep_friction(scene)
+    prep_params = scene.engine_params(friction=mu, wall_friction=muw, rolling_friction=mur)
+    final_params = scene.engine_params()
+    same = (mu == scene.contact.friction and muw == final_params.wall_mu[0]
+            and mur == scene.contact.rolling_friction)
+    phase, wall_before, dep = "deposit", 0.0, {}
     if resume and ckpt is not None and ckpt.exists():
         st, extra = load_snapshot(ckpt)
         phase = extra.get("phase", "deposit")
@@ -217,77 +238,109 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
         dep = {k: extra[k] for k in ("deposit_static", "deposit_ke", "deposit_time_s") if k in extra}
     else:
         st = initial_state(scene)
-    params = scene.engine_params(friction=mu_prep, wall_friction=muw_prep, rolling_friction=mur_prep)
-    final_params = scene.engine_params()
-    same = (mu_prep == scene.contact.friction and muw_prep == final_params.wall_mu[0]
-            and mur_prep == scene.contact.rolling_friction)
     # rows back in cell order every 1000 steps (the rain scrambles them; ids kept)
-    eng = Engine(st, params if phase == "deposit" else final_params, sort_every=1000)
+    eng = Engine(st, prep_params if phase == "deposit" else final_params, sort_every=1000)
     t0 = _time.perf_counter()
     last_ck = [st.step]
 
-    def on_chunk():
-        every = scene.output.snapshot_every
-        if ckpt is not None and every > 0 and eng.state.step - last_ck[0] >= every:
-            save_snapshot(ckpt, eng.state, extra={"phase": phase, **dep,
-                                                  "wall_s": wall_before + _time.perf_counter() - t0})
-            last_ck[0] = eng.state.step
-
-    static = bool(dep.get("deposit_static", True))
-    ke = float(dep.get("deposit_ke", math.nan))
-    if phase == "deposit":
-        remaining = p.max_time - st.time
-        static, ke = settle(eng, scene, max_time=max(remaining, 0.0), chunk=p.check_every,
-                            threshold=p.ke_threshold, on_chunk=on_chunk, quiet=quiet,
-                            desc=f"pour mu={mu_prep:g}")
-        phase = "resettle"
-        dep = {"deposit_static": bool(static), "deposit_ke": float(ke), "deposit_time_s": eng.state.time}
+    def checkpoint():
         if ckpt is not None:
             save_snapshot(ckpt, eng.state, extra={"phase": phase, **dep,
                                                   "wall_s": wall_before + _time.perf_counter() - t0})
+        last_ck[0] = eng.state.step
+        eng.restart()
+
+    def on_chunk():
+        every = scene.output.snapshot_every
+        if every > 0 and eng.state.step - last_ck[0] >= every:
+            checkpoint()
+
+    if phase == "deposit":
+        static, ke = settle(eng, scene, max_time=p.max_time, t_end=p.max_time, chunk=p.check_every,
+                            threshold=p.ke_threshold, on_chunk=on_chunk, quiet=quiet,
+                            desc=f"pour mu={mu:g}")
+        phase = "resettle"
+        dep = {"deposit_static": bool(static), "deposit_ke": float(ke), "deposit_time_s": eng.state.time}
+        if not same:
+            eng.set_params(final_params)
+        checkpoint()
+    deposit_static = bool(dep.get("deposit_static", True))
+    static, ke = deposit_static, float(dep.get("deposit_ke", math.nan))
     t_dep = float(dep.get("deposit_time_s", eng.state.time))
-    static2 = True
     if not same:
-        eng.set_params(final_params)
-        static2, ke = settle(eng, scene, max_time=max(p.max_time, p.settle_time_after),
-                             chunk=p.check_every, threshold=p.ke_threshold, on_chunk=on_chunk,
-                             quiet=quiet, desc=f"settle mu={scene.contact.friction:g}")
-    st = eng.state
+        static, ke = settle(eng, scene, max_time=0.0, t_end=t_dep + max(p.max_time, p.settle_time_after),
+                            chunk=p.check_every, threshold=p.ke_threshold, on_chunk=on_chunk,
+                            quiet=quiet, desc=f"settle mu={scene.contact.friction:g}")
     if not math.isfinite(ke):  # a checkpoint from before the deposit outcome was kept
         ke = ke_per_grain(eng, scene)
-    wall = wall_before + _time.perf_counter() - t0
-    deposit_static = static
-    static = static2 if not same else static  # the final pile is what counts
-    static2 = True
+    return {"engine": eng, "static": bool(static), "deposit_static": deposit_static, "ke": ke,
+            "t_dep": t_dep, "wall_s": wall_before + _time.perf_counter() - t0,
+            "friction": (mu, muw, mur)}
+
+
+def _warn_unsettled(scene: Scene, ke: float, hot: dict) -> None:
+    p = scene.prep
+    what = ""
+    if hot["share"] > 0.5:
+        what = (f"; one grain (id {hot['id']}, at z = {hot['z_over_d']:.2f} d) holds "
+                f"{100 * hot['share']:.0f} % of it, {100 * hot['rotational_share']:.0f} % of "
+                "that as spin: a rattler, which contact.rolling_friction > 0 would damp")
+    print(f"ftlab: warning: pile not static after {p.max_time:g} s of simulated time "
+          f"(KE per grain {ke:.3g} m g d > prep.ke_threshold {p.ke_threshold:g}{what}); "
+          "raise prep.max_time", file=sys.stderr)
+
+
+def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) -> State:
+    """Prepare a static pile for ``scene`` (a Scene or a path to one).
+
+    Writes, when ``out_dir`` is given: ``scene.toml`` (resolved),
+    ``snapshots/pile_checkpoint.npz`` (every ``output.snapshot_every``
+    steps, atomic), ``pile.npz`` (final snapshot), ``pile.dump`` (LAMMPS text
+    dump), ``manifest.json`` (versions, seed, resolved scene, ``steps``,
+    ``wall_s``, host, ``static``, ``ke_per_grain``, packing fractions).
+    ``resume``: continue from the checkpoint of a killed run in ``out_dir``;
+    the pile is then bit-identical to an uninterrupted run's (same build and
+    thread count; see `_pour`). Returns the final State.
+    """
+    from ftlab.sim.io import save_snapshot, write_xyz
+    from ftlab.sim.measure import pile_summary
+
+    if not isinstance(scene, Scene):
+        scene = load_scene(scene)
+    _check_pile_scene(scene)
+    out = Path(out_dir) if out_dir is not None else None
+    toml = scene.to_toml()
+    if out is not None:
+        done = _claim_out(out, toml, resume)
+        if done is not None:
+            return done
+    ckpt = out / "snapshots" / "pile_checkpoint.npz" if out else None
+    r = _pour(scene, ckpt, resume, quiet)
+    eng = r["engine"]
+    st = eng.state
     hot = ke_hotspot(st)
-    if not static and not quiet:
-        what = ""
-        if hot["share"] > 0.5:
-            what = (f"; one grain (id {hot['id']}, at z = {hot['z_over_d']:.2f} d) holds "
-                    f"{100 * hot['share']:.0f} % of it, {100 * hot['rotational_share']:.0f} % of "
-                    "that as spin: a rattler, which contact.rolling_friction > 0 would damp")
-        print(f"ftlab: warning: pile not static after {p.max_time:g} s of simulated time "
-              f"(KE per grain {ke:.3g} m g d > prep.ke_threshold {p.ke_threshold:g}{what}); "
-              "raise prep.max_time", file=sys.stderr)
+    if not r["static"] and not quiet:
+        _warn_unsettled(scene, r["ke"], hot)
     summary = pile_summary(st, scene.tube_radius) if scene.container.kind == "cylinder" else {}
     if out is not None:
+        mu, muw, mur = r["friction"]
         save_snapshot(out / "pile.npz", st, extra={"phase": "done"})
         if scene.output.dump:
             write_xyz(out / "pile.dump", st)
         write_json(out / "manifest.json", {
             "kind": "pile", "versions": versions(), "seed": scene.seed,
             "scene": scene.source, "scene_resolved": toml, "dt_s": eng.params.dt,
-            "t_collision_s": eng.t_collision, "steps": int(st.step), "wall_s": wall,
-            "sim_time_s": st.time, "deposit_time_s": t_dep,
+            "t_collision_s": eng.t_collision, "steps": int(st.step), "wall_s": r["wall_s"],
+            "sim_time_s": st.time, "deposit_time_s": r["t_dep"],
             "us_per_particle_step": 1e6 * eng.stats["wall_s"] / max(1, eng.stats["steps"] * st.n),
             "threads": eng._T, "list_builds": eng.stats["list_builds"],
-            "static": bool(static), "deposit_static": bool(deposit_static), "ke_per_grain_mgd": ke,
+            "static": r["static"], "deposit_static": r["deposit_static"], "ke_per_grain_mgd": r["ke"],
             "ke_top_grain": hot,
-            "prep_friction": mu_prep, "prep_wall_friction": muw_prep,
-            "prep_rolling_friction": mur_prep, "pile": summary, "host": host()})
-        if ckpt is not None and ckpt.exists():
+            "prep_friction": mu, "prep_wall_friction": muw,
+            "prep_rolling_friction": mur, "pile": summary, "host": host()})
+        if ckpt.exists():
             ckpt.unlink()
-    st.extra_pile = {"static": bool(static), "deposit_static": bool(deposit_static),
-                     "ke_per_grain_mgd": ke, "wall_s": wall, "steps": int(st.step),
+    st.extra_pile = {"static": r["static"], "deposit_static": r["deposit_static"],
+                     "ke_per_grain_mgd": r["ke"], "wall_s": r["wall_s"], "steps": int(st.step),
                      **summary}
     return st
