@@ -14,25 +14,25 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
+from pathlib import Path
 
 import numpy as np
-import pytest
 import tomli_w
 
+from ftlab.errors import InputError
 from ftlab.sim.io import load_snapshot
 
-# 80 grains poured with high friction, resettled at the scene's: both phases
-# run several checkpoints (every 2 chunks of 500 steps)
-SCENE = {
-    "name": "resume_pour", "seed": 7,
-    "container": {"kind": "cylinder", "diameter": 0.005},
-    "grains": {"count": 80, "diameter": 0.001},
-    "contact": {"kn": 5000.0, "restitution": 0.5, "friction": 0.5},
-    "time": {"dt_fraction": 0.04},
-    "prep": {"friction": 1.0, "rolling_friction": 0.1, "ke_threshold": 1e-5, "check_every": 500,
-             "max_time": 0.25, "settle_time_after": 0.03},
-    "output": {"snapshot_every": 1000, "dump": False},
-}
+REPO = Path(__file__).resolve().parents[1]
+
+# The shipped quick loose scene with 150 grains in a 6 mm tube: poured with
+# high friction, resettled at the scene's, a checkpoint every 20 000 steps
+# (the spacing of the reproducer; with checkpoints every 1400 or 5000
+# steps the old code happened to resume exactly, with 20 000 it did not).
+SCENE = tomllib.loads((REPO / "scenes" / "quick_loose.toml").read_text())
+SCENE["grains"]["count"] = 150
+SCENE["container"]["diameter"] = 0.006
+SCENE["output"] = {"snapshot_every": 20000, "dump": False}
 ENV = {**os.environ, "NUMBA_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
 
 
@@ -46,7 +46,7 @@ def _checkpoint(out):
     p = out / "snapshots" / "pile_checkpoint.npz"
     try:
         st, extra = load_snapshot(p)
-    except Exception:  # not there yet, or gone at the end
+    except (OSError, ValueError, InputError):  # not there yet, or gone at the end
         return None
     return st.step, extra.get("phase")
 
@@ -78,7 +78,7 @@ def test_pour_killed_three_times_resumes_bit_for_bit(tmp_path):
     scene = tmp_path / "scene.toml"
     scene.write_text(tomli_w.dumps(SCENE))
     a, b = tmp_path / "A", tmp_path / "B"
-    r = subprocess.run(_cmd(scene, a), env=ENV, capture_output=True, text=True, timeout=900)
+    r = subprocess.run(_cmd(scene, a), check=False, env=ENV, capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr
 
     kills = []
