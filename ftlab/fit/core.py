@@ -45,6 +45,22 @@ CORREL_NOTE = 0.99
 POLISH_KWS = {"xtol": 1e-15, "ftol": 1e-15, "gtol": 1e-15, "jac": "3-point"}
 
 
+#: the magnitudes a series may hold (nonzero |value|): the fit squares
+#: residuals/sigma and sums them, which overflows (or underflows to a
+#: singular system) far outside this window
+MAGNITUDE = (1e-100, 1e100)
+
+
+def _check_magnitude(a, source, name):
+    lo, hi = MAGNITUDE
+    m = np.abs(a)
+    bad = np.flatnonzero((m > hi) | ((m < lo) & (m > 0)))
+    if bad.size:
+        raise InputError(f"{source}: {name} = {a[bad[0]]:g} at index {bad[0]} is outside the "
+                         f"magnitudes {lo:g} to {hi:g} that a fit's sums of squares can hold; "
+                         "rescale the column to units near 1")
+
+
 def validate(x, y, sigma=None, source="data", x_name="x", y_name="y", sigma_name="sigma"):
     """Check and convert one series; raise InputError naming what is wrong.
 
@@ -68,6 +84,7 @@ def validate(x, y, sigma=None, source="data", x_name="x", y_name="y", sigma_name
             raise InputError(
                 f"{source}: {name} has a non-finite value ({a[bad[0]]}) at index {bad[0]}"
             )
+        _check_magnitude(a, source, name)
         arrays[name] = a
     xa, ya, sa = arrays[x_name], arrays[y_name], arrays[sigma_name]
     if xa.shape != ya.shape or (sa is not None and sa.shape != ya.shape):
@@ -336,15 +353,28 @@ _EXPR_FUNCS = frozenset(
 _EXPR_CONSTS = frozenset({"pi", "e"})
 
 
+#: bounds on a tie expression: characters and nesting depth (a real tie is
+#: a few parameters and numbers; these keep the parser and evaluator bounded)
+MAX_EXPR_CHARS = 500
+MAX_EXPR_DEPTH = 30
+
+
 def check_expression(expr, names, what):
     """Refuse anything in a tie expression but arithmetic on parameter names,
-    numbers and a few math functions, before lmfit's asteval evaluates it."""
+    numbers and a few math functions, before lmfit's asteval evaluates it.
+    Returns the parsed tree (for :func:`expression_value`)."""
     import ast
 
+    if len(expr) > MAX_EXPR_CHARS:
+        raise InputError(f"{what[:60]}...: the expression has {len(expr)} characters; at most "
+                         f"{MAX_EXPR_CHARS} are accepted")
     try:
         tree = ast.parse(expr.strip(), mode="eval")
-    except SyntaxError as exc:
-        raise InputError(f"{what}: not a valid expression ({exc.msg})") from None
+    except (SyntaxError, RecursionError, MemoryError) as exc:
+        msg = getattr(exc, "msg", None) or "nested too deeply"
+        raise InputError(f"{what}: not a valid expression ({msg})") from None
+    if _depth(tree.body) > MAX_EXPR_DEPTH:
+        raise InputError(f"{what}: nested more than {MAX_EXPR_DEPTH} levels deep; simplify it")
     ok_nodes = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Constant, ast.Name, ast.Load,
                 ast.Call, ast.operator, ast.unaryop)
     for node in ast.walk(tree):
@@ -361,6 +391,67 @@ def check_expression(expr, names, what):
         if isinstance(node, ast.Name) and node.id not in names and node.id not in _EXPR_FUNCS \
                 and node.id not in _EXPR_CONSTS:
             raise InputError(f"{what}: unknown name '{node.id}'; the parameters are {', '.join(names)}")
+    return tree
+
+
+def _depth(node, level=1):
+    """Nesting depth of an expression tree (iterative: no recursion limit)."""
+    import ast
+
+    deepest, todo = level, [(node, level)]
+    while todo:
+        n, k = todo.pop()
+        deepest = max(deepest, k)
+        if k <= MAX_EXPR_DEPTH + 1:
+            todo.extend((c, k + 1) for c in ast.iter_child_nodes(n))
+    return deepest
+
+
+_FLOAT_FUNCS = {"exp": math.exp, "log": math.log, "log10": math.log10, "sqrt": math.sqrt,
+                "abs": abs, "sin": math.sin, "cos": math.cos, "tan": math.tan, "arcsin": math.asin,
+                "arccos": math.acos, "arctan": math.atan, "sinh": math.sinh, "cosh": math.cosh,
+                "tanh": math.tanh, "minimum": min, "maximum": max}
+
+
+def expression_value(tree, values, what):
+    """The value of a checked tie expression (``check_expression``) in
+    Python floats, at the parameter ``values`` ({name: float}).
+
+    Every number is taken as a float, so ``2**10000`` overflows at once
+    instead of building a 10000-bit integer; an overflow or a value outside
+    a function's domain raises InputError naming the expression.
+    """
+    import ast
+    import operator as op
+
+    bin_ops = {ast.Add: op.add, ast.Sub: op.sub, ast.Mult: op.mul, ast.Div: op.truediv,
+               ast.Pow: op.pow, ast.Mod: op.mod, ast.FloorDiv: op.floordiv}
+    un_ops = {ast.USub: op.neg, ast.UAdd: op.pos}
+    consts = {"pi": math.pi, "e": math.e}
+
+    def ev(n):
+        if isinstance(n, ast.Constant):
+            return float(n.value)
+        if isinstance(n, ast.Name):
+            return float(values[n.id]) if n.id in values else consts[n.id]
+        if isinstance(n, ast.BinOp) and type(n.op) in bin_ops:
+            return bin_ops[type(n.op)](ev(n.left), ev(n.right))
+        if isinstance(n, ast.UnaryOp) and type(n.op) in un_ops:
+            return un_ops[type(n.op)](ev(n.operand))
+        if isinstance(n, ast.Call):
+            return _FLOAT_FUNCS[n.func.id](*[ev(a) for a in n.args])
+        raise InputError(f"{what}: '{type(n).__name__}' is not allowed in a tie expression")
+
+    try:
+        v = ev(tree.body)
+    except OverflowError:
+        raise InputError(f"{what}: overflows (exceeds 1.8e308) at the start values; "
+                         "use a smaller exponent or constant") from None
+    except (ZeroDivisionError, ValueError, TypeError) as exc:
+        raise InputError(f"{what}: cannot be evaluated at the start values ({exc})") from None
+    if isinstance(v, complex) or not math.isfinite(v):
+        raise InputError(f"{what}: evaluates to {v} at the start values")
+    return v
 
 
 def _apply_constraints(params, law, init, fix, tie):
@@ -382,7 +473,8 @@ def _apply_constraints(params, law, init, fix, tie):
     for k, expr in (tie or {}).items():
         if not isinstance(expr, str) or not expr.strip():
             raise InputError(f"--tie {k}=EXPR: the expression is empty")
-        check_expression(expr, [n for n in names if n != k], f"--tie {k}={expr}")
+        tree = check_expression(expr, [n for n in names if n != k], f"--tie {k}={expr}")
+        expression_value(tree, {n: params[n].value for n in names if n != k}, f"--tie {k}={expr}")
         try:
             with np.errstate(all="ignore"), _warnings.catch_warnings():
                 _warnings.simplefilter("ignore", RuntimeWarning)
