@@ -101,6 +101,11 @@ def _check_plot_path(path):
     parent = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(parent):
         raise InputError(f"--plot {path}: folder {parent} does not exist")
+    if os.path.isdir(path):
+        raise InputError(f"--plot {path}: is a folder; give a file name")
+    from ftlab.outputs import check_writable
+
+    check_writable(parent, f"--plot {path}")
 
 
 def _save(fig, path):
@@ -126,15 +131,18 @@ def run(args) -> int:
     tie = _pairs(args.tie, "tie", False)
     init = _pairs(args.init, "init", True)
     if args.plot:
-        _check_plot_path(args.plot)
+        _check_plot_path(args.plot)  # before fitting: an unwritable figure loses nothing
     data, labels = [], []
     for t in args.tables:
         data.append(read_series(t, x_col=args.x_col, y_col=args.y_col, sigma_col=args.sigma_col))
         labels.append(os.path.splitext(os.path.basename(t))[0])
     if len(set(labels)) < len(labels):
         labels = list(args.tables)
-    xlabel = args.x_col or "cycle n"
-    ylabel = args.y_col if args.y_col != "eta" else r"packing fraction $\eta$"
+    from ftlab.mpltext import literal
+
+    # user text goes into the figure as typed (no mathtext)
+    xlabel = literal(args.x_col) or "cycle n"
+    ylabel = literal(args.y_col) if args.y_col != "eta" else r"packing fraction $\eta$"
     out = sys.stdout
 
     if args.share:

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ftlab.mpltext import literal
+
 _COLORS = ("C0", "C3", "C2", "C1", "C4", "C5")
 
 
@@ -102,7 +104,7 @@ def plot_fit(report, x, y, sigma=None, ax=None, xlabel="cycle n", ylabel=r"packi
     ax.legend(fontsize="x-small", loc=_legend_loc(reps[0]), frameon=True, framealpha=0.85)
     ax.grid(alpha=0.3)
     if title:
-        ax.set_title(title, fontsize="medium")
+        ax.set_title(literal(title), fontsize="medium")
     if axr is not None:
         r = y - reps[0].eval(x)
         if sigma is not None:
@@ -135,9 +137,9 @@ def plot_global(report, data, ax=None, xlabel="cycle n", ylabel=r"packing fracti
         x, y, s = d[0], d[1], (d[2] if len(d) > 2 else None)
         c = _COLORS[i % len(_COLORS)]
         if s is not None:
-            ax.errorbar(x, y, yerr=s, fmt="o", ms=4, color=c, ecolor=c, alpha=0.8, capsize=2, label=lab)
+            ax.errorbar(x, y, yerr=s, fmt="o", ms=4, color=c, ecolor=c, alpha=0.8, capsize=2, label=literal(lab))
         else:
-            ax.plot(x, y, "o", ms=4, color=c, label=lab)
+            ax.plot(x, y, "o", ms=4, color=c, label=literal(lab))
         ax.plot(xs, report.eval(i, xs), "-", color=c, lw=1.5)
     if "eta_inf" in report.shared:
         p = report.shared["eta_inf"]
@@ -145,7 +147,7 @@ def plot_global(report, data, ax=None, xlabel="cycle n", ylabel=r"packing fracti
                    label=r"shared $\eta_\infty$ = " + (f"{p.value:.4f}" if p.value is not None else "?"))
         if p.stderr:
             ax.axhspan(p.value - p.stderr, p.value + p.stderr, color="k", alpha=0.08)
-    ax.set_title(report.comparison["verdict"], fontsize="x-small", wrap=True)
+    ax.set_title(literal(report.comparison["verdict"]), fontsize="x-small", wrap=True)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.legend(fontsize="x-small", frameon=False)
@@ -169,7 +171,7 @@ def plot_many(reports, data, labels, ax=None, xlabel="cycle n", ylabel=r"packing
         else:
             ax.plot(x, y, "o", ms=4, color=c)
         xs = np.linspace(x.min(), x.max(), 400)
-        ax.plot(xs, rep.eval(xs), "-", color=c, lw=1.5, label=f"{lab} — {_label(rep)}")
+        ax.plot(xs, rep.eval(xs), "-", color=c, lw=1.5, label=f"{literal(lab)} — {_label(rep)}")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.legend(fontsize="x-small", frameon=False)

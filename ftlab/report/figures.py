@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ftlab.mpltext import literal
 from ftlab.provenance import atomic_write_bytes
 
 MARKERS = {"loose": "s", "dense": "o", "near BRLP": "^"}
@@ -55,7 +56,7 @@ def eta_vs_cycle(series: list[dict], title: str):
     for i, s in enumerate(series):
         color = f"C{i}"
         ax.errorbar(s["n"], s["eta"], yerr=s["sigma"], fmt=MARKERS.get(s["start"], "D"), ms=5,
-                    mfc="none", color=color, capsize=2, lw=0.8, label=s["label"])
+                    mfc="none", color=color, capsize=2, lw=0.8, label=literal(s["label"]))
         if s["fit"] is not None:
             x = np.linspace(float(np.min(s["n"])), float(np.max(s["n"])), 300)
             ax.plot(x, s["fit"].eval(x), "-", color=color, lw=1.3)
@@ -66,7 +67,7 @@ def eta_vs_cycle(series: list[dict], title: str):
             clip_on=False)
     ax.set_xlabel("freeze–thaw cycle n")
     ax.set_ylabel("packing fraction η")
-    ax.set_title(title, fontsize=10)
+    ax.set_title(literal(title), fontsize=10)
     ax.legend(fontsize=8, frameon=False)
     return fig
 
@@ -88,19 +89,19 @@ def frame_overlay(plots, frames: list, rows: list, titles: list[str], tube=None)
                              squeeze=False)
     for ax, fr, row, t in zip(axes[0], frames, rows, titles):
         plots.plot_overlay(fr, row, ax=ax, tube=tube)
-        ax.set_title(t, fontsize=9)
+        ax.set_title(literal(t), fontsize=9)
     return fig
 
 
 def voronoi_pdfs(structure, cells: list, labels: list[str]):
     """Normalised Voronoi volume PDFs with the Gamma curve (Fig. 5)."""
     fig, ax = new_figure()
-    structure.plot_pdf(cells, labels=labels, ax=ax)
+    structure.plot_pdf(cells, labels=[literal(x) for x in labels], ax=ax)
     return fig
 
 
 def sigma_vs_eta(structure, tracks: list[tuple]):
     """sigma_v against eta along each run (Fig. 6)."""
     fig, ax = new_figure()
-    structure.plot_sigma_eta(tracks, ax=ax)
+    structure.plot_sigma_eta([(*t[:2], literal(t[2])) if len(t) == 3 else t for t in tracks], ax=ax)
     return fig

@@ -47,6 +47,7 @@ def _run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ftlab.errors import InputError
+    from ftlab.outputs import check_out_file
     from ftlab.provenance import atomic_write_text, sha256, versions, write_json
     from ftlab.structure.io import read_packing
     from ftlab.structure.pipeline import analyze
@@ -56,6 +57,9 @@ def _run(args: argparse.Namespace) -> int:
         raise InputError(f"--out {out}: expected a .csv file name")
     if out.parent and not out.parent.is_dir():
         raise InputError(f"--out {out}: folder {out.parent} does not exist")
+    check_out_file(out, f"--out {out}")  # a read-only folder is refused before the tessellation
+    if args.plot:
+        check_out_file(args.plot, f"--plot {args.plot}")
     summary_path = out.with_suffix(".summary.json")
     v_min = args.v_min
     if v_min is not None and v_min not in ("dodecahedron", "fcc"):
@@ -99,7 +103,9 @@ def _run(args: argparse.Namespace) -> int:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
         from ftlab.structure.plot import plot_pdf, plot_sigma_eta
-        names = [Path(sn).name for sn in args.snapshot]
+        from ftlab.mpltext import literal
+
+        names = [literal(Path(sn).name) for sn in args.snapshot]  # as typed, no mathtext
         ax = plot_pdf(tables, labels=names, v_min=v_min)
         if single:
             s0 = entries[0]["summary"]
