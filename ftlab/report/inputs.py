@@ -73,7 +73,12 @@ def _finite(df: pd.DataFrame, cols, path: Path) -> None:
 
 def table_kind(path: Path) -> str:
     """'eta' for an eta.csv (cycle, eta), 'heights' for a heights.csv."""
-    cols = set(pd.read_csv(path, nrows=0).columns)
+    try:
+        cols = {str(c).strip() for c in pd.read_csv(path, nrows=0).columns}
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise InputError(f"{path}: not a readable CSV table ({first}); expected a heights.csv "
+                         "or an eta.csv") from None
     if set(ETA_COLUMNS) <= cols:
         return "eta"
     if set(HEIGHTS_COLUMNS) <= cols:

@@ -235,27 +235,50 @@ def _read_npz(path):
 def _read_csv(path):
     import pandas as pd
     try:
-        df = pd.read_csv(path)
-    except Exception as exc:
-        raise InputError(f"{path}: not a readable CSV ({exc})") from None
+        df = pd.read_csv(path, dtype=str, keep_default_na=False)
+    except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise InputError(f"{path}: not a readable CSV ({first})") from None
     cols = {c.strip().lower(): c for c in df.columns}
     miss = [c for c in ("x", "y", "z") if c not in cols]
     if miss:
         raise InputError(f"{path}: column(s) {', '.join(miss)} missing; columns found: {', '.join(map(str, df.columns))}")
-    pos = df[[cols["x"], cols["y"], cols["z"]]].to_numpy(float)
+
+    def num(name, integer=False):
+        return _csv_numbers(df[cols[name]], path, cols[name], integer)
+
+    pos = np.column_stack([num("x"), num("y"), num("z")]) if len(df) else np.zeros((0, 3))
     if "radius" in cols:
-        rad = df[cols["radius"]].to_numpy(float)
+        rad = num("radius")
     elif "diameter" in cols:
-        rad = 0.5 * df[cols["diameter"]].to_numpy(float)
+        rad = 0.5 * num("diameter")
     else:
         raise InputError(f"{path}: column 'radius' (or 'diameter') missing; columns found: "
                          f"{', '.join(map(str, df.columns))}")
-    ids = df[cols["id"]].to_numpy().astype(np.int64) if "id" in cols else np.arange(len(df))
+    ids = num("id", True) if "id" in cols else np.arange(len(df))
+    typ = num("type", True) if "type" in cols else None
     if "kind" in cols:
-        keep = df[cols["kind"]].to_numpy() == 0
-        ids, pos, rad, df = ids[keep], pos[keep], rad[keep], df[keep]
-    typ = df[cols["type"]].to_numpy().astype(np.int64) if "type" in cols else None
+        keep = num("kind", True) == 0
+        ids, pos, rad = ids[keep], pos[keep], rad[keep]
+        typ = None if typ is None else typ[keep]
     return ids, np.ascontiguousarray(pos), rad, typ
+
+
+def _csv_numbers(col, path, name, integer):
+    """A CSV column of strings as finite floats (or integers), naming the
+    line of the first cell that is not one (the header is line 1)."""
+    out = np.empty(len(col), dtype=np.int64 if integer else np.float64)
+    for i, cell in enumerate(col.tolist()):
+        text = str(cell).strip()
+        try:
+            v = float(text)
+        except ValueError:
+            raise InputError(f"{path}: column '{name}' line {i + 2}: {text!r} is not a number") from None
+        if not np.isfinite(v) or (integer and v != int(v)):
+            raise InputError(f"{path}: column '{name}' line {i + 2}: {text!r}; expected a finite "
+                             f"{'integer' if integer else 'number'}")
+        out[i] = int(v) if integer else v
+    return out
 
 
 def _read_dump(path):
