@@ -514,8 +514,8 @@ class Engine:
         if p.dt > dtmax:
             raise NumericalError(
                 f"time.dt = {p.dt:.4g} s is above the stability limit {dtmax:.4g} s "
-                f"(collision time t_c = {tc:.4g} s); safe value: time.dt = {tc / 50:.4g} s (t_c/50) "
-                "or time.dt = \"auto\"")
+                f"(collision time t_c = {tc:.4g} s of the stiffest contact, walls and links "
+                f"included); safe value: time.dt = {tc / 50:.4g} s (t_c/50)")
 
     def _set_bonds(self, bonds):
         n = self._s.n

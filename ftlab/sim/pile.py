@@ -22,7 +22,7 @@ import numpy as np
 
 from ftlab.errors import InputError
 from ftlab.provenance import atomic_write_text, host, versions, write_json
-from ftlab.sim.scene import Scene, load_scene
+from ftlab.sim.scene import Scene, check_pourable, load_scene
 from ftlab.sim.state import State
 
 
@@ -178,16 +178,7 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
 
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
-    if scene.grains.count < 1:
-        raise InputError(f"{scene.source or scene.name}: [grains] count = {scene.grains.count}: "
-                         "a pile needs at least one grain (set grains.count >= 1)")
-    d_max = scene.grains.diameter * (1 + scene.grains.size_spread)
-    if scene.container.kind == "cylinder" and scene.tube_radius < (0.5 * math.sqrt(2) + 1) * d_max:
-        # measure.top_height reads the surface in d x d cells within R - d of
-        # the axis; the nearest cell centre lies sqrt(2)/2 d from it
-        raise InputError(f"{scene.source or scene.name}: [container] diameter = {scene.container.diameter:g} m "
-                         f"is too narrow for grains of {d_max:g} m: the pile height (eta_height) needs "
-                         f"diameter >= {2 * (0.5 * math.sqrt(2) + 1) * d_max:.4g} m")
+    check_pourable(scene)
     out = Path(out_dir) if out_dir is not None else None
     ckpt = out / "snapshots" / "pile_checkpoint.npz" if out else None
     toml = scene.to_toml()

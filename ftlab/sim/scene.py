@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 from ftlab.errors import InputError
@@ -158,10 +158,28 @@ class Scene:
             kn = 1.5 * c.kn * math.sqrt(reff * 0.01 * self.grains.diameter)
         return float(collision_time(kn, self.grain_mass / 2.0, c.restitution))
 
+    def wall_collision_time(self) -> float:
+        """t_c of a mean grain hitting a wall (s), with ``contact.wall_kn``
+        (``kn`` when < 0) and ``wall_restitution``; inf without walls."""
+        from ftlab.sim.engine import collision_time
+
+        c, k = self.contact, self.container
+        if k.kind == "box" and all(k.periodic[:2]) and not k.bottom and not k.lid_height > 0:
+            return math.inf
+        kn = c.wall_kn if c.wall_kn > 0 else c.kn
+        e = c.wall_restitution if c.wall_restitution >= 0 else c.restitution
+        if c.model == "hertz":
+            r = self.grains.diameter / 2.0
+            kn = 1.5 * kn * math.sqrt(r * 0.01 * self.grains.diameter)
+        return float(collision_time(kn, self.grain_mass, e))
+
     def resolved_dt(self) -> float:
+        """The time step (s): ``time.dt``, or for "auto" ``dt_fraction`` x
+        the shorter of the grain-grain and grain-wall collision times (a
+        stiff ``contact.wall_kn`` sets the limit then, and "auto" follows it)."""
         dt = self.time.dt
         if isinstance(dt, str):
-            return self.time.dt_fraction * self.collision_time()
+            return self.time.dt_fraction * min(self.collision_time(), self.wall_collision_time())
         return float(dt)
 
     def engine_params(self, *, friction=None, wall_friction=None, rolling_friction=None,
@@ -198,6 +216,9 @@ class Scene:
                          bottom=0.0 if k.bottom else None,
                          lid=k.lid_height if k.lid_height > 0 else None)
 
+
+#: the most grains a scene may ask for (``grains.count``)
+MAX_GRAINS = 1_000_000
 
 TABLES = {"container": ContainerCfg, "grains": GrainsCfg, "contact": ContactCfg,
           "gravity": GravityCfg, "time": TimeCfg, "stability": StabilityCfg,
@@ -270,6 +291,9 @@ def load_scene(path) -> Scene:
         raise InputError(f"{path}: scene file not found")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a text (UTF-8) file: byte 0x{exc.object[exc.start]:02x} at "
+                         f"offset {exc.start}; a scene is a TOML text file") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: not valid TOML: {exc}") from None
     return scene_from_dict(data, str(path))
@@ -279,6 +303,8 @@ def _validate(sc: Scene, src: str):
     def bad(table, key, msg):
         raise InputError(f"{src}: table [{table}]: key '{key}' {msg}")
 
+    if not 0 <= sc.seed < 2**63:
+        raise InputError(f"{src}: key 'seed' is {sc.seed}; expected an integer in [0, 2**63)")
     c = sc.container
     if c.kind not in ("cylinder", "box"):
         bad("container", "kind", f"is {c.kind!r}, expected 'cylinder' or 'box'")
@@ -289,8 +315,9 @@ def _validate(sc: Scene, src: str):
     if c.lid_height < 0:
         bad("container", "lid_height", "must be >= 0 (0 = no lid)")
     g = sc.grains
-    if g.count < 0:
-        bad("grains", "count", "must be >= 0")
+    if not 0 <= g.count <= MAX_GRAINS:
+        bad("grains", "count", f"is {g.count}; expected 0 <= count <= {MAX_GRAINS} (the pour places "
+            "grains one by one; larger packings are beyond one ftlab run)")
     if not g.diameter > 0:
         bad("grains", "diameter", "must be > 0 (m)")
     if not 0 <= g.size_spread < 1:
@@ -340,3 +367,20 @@ def _validate(sc: Scene, src: str):
         bad("prep", "column_fraction", "must be in (0, 0.5)")
     if sc.output.snapshot_every < 0:
         bad("output", "snapshot_every", "must be >= 0")
+
+
+def check_pourable(scene: Scene) -> None:
+    """Raise InputError unless ``scene`` can be poured into a pile
+    (``ftlab.sim.pile.make_pile``): at least one grain, and a tube wide
+    enough to read the pile's height in."""
+    src = scene.source or scene.name
+    if scene.grains.count < 1:
+        raise InputError(f"{src}: [grains] count = {scene.grains.count}: "
+                         "a pile needs at least one grain (set grains.count >= 1)")
+    d_max = scene.grains.diameter * (1 + scene.grains.size_spread)
+    if scene.container.kind == "cylinder" and scene.tube_radius < (0.5 * math.sqrt(2) + 1) * d_max:
+        # measure.top_height reads the surface in d x d cells within R - d of
+        # the axis; the nearest cell centre lies sqrt(2)/2 d from it
+        raise InputError(f"{src}: [container] diameter = {scene.container.diameter:g} m "
+                         f"is too narrow for grains of {d_max:g} m: the pile height (eta_height) needs "
+                         f"diameter >= {2 * (0.5 * math.sqrt(2) + 1) * d_max:.4g} m")
