@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import csv
 import io as _io
-import json
 import math
 import sys
 import time as _time
@@ -378,13 +377,6 @@ def measure(state, scene, cfg):
 
 
 # ----------------------------------------------------------------- the run
-def _read_rows(path: Path):
-    if not path.exists():
-        return []
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
-
-
 def _write_rows(path: Path, rows):
     cols = list(CYCLE_COLUMNS)
     for r in rows:
@@ -421,9 +413,11 @@ def run_protocol(scene_path, out_dir, resume: bool = False, quiet: bool = False)
     (the pile preparation, when the scene does not name a ``pile``).
 
     ``resume``: continue from the last complete cycle of a killed run.
-    Returns 0 (all settles static) or 1 (some cycle hit settle_max_steps).
+    Returns 0 (all settles static) or 1 (some cycle hit settle_max_steps;
+    ``manifest.json`` lists them, :mod:`ftlab.sim.runstatus` reads them).
+    Everything that can be checked before the pile is (scene, pile file,
+    output folder, lock: :mod:`ftlab.sim.runfolder`), before anything is written.
     """
-    from ftlab.sim.io import load_snapshot, save_snapshot
     from ftlab.sim.scene import load_scene
 
     scene = load_scene(scene_path)
@@ -446,29 +440,66 @@ def run_protocol(scene_path, out_dir, resume: bool = False, quiet: bool = False)
 
 
 def _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads):
-    from ftlab.sim.io import load_snapshot, save_snapshot
+    from ftlab.outputs import check_out_dir
+    from ftlab.sim.runfolder import check_run_folder, run_lock
 
-    out = Path(out_dir)
+    out = check_out_dir(out_dir, f"--out {out_dir}")
     toml = resolved_toml(scene, cfg)
-    if out.exists() and any(out.iterdir()):
-        # a resumed run may ask for more (or fewer) cycles; anything else must match
-        if (out / "scene.toml").exists() and _same_but_cycles((out / "scene.toml").read_text()) != \
-                _same_but_cycles(toml):
-            raise InputError(f"{out}: holds a run of a different scene (scene.toml differs); choose another --out")
-        if not resume:
-            raise InputError(f"{out}: already holds a run; choose another --out or use --resume")
+    pile = _start_pile(scene, cfg, scene_path)  # validated before anything is written
+    # a resumed run may ask for more cycles; anything else must match
+    how = check_run_folder(out, toml, resume,
+                           same=lambda old, new: _same_but_cycles(old) == _same_but_cycles(new))
     out.mkdir(parents=True, exist_ok=True)
+    with run_lock(out):
+        return _run_cycles(scene, cfg, scene_path, out, toml, how == "resume", pile, quiet, threads)
+
+
+def _start_pile(scene, cfg, scene_path):
+    """The initial pile named by ``freeze_thaw.pile`` (grains only), checked
+    for overlaps; or None after checking that the scene can be poured."""
+    from ftlab.sim.io import load_snapshot
+    from ftlab.sim.measure import pile_summary
+    from ftlab.sim.scene import check_pourable
+
+    if not cfg.pile:
+        check_pourable(scene)
+        return None
+    p = Path(cfg.pile)
+    if not p.is_absolute():
+        p = Path(scene_path).parent / p
+    st, _ = load_snapshot(p)
+    st = st.select(st.kind == 0)
+    if st.n == 0:
+        raise InputError(f"{p}: the pile (freeze_thaw.pile) holds no grains (kind 0)")
+    ov = pile_summary(st, scene.tube_radius, d=scene.grains.diameter)
+    worst = max(ov.get("overlap_max_over_d", 0.0), ov["overlap_wall_max_over_d"])
+    if worst > scene.stability.max_overlap:
+        raise InputError(f"{p}: the input pile (freeze_thaw.pile) has grains overlapping by "
+                         f"{worst:.3g} d (grain-grain or grain-wall), more than stability.max_overlap "
+                         f"= {scene.stability.max_overlap:g}: it is not a settled packing of this "
+                         "scene's grains and tube; settle it first (ftlab sim pile), or check "
+                         "grains.diameter and container.diameter")
+    return st
+
+
+def _run_cycles(scene, cfg, scene_path, out, toml, resume, pile, quiet, threads):
+    from ftlab.sim.io import load_snapshot, save_snapshot
+    from ftlab.sim.runfolder import check_cycles, read_cycle_rows, read_manifest
+    from ftlab.sim.runstatus import settle_status
+
+    csv_path = out / "cycles.csv"
+    man_path = out / "manifest.json"
+    rows = read_cycle_rows(csv_path) if resume else []
+    man = read_manifest(man_path) if resume else {}
+    if rows:
+        check_cycles(out, int(rows[-1]["cycle"]), cfg.cycles)
     (out / "snapshots").mkdir(exist_ok=True)
     if cfg.write_cells:
         (out / "voronoi").mkdir(exist_ok=True)
     atomic_write_text(out / "scene.toml", toml)
-    csv_path = out / "cycles.csv"
-    rows = _read_rows(csv_path) if resume else []
     # the last complete cycle: its row is written after its snapshot
     while rows and not (out / "snapshots" / f"cycle_{int(rows[-1]['cycle']):03d}.npz").exists():
         rows.pop()
-    man_path = out / "manifest.json"
-    man = json.loads(man_path.read_text()) if (resume and man_path.exists()) else {}
     timings = man.get("timings_s", {})
     wall_before = float(man.get("wall_s", 0.0)) if rows else 0.0
     cpu_before = float(man.get("cpu_s", 0.0)) if rows else 0.0
@@ -486,17 +517,13 @@ def _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads):
             # busy machine does not inflate
             "cpu_s": cpu_before + _time.process_time() - c_start, "timings_s": timings,
             "threads": _threads(threads), "host": host(),
-            "complete": done >= cfg.cycles})
+            "complete": done >= cfg.cycles, **settle_status(rows)})
 
     if not rows:
         t0 = _time.perf_counter()
         c0 = _time.process_time()
-        if cfg.pile:
-            p = Path(cfg.pile)
-            if not p.is_absolute():
-                p = Path(scene_path).parent / p
-            st, _ = load_snapshot(p)
-            st = st.select(st.kind == 0)
+        if pile is not None:
+            st = pile
             pile_steps = 0
         else:
             from ftlab.sim.pile import make_pile
