@@ -1,6 +1,9 @@
 """Packing fraction of a pile: from its height, and in a measuring region.
 
-Definitions are the same as the LAMMPS reference's ``analyze.py``
+``eta_height`` follows the experiment (the bed's silhouette seen from the
+side, averaged over the tube's inner width, wall layer included);
+``top_height_cells``, ``eta_region`` and the slab/core figures of
+`pile_summary` are the LAMMPS reference's ``analyze.py``
 (``shared/bench/lammps``), so that the two codes' piles compare directly.
 """
 from __future__ import annotations
@@ -15,27 +18,82 @@ from ftlab.sim.state import GRAIN, State
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
 
 
-def top_height(state: State, tube_radius: float, *, cell: float | None = None,
-               kind: int = GRAIN) -> float:
-    """Height of the pile's top surface (m), as an experiment sees it.
+def side_profile(state: State, tube_radius: float, *, azimuth: float = 0.0, step: float | None = None,
+                 kind: int = GRAIN) -> tuple[np.ndarray, np.ndarray]:
+    """The bed's top as a camera sees it from the side: its height (m) at each
+    column across the tube's inner width.
 
-    The cross-section is cut into square lateral cells of side ``cell``
-    (default: the mean grain diameter d); in every cell whose centre lies
-    within R - d of the axis, the surface is the highest grain top (z + r)
-    among grains whose centre falls in the cell; H is the mean of these.
-    (Cells near the wall are skipped: the wall layer is lower and an
-    imaging experiment reads the surface across the tube's width.)
+    The camera looks horizontally along the direction ``azimuth`` (rad; 0 =
+    along +y, so image columns are x). The top at lateral position u across
+    the bore is the highest grain surface anywhere along that line of sight,
+
+        h(u) = max_i [ z_i + sqrt(r_i^2 - (u - u_i)^2) ]  over grains with |u - u_i| < r_i,
+
+    u_i = x_i cos(azimuth) + y_i sin(azimuth): the silhouette of the bed against
+    the back light, wall layer included. Columns are the midpoints of ``step``
+    wide strips over [-R, R] (default step d/32); a column no grain covers has
+    h = 0 (the floor).
+
+    Returns
+    -------
+    u : ndarray (m), column positions; h : ndarray (m), top height per column.
     """
+    sel = state.kind == kind
+    if not sel.any():
+        raise InputError("side_profile: the state has no grains")
+    x, y, z, r = state.pos[sel, 0], state.pos[sel, 1], state.pos[sel, 2], state.radius[sel]
+    d = float(2 * r.mean())
+    step = d / 32 if step is None else float(step)
+    if not (step > 0 and tube_radius > 0):
+        raise InputError(f"side_profile: need step > 0 and tube_radius > 0, got step={step}, R={tube_radius}")
+    m = max(1, int(math.ceil(2 * tube_radius / step)))
+    u = -tube_radius + (np.arange(m) + 0.5) * (2 * tube_radius / m)
+    ui = x * math.cos(azimuth) + y * math.sin(azimuth)
+    h = np.zeros(m)
+    for a in range(0, ui.size, 2048):  # grains in blocks: memory (block x columns) stays small
+        du = u[None, :] - ui[a:a + 2048, None]
+        q = r[a:a + 2048, None] ** 2 - du * du
+        top = np.where(q > 0, z[a:a + 2048, None] + np.sqrt(np.clip(q, 0, None)), -np.inf)
+        h = np.maximum(h, top.max(axis=0))
+    return u, h
+
+
+def top_height(state: State, tube_radius: float, *, views: int = 4, step: float | None = None,
+               kind: int = GRAIN) -> float:
+    """Height (m) of the pile's top as the experiment measures it.
+
+    The experiment's bed height (``grain_row_px`` of ``ftlab images process``)
+    is the mean, over the tube's inner width, of the topmost row of the bed
+    in each image column: the silhouette of the bed seen from the side, wall
+    layer included. This is that mean of `side_profile`, averaged over
+    ``views`` camera directions azimuth = k pi / views (k = 0 .. views - 1),
+    which lowers the scatter of a single view without changing what is
+    measured; ``views=1`` is the one camera of ``ftlab images render-run``.
+    """
+    if not (isinstance(views, (int, np.integer)) and views >= 1):
+        raise InputError(f"top_height: views = {views!r}; expected a whole number >= 1")
+    return float(np.mean([side_profile(state, tube_radius, azimuth=k * math.pi / views, step=step,
+                                       kind=kind)[1].mean() for k in range(views)]))
+
+
+def top_height_cells(state: State, tube_radius: float, *, cell: float | None = None,
+                     kind: int = GRAIN) -> float:
+    """Height (m) of the pile's top by the LAMMPS reference's ``analyze.py``
+    (``shared/bench/lammps``), kept to compare the two codes' piles: the mean,
+    over square lateral cells of side ``cell`` (default d) whose centres lie
+    within R - d of the axis, of the highest grain top (z + r) among grains
+    centred in the cell. It leaves the wall layer out, so it is *not* the
+    experiment's height; `top_height` is."""
     sel = state.kind == kind
     x, y, z, r = state.pos[sel, 0], state.pos[sel, 1], state.pos[sel, 2], state.radius[sel]
     if x.size == 0:
-        raise InputError("top_height: the state has no grains")
+        raise InputError("top_height_cells: the state has no grains")
     d = float(2 * r.mean()) if cell is None else float(cell)
     ix = np.floor(x / d).astype(np.int64)
     iy = np.floor(y / d).astype(np.int64)
     ok = np.hypot((ix + 0.5) * d, (iy + 0.5) * d) <= tube_radius - d
     if not ok.any():
-        raise InputError("top_height: no lateral cell lies within R - d of the axis (tube too narrow)")
+        raise InputError("top_height_cells: no lateral cell lies within R - d of the axis (tube too narrow)")
     key = (ix[ok] - ix.min()) * (iy.max() - iy.min() + 1) + (iy[ok] - iy.min())
     top = z[ok] + r[ok]
     u, inv = np.unique(key, return_inverse=True)
@@ -44,12 +102,20 @@ def top_height(state: State, tube_radius: float, *, cell: float | None = None,
     return float(best.mean())
 
 
-def eta_height(state: State, tube_radius: float, *, cell: float | None = None,
+def eta_height(state: State, tube_radius: float, *, views: int = 4, step: float | None = None,
                kind: int = GRAIN, bottom: float = 0.0) -> float:
-    """Packing fraction from the pile height: eta = N V_grain / (pi R^2 (H - bottom)),
-    H from `top_height` (the whole pile, wall layer included)."""
+    """Packing fraction from the pile height, as the experiment computes it.
+
+    eta = N V_grain / (pi R^2 (H - bottom)): the grains' volume over the
+    volume of a cylinder of the tube's full inner radius R (m) and the bed
+    height H (m) of `top_height` (the side-view silhouette averaged over the
+    inner width, wall layer included), the same as ``ftlab images cycles``
+    does with the grain mass: eta = M / (rho pi R^2 H).
+    """
     sel = state.kind == kind
-    H = top_height(state, tube_radius, cell=cell, kind=kind) - bottom
+    H = top_height(state, tube_radius, views=views, step=step, kind=kind) - bottom
+    if not H > 0:
+        raise InputError(f"eta_height: bed height {H:g} m above bottom = {bottom:g} m is not positive")
     vol = float((4.0 / 3.0 * np.pi * state.radius[sel] ** 3).sum())
     return vol / (math.pi * tube_radius**2 * H)
 
@@ -118,6 +184,11 @@ def sphere_region_volume(pos, radius, z0, z1, r_max) -> np.ndarray:
     return out
 
 
+def _sphere_volume(r) -> float:
+    """Total volume (m^3) of spheres of radii ``r`` (m)."""
+    return float((4.0 / 3.0 * np.pi * np.asarray(r, float) ** 3).sum())
+
+
 def _cap_below(zc, r, t):
     h = np.clip(t - (zc - r), 0.0, 2 * r)
     return np.pi * h * h * (3 * r - h) / 3.0
@@ -135,16 +206,22 @@ def eta_region(state: State, z0: float, z1: float, r_max: float, *, kind: int = 
 
 
 def pile_summary(state: State, tube_radius: float, *, d: float | None = None) -> dict:
-    """The analyze.py figures of a pile in a tube: H_top, eta_height
-    (= phi_pile), eta_slab (slab [4d, H - 4d], whole cross-section) and
-    eta_core (same slab, r < R - 2d), contacts per grain, max overlaps."""
+    """The figures of a pile in a tube: H_top and eta_height (the experiment's
+    definition, `top_height`), and analyze.py's: eta_height_cells (its
+    phi_pile, from `top_height_cells`), eta_slab (slab [4d, H - 4d], whole
+    cross-section) and eta_core (same slab, r < R - 2d), contacts per grain,
+    max overlaps."""
     sel = state.kind == GRAIN
     r = state.radius[sel]
     d = float(2 * r.mean()) if d is None else d
     H = top_height(state, tube_radius)
     out = {"n_grains": int(sel.sum()), "H_top_m": H, "H_top_over_d": H / d,
-           "eta_height": eta_height(state, tube_radius)}
-    za, zb = 4 * d, H - 4 * d
+           "eta_height": _sphere_volume(r) / (math.pi * tube_radius**2 * H)}
+    Hs = H  # the slab's top: analyze.py's H_top where its cells exist
+    if tube_radius > (0.5 * math.sqrt(2) + 1) * d:  # analyze.py's cells need one within R - d
+        Hs = top_height_cells(state, tube_radius)
+        out["eta_height_cells"] = _sphere_volume(r) / (math.pi * tube_radius**2 * Hs)
+    za, zb = 4 * d, Hs - 4 * d
     if zb > za:
         out["eta_slab"] = eta_region(state, za, zb, tube_radius)
         if tube_radius > 2 * d:  # no core region in a tube of R <= 2d
