@@ -51,7 +51,7 @@ from ftlab.provenance import atomic_write_text, host, versions, write_json
 
 __all__ = ["FreezeThawConfig", "run_protocol", "run_cycle", "void_params", "CYCLE_COLUMNS"]
 
-CYCLE_COLUMNS = ("cycle", "eta_bulk", "eta_height", "eta_core", "sigma_v", "mu_v", "k", "n_bulk",
+CYCLE_COLUMNS = ("cycle", "eta_bulk", "eta_height", "eta_core", "sigma_v", "mu_v", "k", "ks", "n_bulk",
                  "H_top_mm", "rise_mm", "rise_ramp_mm", "voids_per_grain", "links_per_grain",
                  "n_voids", "n_links", "n_grains", "void_radius_median_d", "min_gap_d",
                  "settle_steps", "static", "ke_end_mgd", "steps", "wall_s", "cpu_s", "t_voids_s",
@@ -373,7 +373,7 @@ def measure(state, scene, cfg):
         raise InputError(f"freeze_thaw: {exc} (bulk_margin = {cfg.bulk_margin} d in a pile of "
                          f"{state.n} grains; lower freeze_thaw.bulk_margin or use more grains)") from None
     row.update(eta_bulk=bs["eta"], sigma_v=bs["sigma_v"] / d**3, mu_v=bs["mu_v"] / d**3,
-               k=bs["k"], n_bulk=bs["n_bulk"])
+               k=bs["k"], ks=bs["ks"], n_bulk=bs["n_bulk"])  # ks: KS distance to the k-Gamma
     return row, cells
 
 
