@@ -110,7 +110,7 @@ def test_side_profile_is_the_highest_grain_along_the_line_of_sight():
     u, h = side_profile(st, 5.0, azimuth=0.0, step=0.25)
     i = int(np.argmin(np.abs(u - 0.25)))
     assert h[i] == pytest.approx(3.0 + math.sqrt(0.25 - u[i] ** 2), rel=1e-12)
-    assert h[np.abs(u) > 0.5].max() == 0.0  # uncovered columns: the floor
+    assert np.isnan(h[np.abs(u) > 0.5]).all()  # uncovered columns: no bed top
 
 
 def test_pile_summary_in_a_tube_too_narrow_for_a_core():

@@ -74,6 +74,9 @@ def register(subparsers) -> None:
     s.add_argument("--force", action="store_true", help="overwrite a different series in OUT")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=_synth)
+    from ftlab.imaging.render_run import register_cli as _register_render_run
+
+    _register_render_run(sub)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
 

@@ -31,8 +31,8 @@ def side_profile(state: State, tube_radius: float, *, azimuth: float = 0.0, step
 
     u_i = x_i cos(azimuth) + y_i sin(azimuth): the silhouette of the bed against
     the back light, wall layer included. Columns are the midpoints of ``step``
-    wide strips over [-R, R] (default step d/32); a column no grain covers has
-    h = 0 (the floor).
+    wide strips over [-R, R] (default step d/32); a column no grain covers
+    (possible only right at the wall) has h = NaN.
 
     Returns
     -------
@@ -49,12 +49,13 @@ def side_profile(state: State, tube_radius: float, *, azimuth: float = 0.0, step
     m = max(1, int(math.ceil(2 * tube_radius / step)))
     u = -tube_radius + (np.arange(m) + 0.5) * (2 * tube_radius / m)
     ui = x * math.cos(azimuth) + y * math.sin(azimuth)
-    h = np.zeros(m)
+    h = np.full(m, -np.inf)
     for a in range(0, ui.size, 2048):  # grains in blocks: memory (block x columns) stays small
         du = u[None, :] - ui[a:a + 2048, None]
         q = r[a:a + 2048, None] ** 2 - du * du
         top = np.where(q > 0, z[a:a + 2048, None] + np.sqrt(np.clip(q, 0, None)), -np.inf)
         h = np.maximum(h, top.max(axis=0))
+    h[~np.isfinite(h)] = np.nan
     return u, h
 
 
@@ -69,11 +70,17 @@ def top_height(state: State, tube_radius: float, *, views: int = 4, step: float 
     ``views`` camera directions azimuth = k pi / views (k = 0 .. views - 1),
     which lowers the scatter of a single view without changing what is
     measured; ``views=1`` is the one camera of ``ftlab images render-run``.
+    Columns no grain covers (right at the wall) are left out, as the camera
+    leaves the wall's edge out.
     """
     if not (isinstance(views, (int, np.integer)) and views >= 1):
         raise InputError(f"top_height: views = {views!r}; expected a whole number >= 1")
-    return float(np.mean([side_profile(state, tube_radius, azimuth=k * math.pi / views, step=step,
-                                       kind=kind)[1].mean() for k in range(views)]))
+    means = []
+    for k in range(views):
+        _, h = side_profile(state, tube_radius, azimuth=k * math.pi / views, step=step, kind=kind)
+        covered = np.isfinite(h)
+        means.append(float(h[covered].mean()))  # uncovered columns (at the wall) have no bed top
+    return float(np.mean(means))
 
 
 def top_height_cells(state: State, tube_radius: float, *, cell: float | None = None,
