@@ -22,8 +22,10 @@ def register(subparsers) -> None:
     p.add_argument("--z-range", type=float, nargs=2, metavar=("Z0", "Z1"),
                    help="keep grains with centres in [Z0, Z1]; the tube is cut (closed) at both planes")
     p.add_argument("--z-bottom", type=float, metavar="Z", help="floor height (default: the file's, else min(z - r))")
-    p.add_argument("--bulk-margin", type=float, default=2.0, metavar="M",
-                   help="bulk grains are M grain diameters from wall, bottom and top (default 2)")
+    p.add_argument("--bulk-margin", type=float, default=None, metavar="M",
+                   help="bulk grains are M grain diameters from wall, bottom and top (default: the run's "
+                        "freeze_thaw.bulk_margin when SNAPSHOT lies in RUN/snapshots/ beside RUN/scene.toml, "
+                        "as cycles.csv used; else 2)")
     p.add_argument("--periodic", action="store_true", help="the file's box is periodic (dumps only)")
     p.add_argument("--types", type=int, nargs="+", metavar="T",
                    help="dumps: keep only atoms of these types (an ftlab export has voids as type 2)")
@@ -63,6 +65,8 @@ def _run(args: argparse.Namespace) -> int:
             v_min = float(v_min)
         except ValueError:
             raise InputError(f"--v-min {args.v_min!r}: expected 'dodecahedron', 'fcc' or a number") from None
+    args.bulk_margin, margin_source = _bulk_margin(args.bulk_margin, Path(args.snapshot[0]))
+    print(f"ftlab voronoi: bulk margin {args.bulk_margin:g} d ({margin_source})", file=__import__("sys").stderr)
     tables, entries = [], []
     for n, snap in enumerate(args.snapshot):
         pk = read_packing(snap, cylinder_radius=args.cylinder_radius, z_range=args.z_range,
@@ -73,6 +77,8 @@ def _run(args: argparse.Namespace) -> int:
         if len(args.snapshot) > 1:
             cells.insert(0, "snapshot", n)
         tables.append(cells)
+        summary["bulk_margin"] = args.bulk_margin
+        summary["bulk_margin_source"] = margin_source
         entries.append({"path": str(Path(snap).resolve()), "sha256": sha256(snap), "summary": summary})
     options = {"cylinder_radius": args.cylinder_radius, "z_range": args.z_range, "z_bottom": args.z_bottom,
                "bulk_margin": args.bulk_margin, "engine": args.engine, "wall": args.wall, "v_min": args.v_min,
@@ -103,19 +109,45 @@ def _run(args: argparse.Namespace) -> int:
         ax = plot_pdf(tables, labels=names, v_min=v_min)
         if single:
             s0 = entries[0]["summary"]
-            ax.set_title(f"eta = {s0['eta']:.4f}, sigma_v = {s0['sigma_v']:.3g}, k = {s0['k']:.2f}", fontsize=9)
+            d3 = s0["grain_diameter"] ** 3
+            ax.set_title(f"eta = {s0['eta']:.4f}, sigma_v = {s0['sigma_v'] / d3:.4g} d³, k = {s0['k']:.2f}, "
+                         f"bulk margin {args.bulk_margin:g} d ({s0['n_bulk']} bulk cells)", fontsize=8)
         ax.figure.tight_layout()
         ax.figure.savefig(args.plot, dpi=130)
         plt.close(ax.figure)
         plot2 = Path(args.plot)
         plot2 = plot2.with_name(plot2.stem + "_sigma_eta" + (plot2.suffix or ".png"))
         sums = [e["summary"] for e in entries]
-        d = sums[0]["grain_diameter"]
-        ax = plot_sigma_eta([([q["eta"] for q in sums], [q["sigma_v"] for q in sums],
-                              f"{len(sums)} snapshot(s)")], grain_diameter=d)
+        d3 = sums[0]["grain_diameter"] ** 3  # sigma_v in d^3, as the paper's Fig. 6
+        ax = plot_sigma_eta([([q["eta"] for q in sums], [q["sigma_v"] / d3 for q in sums],
+                              f"{len(sums)} snapshot(s), bulk margin {args.bulk_margin:g} d")],
+                            grain_diameter=1.0, unit="d³", arrows=len(sums) > 1)
         ax.figure.tight_layout()
         ax.figure.savefig(plot2, dpi=130)
         plt.close(ax.figure)
     if args.json:
         print(json.dumps(record["summary"], indent=2))
     return 0
+
+
+def _bulk_margin(given, snapshot):
+    """The bulk margin (d) and where it comes from: the option, the run's
+    scene (a snapshot in RUN/snapshots/ with RUN/scene.toml), or the default 2."""
+    import tomllib
+
+    from ftlab.errors import InputError
+
+    if given is not None:
+        return float(given), "--bulk-margin"
+    scene = snapshot.resolve().parent.parent / "scene.toml"
+    if snapshot.parent.name == "snapshots" and scene.is_file():
+        try:
+            ft = tomllib.loads(scene.read_text()).get("freeze_thaw") or {}
+        except tomllib.TOMLDecodeError as exc:
+            raise InputError(f"{scene}: not valid TOML ({exc}); give --bulk-margin M") from None
+        if isinstance(ft.get("bulk_margin"), (int, float)):
+            return float(ft["bulk_margin"]), f"freeze_thaw.bulk_margin of {scene}"
+        from ftlab.sim.freeze_thaw import FreezeThawConfig
+
+        return float(FreezeThawConfig().bulk_margin), f"the freeze-thaw default, {scene} sets none"
+    return 2.0, "default"

@@ -15,7 +15,7 @@ def _axes(ax):
     return ax
 
 
-def plot_pdf(data, labels=None, ax=None, *, bins=None, k=None, v_min=None, log=True):
+def plot_pdf(data, labels=None, ax=None, *, bins=None, k=None, v_min=None, log=True, colors=None):
     """PDF of (V - mu_v)/sigma_v with the k-Gamma curve (the paper's Fig. 5).
 
     Parameters
@@ -28,6 +28,8 @@ def plot_pdf(data, labels=None, ax=None, *, bins=None, k=None, v_min=None, log=T
         (from ``bulk_summary`` with ``v_min``; for bare arrays V_min = 0).
     log : bool
         Logarithmic PDF axis, as the paper's figure.
+    colors : list of colours, optional
+        One per data set (default: matplotlib's cycle).
     """
     import pandas as pd
     from ftlab.structure.stats import bulk_summary
@@ -51,7 +53,7 @@ def plot_pdf(data, labels=None, ax=None, *, bins=None, k=None, v_min=None, log=T
         c = 0.5 * (edges[1:] + edges[:-1])
         keep = h > 0
         ax.plot(c[keep], h[keep], markers[n % len(markers)], mfc="none", ms=5,
-                label=None if labels is None else labels[n])
+                label=None if labels is None else labels[n], **({} if colors is None else {"color": colors[n]}))
     kk = float(np.mean([q for q in ks if q is not None])) if k is None else float(k)
     xs = np.linspace(-np.sqrt(kk) + 1e-9, 5, 400)
     ax.plot(xs, gamma_pdf_std(xs, kk), "k-", lw=1.2, label=f"k-Gamma, k = {kk:.1f}")
@@ -59,8 +61,8 @@ def plot_pdf(data, labels=None, ax=None, *, bins=None, k=None, v_min=None, log=T
         ax.set_yscale("log")
         ax.set_ylim(1e-4, 1)
     ax.set_xlim(-3, 5)
-    ax.set_xlabel(r"$(V-\mu_v)/\sigma_v$")
-    ax.set_ylabel("PDF")
+    ax.set_xlabel(r"$(V-\mu_v)/\sigma_v$ (–)")
+    ax.set_ylabel("PDF (–)")
     ax.legend(fontsize=8, frameon=False)
     return ax
 
@@ -83,17 +85,25 @@ def aste_guide(eta, k=12.0, grain_diameter=1.0, v_min=None):
     return (vg / eta - vm) / np.sqrt(k)
 
 
-def plot_sigma_eta(series, ax=None, *, grain_diameter=1.0, guide_k=(10.0, 14.0, 18.0), eta_range=(0.55, 0.65)):
+def plot_sigma_eta(series, ax=None, *, grain_diameter=1.0, guide_k=(10.0, 14.0, 18.0), eta_range=(0.55, 0.65),
+                   unit="d³", arrows=False, colors=None):
     """sigma_v against eta, several runs or cycles on one plot (the paper's Fig. 6).
 
     Parameters
     ----------
     series : list of (eta array, sigma_v array, label)
-        sigma_v in the grains' length units cubed.
+        sigma_v in the unit ``unit``.
     grain_diameter : float
-        d in the same length units, for the guide curves.
+        d in the length unit of ``unit`` (1 when sigma_v is in d^3), for the guide curves.
     guide_k : tuple of float
         k values of the dashed guide curves (``aste_guide``); () for none.
+    unit : str
+        The unit of sigma_v, written on the axis: "d³" (default, sigma_v / d^3)
+        or e.g. "m³".
+    arrows : bool
+        Arrows from each point to the next (a run's cycles in order).
+    colors : list of colours, optional
+        One per series.
     """
     ax = _axes(ax)
     for n, s in enumerate(series):
@@ -104,13 +114,18 @@ def plot_sigma_eta(series, ax=None, *, grain_diameter=1.0, guide_k=(10.0, 14.0, 
         sig = np.atleast_1d(np.asarray(sig, float))
         if eta.shape != sig.shape:
             raise InputError(f"plot_sigma_eta: series {lab!r}: eta {eta.shape} and sigma_v {sig.shape} differ")
-        line, = ax.plot(eta, sig, "o-", ms=4, lw=0.8, mfc="none", label=lab)
+        kw = {} if colors is None else {"color": colors[n]}
+        line, = ax.plot(eta, sig, "o" if arrows else "o-", ms=4, lw=0.8, mfc="none", label=lab, **kw)
         ax.plot(eta[:1], sig[:1], "o", ms=6, color=line.get_color())  # the start, filled
+        if arrows:
+            for i in range(eta.size - 1):
+                ax.annotate("", xy=(eta[i + 1], sig[i + 1]), xytext=(eta[i], sig[i]),
+                            arrowprops=dict(arrowstyle="->", color=line.get_color(), lw=0.8, shrinkA=2, shrinkB=2))
     e = np.linspace(eta_range[0], eta_range[1], 200)
     for k in guide_k:
         ax.plot(e, aste_guide(e, k, grain_diameter), "k--", lw=0.7, alpha=0.6)
         ax.annotate(f"k={k:g}", (e[0], aste_guide(e[0], k, grain_diameter)), fontsize=7, alpha=0.7)
-    ax.set_xlabel(r"$\eta = V_{grain}/\mu_v$")
-    ax.set_ylabel(r"$\sigma_v$")
+    ax.set_xlabel(r"$\eta = V_{grain}/\mu_v$ (–)")
+    ax.set_ylabel(rf"$\sigma_v$ ({unit})")
     ax.legend(fontsize=8, frameon=False)
     return ax
