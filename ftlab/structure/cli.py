@@ -66,7 +66,6 @@ def _run(args: argparse.Namespace) -> int:
         except ValueError:
             raise InputError(f"--v-min {args.v_min!r}: expected 'dodecahedron', 'fcc' or a number") from None
     args.bulk_margin, margin_source = _bulk_margin(args.bulk_margin, Path(args.snapshot[0]))
-    print(f"ftlab voronoi: bulk margin {args.bulk_margin:g} d ({margin_source})", file=__import__("sys").stderr)
     tables, entries = [], []
     for n, snap in enumerate(args.snapshot):
         pk = read_packing(snap, cylinder_radius=args.cylinder_radius, z_range=args.z_range,
@@ -127,6 +126,7 @@ def _run(args: argparse.Namespace) -> int:
         plt.close(ax.figure)
     if args.json:
         print(json.dumps(record["summary"], indent=2))
+    print(f"ftlab voronoi: bulk margin {args.bulk_margin:g} d ({margin_source})", file=__import__("sys").stderr)
     return 0
 
 
