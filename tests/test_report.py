@@ -1,12 +1,12 @@
 """ftlab report: figures present, table values equal to the fits, HTML valid and
 self-contained, missing pieces left out with a note, no overwrite of another
-report. Inputs are built here with known ground truth (test_report_fixtures)."""
+report. Inputs are built here with known ground truth (test_report_fixtures);
+the flags, units, ensembles and the virtual camera: test_report_compare.py."""
 from __future__ import annotations
 
 import base64
 import json
 import re
-import sys
 from html.parser import HTMLParser
 
 import numpy as np
@@ -17,21 +17,9 @@ from ftlab.cli import main
 from ftlab.errors import InputError
 from ftlab.reference import MEHTA_FITS
 from ftlab.report.build import ExperimentInput, SimulationInput, build_report
-from test_report_fixtures import DENSE, LOOSE, NOISE, SIM_DENSE, SIM_LOOSE, write_eta, write_heights, write_run
+from test_report_fixtures import DENSE, LOOSE, SIM_DENSE, SIM_LOOSE, write_eta, write_heights, write_run
 
 PARAMS = ("eta_inf", "delta_eta", "tau")
-
-
-def _have(mod, *attrs):
-    try:
-        m = __import__(mod, fromlist=["x"])
-    except ImportError:
-        return False
-    return all(hasattr(m, a) for a in attrs)
-
-
-HAVE_PLOTS = _have("ftlab.imaging.plots", "plot_time_series", "plot_overlay")
-HAVE_STRUCTURE = _have("ftlab.structure", "bulk_summary", "plot_pdf", "plot_sigma_eta")
 
 
 @pytest.fixture(scope="module")
@@ -98,11 +86,8 @@ def _check_html(text):
 
 def test_figures_present_and_embedded(full):
     out, res = full
-    expected = {"eta_experiment", "eta_simulation", "global_experiment", "global_simulation"}
-    if HAVE_PLOTS:
-        expected |= {"one_cycle"}
-    if HAVE_STRUCTURE:
-        expected |= {"voronoi_pdf", "sigma_eta"}
+    expected = {"eta_comparison", "eta_views", "collapse", "global_experiment", "global_simulation",
+                "one_cycle", "voronoi_pdf", "sigma_eta"}
     assert expected <= set(res["figures"])
     for name in res["figures"]:
         png = (out / "figures" / f"{name}.png").read_bytes()
@@ -132,7 +117,7 @@ def test_table_values_equal_the_fits(full, inputs):
 
     out, res = full
     fits = pd.read_csv(out / "tables" / "fits.csv")
-    assert len(fits) == 4
+    assert len(fits) == 6  # 2 experiments, 2 simulations x 2 views (eta_height, eta_bulk)
     for path, truth in ((inputs["eta_loose"], LOOSE), (inputs["eta_dense"], DENSE)):
         df = pd.read_csv(path)
         # reference: the same fit called directly on the same table
@@ -157,8 +142,10 @@ def test_table_values_equal_the_fits(full, inputs):
     from ftlab.report.html import fmt_pm
 
     for _, r in fits.iterrows():
-        for p in PARAMS:
+        for p in PARAMS[:2]:
             assert fmt_pm(r[p], r[f"{p}_stderr"]) in text
+        # tau: its value +- stderr where determined, else the bound the table names
+        assert (fmt_pm(r["tau"], r["tau_stderr"]) if r["identifiable"] else r["tau_shown"]) in text
     # the JSON record carries the fits verbatim
     rec = json.loads((out / "report.json").read_text())
     assert set(rec["fits"]) == set(fits["series"])
@@ -166,12 +153,14 @@ def test_table_values_equal_the_fits(full, inputs):
 
 def test_simulation_fit_recovers_law(full):
     out, _ = full
-    fits = pd.read_csv(out / "tables" / "fits.csv").set_index(["kind", "start"])
-    # ground truth: cycles.csv drawn from SIM_LOOSE / SIM_DENSE with noise 3e-4
+    fits = pd.read_csv(out / "tables" / "fits.csv").set_index(["kind", "start", "eta"])
+    # ground truth: cycles.csv eta_bulk drawn from SIM_LOOSE / SIM_DENSE with noise 3e-4, and
+    # eta_height = eta_bulk - 0.01 (the fixture): the compared view is eta_height, the second eta_bulk
     for start, truth in (("loose", SIM_LOOSE), ("dense", SIM_DENSE)):
-        r = fits.loc[("simulation", start)]
-        assert abs(r["eta_inf"] - truth["eta_inf"]) < 4 * r["eta_inf_stderr"]
-        assert abs(r["delta_eta"] - truth["delta_eta"]) < 4 * r["delta_eta_stderr"]
+        for view, shift in (("η_height", 0.01), ("η_bulk (second view)", 0.0)):
+            r = fits.loc[("simulation", start, view)]
+            assert abs(r["eta_inf"] - (truth["eta_inf"] - shift)) < 4 * r["eta_inf_stderr"]
+            assert abs(r["delta_eta"] - truth["delta_eta"]) < 4 * r["delta_eta_stderr"]
 
 
 def test_global_fit_shares_eta_inf(full):
@@ -192,11 +181,13 @@ def test_labels_by_initial_packing(full, inputs):
     out, _ = full
     text = (out / "report.html").read_text()
     # reference: eta at cycle 0 of each input table; starts by DESIGN's eta0 (loose ~0.57, dense > 0.60)
-    for key, col, start in (("eta_loose", "eta", "loose"), ("eta_dense", "eta", "dense"),
-                            ("run_loose", "eta_bulk", "loose"), ("run_dense", "eta_bulk", "dense")):
+    # (a simulation's start is classified on eta_bulk: the pile's, whichever eta is compared)
+    for key, col, start, sym in (("eta_loose", "eta", "loose", "η0"), ("eta_dense", "eta", "dense", "η0"),
+                                 ("run_loose", "eta_bulk", "loose", "η0,bulk"),
+                                 ("run_dense", "eta_bulk", "dense", "η0,bulk")):
         p = inputs[key] if key.startswith("eta") else inputs[key] / "cycles.csv"
         eta0 = pd.read_csv(p)[col].iloc[0]
-        assert f"{start} start (η0 = {eta0:.3f})" in text
+        assert f"{start} start ({sym} = {eta0:.3f})" in text
 
 
 def test_provenance_checksums(full, inputs):
@@ -214,7 +205,6 @@ def test_provenance_checksums(full, inputs):
     assert "numpy" in text and "lmfit" in text  # versions
 
 
-@pytest.mark.skipif(not HAVE_STRUCTURE, reason="ftlab.structure not in this build")
 def test_voronoi_summary_from_cells(full, inputs):
     out, _ = full
     v = pd.read_csv(out / "tables" / "voronoi_summary.csv")
@@ -229,26 +219,30 @@ def test_voronoi_summary_from_cells(full, inputs):
     assert r["eta"] == pytest.approx(np.pi / 6 / bulk.mean(), rel=1e-9)  # V_grain / mu_v, d = 1
 
 
-def test_missing_pieces_leave_notes(inputs, tmp_path, monkeypatch):
-    # no simulation, no heights, no temperature, and the structure module absent
-    monkeypatch.setitem(sys.modules, "ftlab.structure", None)
+def test_missing_pieces_leave_notes(inputs, tmp_path):
+    # no simulation, no heights, no temperature
     res = build_report([ExperimentInput(inputs["eta_loose"])], [], tmp_path / "r")
     notes = " ".join(res["notes"])
     assert "No simulation series given" in notes
     assert "No heights table given" in notes
     assert "global fit" in notes.lower()
-    assert "sigma_eta" not in res["figures"] and "eta_experiment" in res["figures"]
+    assert "sigma_eta" not in res["figures"] and "eta_comparison" in res["figures"]
     text = (tmp_path / "r" / "report.html").read_text()
     assert "No simulation run given" in text
 
 
-def test_missing_fit_module_is_a_note(inputs, tmp_path, monkeypatch):
-    monkeypatch.setitem(sys.modules, "ftlab.fit", None)
-    res = build_report([ExperimentInput(inputs["eta_loose"])], [SimulationInput(inputs["run_loose"])],
-                       tmp_path / "r")
-    assert any("ftlab.fit" in n for n in res["notes"])
-    assert res["fits"] == {}
-    assert "eta_experiment" in res["figures"]  # data are plotted without their fits
+def test_a_bug_in_a_stage_is_not_a_note(inputs, tmp_path, monkeypatch):
+    # issue 21 item 6: no "stage not in this build" scaffolding; a bug in
+    # another stage (here a NameError inside fit_law) raises instead of
+    # becoming a note on the page
+    import ftlab.fit
+
+    def broken(*a, **k):
+        raise NameError("name 'x' is not defined")
+
+    monkeypatch.setattr(ftlab.fit, "fit_law", broken)
+    with pytest.raises(NameError):
+        build_report([ExperimentInput(inputs["eta_loose"])], [SimulationInput(inputs["run_loose"])], tmp_path / "r")
 
 
 def test_refuses_to_overwrite_a_different_report(inputs, tmp_path):
@@ -297,12 +291,11 @@ def test_fractional_cycle_numbers_refused(tmp_path, capsys):
 def test_noise_level_reported(full):
     out, _ = full
     fits = pd.read_csv(out / "tables" / "fits.csv").set_index(["kind", "start"])
+    fits = fits[~fits.index.duplicated()]
     # eta_err = NOISE is the true noise: reduced chi^2 ~ 1 (19 dof: 0.3 < chi2/dof < 2.2 at 99.8 %)
     assert 0.3 < fits.loc[("experiment", "loose"), "redchi"] < 2.2
 
 
-@pytest.mark.skipif(not (HAVE_PLOTS and _have("ftlab.imaging.synth", "render_series")),
-                    reason="ftlab.imaging not in this build")
 def test_cli_from_frames_heights_and_temperature(tmp_path):
     """heights.csv (no temperature) + a temperature log + frames -> eta(n), Fig. 2, overlay."""
     import json as _json
@@ -324,7 +317,7 @@ def test_cli_from_frames_heights_and_temperature(tmp_path):
                "--out", str(tmp_path / "r")])
     assert rc == 0
     res = json.loads((tmp_path / "r" / "report.json").read_text())
-    assert {"eta_experiment", "one_cycle", "frame_interfaces"} <= set(res["figures"])
+    assert {"eta_comparison", "one_cycle", "frame_interfaces"} <= set(res["figures"])
     got = pd.read_csv(tmp_path / "r" / "tables" / "eta_series.csv")
     # reference 1: the imaging stage's own eta(n), called directly on the same table
     ref = cycles_from_heights(pd.read_csv(heights), grain_mass_g=cal["grain_mass_g"], h0_mm=cal["h0_mm"])
@@ -366,7 +359,7 @@ def test_rebuild_drops_the_old_report_s_stale_figures(inputs, tmp_path):
     # first with a simulation (its figures and tables), then --force without one
     out = tmp_path / "r"
     first = build_report([ExperimentInput(inputs["eta_loose"])], [SimulationInput(inputs["run_loose"])], out)
-    gone_f = sorted(set(first["figures"]) - {"eta_experiment"})
+    gone_f = sorted(set(first["figures"]) - {"eta_comparison"})
     assert gone_f and all((out / "figures" / f"{n}.png").exists() for n in gone_f)
     (out / "figures" / "mine.png").write_bytes(b"not ftlab's")      # a user's file stays
     second = build_report([ExperimentInput(inputs["eta_loose"])], [], out, force=True)

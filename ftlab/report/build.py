@@ -2,8 +2,9 @@
 
 The page (``DIR/report.html``) is self-contained; its figures are also in
 ``DIR/figures/`` (PNG, PDF) and its numbers in ``DIR/tables/`` (CSV), and
-``DIR/report.json`` records the inputs' checksums. Sections whose input or
-module is missing are left out with a note.
+``DIR/report.json`` records the inputs' checksums. Sections whose input is
+missing are left out with a note; the flags (capped settles, rejected frames,
+undetermined τ) and a verdict per comparison head the page.
 """
 from __future__ import annotations
 
@@ -21,15 +22,15 @@ from ftlab.errors import FtlabError, InputError
 from ftlab.provenance import atomic_write_text, versions, write_json
 from ftlab.reference import PAPER, mehta_reference
 from ftlab.report import figures as F
+from ftlab.report import flags as FL
 from ftlab.report import html as H
 from ftlab.report.inputs import (
     MEHTA_PARAMS,
     ExperimentInput,
-    MissingStage,
+    InputFile,
     SimulationInput,
     load_experiment,
     load_simulation,
-    need,
     read_cells,
 )
 
@@ -122,9 +123,11 @@ class _Report:
         self.figures: list[str] = []
         self.tables: list[str] = []
         self.fits: dict[str, dict] = {}  # label -> FitReport.to_dict()
+        self.fits_other: dict[str, dict] = {}  # simulation label -> fit of its second view
         self.fit_objs: dict[str, object] = {}
         self.global_fits: dict[str, dict] = {}
         self.computed_from: list[tuple[str, str]] = []
+        self.series: dict[str, list] = {}  # kind -> the loaded series, in order
 
     def fig(self, fig, name, caption) -> str:
         b64 = F.save(fig, self.figdir, name)
@@ -142,21 +145,22 @@ class _Report:
 
 
 # --------------------------------------------------------------------------- sections
-def _series_xy(kind, s):
+def _series_xy(kind, s, col=None):
+    """(n, eta, sigma) of a series; ``col`` picks a simulation's column (default: its eta_col)."""
     if kind == "experiment":
         sig = s.eta["eta_err"].to_numpy(float) if "eta_err" in s.eta.columns else None
         if sig is not None and not np.all(sig > 0):
             sig = None  # a zero or negative error bar cannot weight a fit
         return s.eta["cycle"].to_numpy(float), s.eta["eta"].to_numpy(float), sig
-    return s.cycles["cycle"].to_numpy(float), s.cycles[s.eta_col].to_numpy(float), None
+    col = col or s.eta_col
+    return s.cycles["cycle"].to_numpy(float), s.cycles[col].to_numpy(float), s.sigma(col)
 
 
 def _fit_all(R: _Report, exps, sims) -> str:
-    """Mehta fit of every series, and a global fit sharing eta_inf per kind."""
-    try:
-        fit = need("ftlab.fit", "the Mehta fits", ("fit_law", "fit_global", "plot_global"))
-    except MissingStage as exc:
-        return R.note(f"Fits left out: {exc}.")
+    """Mehta fit of every series (simulation: both views), and a global fit
+    sharing eta_inf per kind (on the compared observable)."""
+    from ftlab import fit
+
     body = []
     for kind, group in (("experiment", exps), ("simulation", sims)):
         for s in group:
@@ -170,6 +174,16 @@ def _fit_all(R: _Report, exps, sims) -> str:
                 continue
             R.fit_objs[s.label] = rep
             R.fits[s.label] = rep.to_dict()
+            other = _other_view(s) if kind == "simulation" else None
+            if other is not None:
+                xo, yo, so = _series_xy(kind, s, other)
+                try:
+                    repo = fit.fit_law(xo, yo, sigma=so, law="mehta", label=f"{s.label} ({other})")
+                except FtlabError as exc:
+                    body.append(R.note(f"{kind} {s.label}: Mehta fit of {other} failed: {exc}"))
+                    continue
+                R.fit_objs[(s.label, other)] = repo
+                R.fits_other[s.label] = repo.to_dict()
         if len(group) >= 2:
             series = [_series_xy(kind, s) for s in group]
             try:
@@ -185,24 +199,91 @@ def _fit_all(R: _Report, exps, sims) -> str:
     return "".join(body)
 
 
+def _other_view(s) -> str | None:
+    """The simulation column shown as the second view (eta_bulk beside eta_height, or back)."""
+    other = "eta_bulk" if s.eta_col == "eta_height" else "eta_height"
+    if other not in s.cycles.columns:
+        return None
+    v = pd.to_numeric(s.cycles[other], errors="coerce").to_numpy(float)
+    return other if np.all(np.isfinite(v)) else None
+
+
+def _eta_label(s, col) -> str:
+    return {"eta_height": "η_height", "eta_bulk": "η_bulk"}.get(col, col)
+
+
+def _sim_band(s, col):
+    if s.ensemble is None or f"{col}_lo" not in s.ensemble.columns:
+        return None
+    return s.ensemble[f"{col}_lo"].to_numpy(float), s.ensemble[f"{col}_hi"].to_numpy(float)
+
+
 def _eta_section(R: _Report, exps, sims) -> str:
     parts = []
-    for kind, group, where in (("experiment", exps, "top"), ("simulation", sims, "bottom")):
-        if not group:
-            parts.append(R.note(f"No {kind} series given: Fig. 3 ({where}) left out."))
-            continue
-        data = []
+    starts = [st for st in ("loose", "dense", "near BRLP") if any(s.start == st for s in [*exps, *sims])]
+    starts += sorted({s.start for s in [*exps, *sims]} - set(starts))
+    panels = {st: [] for st in starts}
+    for s in exps:
+        x, y, sig = _series_xy("experiment", s)
+        panels[s.start].append({"label": f"experiment: {s.label}", "side": "experiment", "n": x, "eta": y,
+                                "sigma": sig, "fit": R.fit_objs.get(s.label)})
+    for s in sims:
+        x, y, sig = _series_xy("simulation", s)
+        panels[s.start].append({"label": f"simulation ({_eta_label(s, s.eta_col)}): {s.label}", "side": "simulation",
+                                "n": x, "eta": y, "sigma": sig, "band": _sim_band(s, s.eta_col),
+                                "fit": R.fit_objs.get(s.label)})
+    cols = sorted({s.eta_col for s in sims})
+    what = (f"simulation {', '.join(_eta_label(None, c) for c in cols)}" if sims else "")
+    if exps and sims:
+        title = f"experiment η (bed height) and {what}, per start"
+    else:
+        title = "experiment η (bed height), per start" if exps else f"{what}, per start"
+    fig = F.eta_by_start(panels, title)
+    cap = ("Fig. 3: packing fraction against cycle, one panel per start, shared axes. Filled squares: "
+           "experiment (η from the bed height); open circles: simulation (" +
+           ", ".join(f"{_eta_label(None, c)}: {FL.ETA_DEFINITIONS[c]}" for c in cols) +
+           "). Lines: Mehta fits η(n) = η∞ − Δη·exp(−n/τ) (solid: experiment, dashed: simulation); "
+           "bands: 95 % interval of an ensemble's mean. Dotted: η_BRLP = 0.60.")
+    if not exps:
+        parts.append(R.note("No experiment series given: Fig. 3 shows the simulation alone."))
+    if not sims:
+        parts.append(R.note("No simulation series given: Fig. 3 shows the experiment alone."))
+    parts.insert(0, R.fig(fig, "eta_comparison", cap))
+    views = [s for s in sims if _other_view(s)]
+    if views:
+        vp = {st: [] for st in starts if any(s.start == st for s in views)}
+        for s in views:
+            for col in (s.eta_col, _other_view(s)):
+                x, y, sig = _series_xy("simulation", s, col)
+                fit = R.fit_objs.get(s.label) if col == s.eta_col else R.fit_objs.get((s.label, col))
+                vp[s.start].append({"label": f"{_eta_label(s, col)}: {s.label}",
+                                    "side": "simulation" if col == "eta_height" else "camera", "n": x, "eta": y,
+                                    "sigma": sig, "band": _sim_band(s, col), "fit": fit})
+        margins = ", ".join(sorted({f"{H.fmt_num(s.bulk_margin)} d" for s in views}))
+        parts.append(R.fig(F.eta_by_start(vp, "simulation: the two packing fractions of each run"), "eta_views",
+                           "Fig. 3b, second view: the simulation's η_height (open circles; the experiment's "
+                           f"definition) and η_bulk (open triangles; {FL.ETA_DEFINITIONS['eta_bulk']}; bulk margin "
+                           f"{margins}) of the same runs, with their Mehta fits. "
+                           "η_bulk leaves out the looser wall and top layers, so it lies above η_height."))
+    col_series = []
+    for kind, group in (("experiment", exps), ("simulation", sims)):
         for s in group:
-            x, y, sig = _series_xy(kind, s)
-            data.append({"label": s.label, "start": s.start, "n": x, "eta": y, "sigma": sig,
-                         "fit": R.fit_objs.get(s.label)})
-        what = "η from the pile height (imaging)" if kind == "experiment" else f"{group[0].eta_col} per cycle"
-        fig = F.eta_vs_cycle(data, f"{kind}: packing fraction against cycle")
-        parts.append(R.fig(fig, f"eta_{kind}", f"Fig. 3 ({where}), {kind}: {what}, with Mehta fits "
-                           "η(n) = η∞ − Δη·exp(−n/τ) (lines). Squares: loose start, circles: dense start, "
-                           "triangles: start near η_BRLP = 0.60 (dotted)."))
-    parts = ['<div class="figs">' + "".join(p for p in parts if p.startswith("<figure")) + "</div>"] + \
-        [p for p in parts if not p.startswith("<figure")]
+            d = R.fits.get(s.label)
+            st = FL.tau_status(d)
+            p = (d or {}).get("params") or {}
+            vals = [(p.get(k) or {}).get("value") for k in MEHTA_PARAMS]
+            if not st["ok"] or any(v is None for v in vals) or vals[1] == 0:
+                continue
+            x, y, _ = _series_xy(kind, s)
+            col_series.append({"label": f"{kind}: {s.label}", "start": s.start, "side": kind, "n": x, "eta": y,
+                               "eta_inf": vals[0], "delta_eta": vals[1], "tau": vals[2]})
+    if col_series:
+        parts.append(R.fig(F.collapse(col_series), "collapse",
+                           "Collapse: (η − η∞)/Δη against n/τ with each series' own Mehta fit. Where the law "
+                           "holds, both sides fall on −exp(−n/τ), as the paper's four fits do by construction. "
+                           "Series whose τ is not identifiable are left out."))
+    else:
+        parts.append(R.note("Collapse plot left out: no series has an identifiable τ."))
     rows = []
     for kind, group in (("experiment", exps), ("simulation", sims)):
         for s in group:
@@ -210,11 +291,16 @@ def _eta_section(R: _Report, exps, sims) -> str:
             rep = R.fit_objs.get(s.label)
             fitted = rep.eval(x) if rep is not None else np.full_like(y, np.nan)
             for i in range(len(x)):
-                rows.append({"kind": kind, "series": s.label, "cycle": int(x[i]), "eta": y[i],
-                             "eta_err": sig[i] if sig is not None else np.nan, "eta_fit": fitted[i]})
+                row = {"kind": kind, "series": s.label, "cycle": int(x[i]), "eta": y[i],
+                       "eta_definition": "experiment" if kind == "experiment" else s.eta_col,
+                       "eta_err": sig[i] if sig is not None else np.nan, "eta_fit": fitted[i]}
+                if kind == "simulation" and _other_view(s):
+                    row[f"sim_{_other_view(s)}"] = float(s.cycles[_other_view(s)].iloc[i])
+                rows.append(row)
     if rows:
         R.table(pd.DataFrame(rows), "eta_series")
-    return "".join(parts)
+    figs = [p for p in parts if p.startswith("<figure")]
+    return '<div class="figs">' + "".join(figs) + "</div>" + "".join(p for p in parts if not p.startswith("<figure"))
 
 
 def _reference_for(R: _Report, kind, s):
@@ -233,64 +319,71 @@ def _params_section(R: _Report, exps, sims) -> str:
         return R.note("No fitted parameters (see the notes above).")
     rows, html_rows = [], []
     any_rendered = any(getattr(s, "rendered", None) for s in exps)
-    for kind, group in (("experiment", exps), ("simulation", sims)):
-        for s in group:
-            d = R.fits.get(s.label)
-            if d is None:
-                continue
-            cells = _param_cells(d)
-            row = {"kind": kind, "series": s.label, "start": s.start,
-                   "n_cycles": int(len(_series_xy(kind, s)[0]))}
+    entries = [("experiment", s, R.fits.get(s.label), "η (bed height)") for s in exps]
+    for s in sims:
+        entries.append(("simulation", s, R.fits.get(s.label), _eta_label(s, s.eta_col)))
+        if s.label in R.fits_other:
+            entries.append(("simulation", s, R.fits_other[s.label], f"{_eta_label(s, _other_view(s))} (second view)"))
+    for kind, s, d, view in entries:
+        if d is None:
+            continue
+        cells = _param_cells(d)
+        tau = FL.tau_status(d)
+        row = {"kind": kind, "series": s.label, "eta": view, "start": s.start,
+               "n_cycles": int(len(_series_xy(kind, s)[0]))}
+        for p in MEHTA_PARAMS:
+            row[p], row[f"{p}_stderr"] = cells[p]
+        for k in ("redchi", "aic", "bic"):
+            row[k] = d.get(k)
+        row["identifiable"] = bool(d.get("identifiable")) and tau["ok"]
+        row["tau_shown"] = tau["text"]
+        row["tau_reason"] = tau["reason"]
+        row["warnings"] = "; ".join(map(str, d.get("warnings") or []))
+        refs = dict(_reference_for(R, kind, s)) if "second view" not in view else {}
+        for src in ("rendered", "paper"):
             for p in MEHTA_PARAMS:
-                row[p], row[f"{p}_stderr"] = cells[p]
-            for k in ("redchi", "aic", "bic", "identifiable"):
-                row[k] = d.get(k)
-            row["warnings"] = "; ".join(map(str, d.get("warnings") or []))
-            refs = dict(_reference_for(R, kind, s))
+                v, e = refs.get(src, {}).get(p, (None, None))
+                row[f"{src}_{p}"] = v
+                if src == "paper":
+                    row[f"paper_{p}_stderr"] = e
+        rows.append(row)
+        hr = [kind, s.label, view]
+        for p in MEHTA_PARAMS:
+            cell = tau["text"] if p == "tau" else _pcell((d.get("params") or {}).get(p))
             for src in ("rendered", "paper"):
-                for p in MEHTA_PARAMS:
-                    v, e = refs.get(src, {}).get(p, (None, None))
-                    row[f"{src}_{p}"] = v
-                    if src == "paper":
-                        row[f"paper_{p}_stderr"] = e
-            rows.append(row)
-            hr = [kind, s.label]
-            for p in MEHTA_PARAMS:
-                cell = _pcell((d.get("params") or {}).get(p))
-                for src in ("rendered", "paper"):
-                    if src in refs:
-                        v, e = refs[src][p]
-                        cell += f"\n[{src}: {H.fmt_pm(v, e) if e else H.fmt_num(v)}]"
-                hr.append(H.Raw(escape(cell).replace("\n", "<br>")))
-            hr.append(H.fmt_num(d.get("redchi")))
-            ok = bool(d.get("identifiable"))
-            flag = "yes" if ok else '<span class="flag-bad">no</span>'
-            if d.get("model") == "constant":
-                flag += " (constant η reported)"
-            hr.append(H.Raw(flag))
-            hr.append(row["warnings"] or "—")
-            html_rows.append(hr)
+                if src in refs:
+                    v, e = refs[src][p]
+                    cell += f"\n[{src}: {H.fmt_pm(v, e) if e else H.fmt_num(v)}]"
+            hr.append(H.Raw(escape(cell).replace("\n", "<br>")))
+        hr.append(H.fmt_num(d.get("redchi")))
+        flag = "yes" if row["identifiable"] else f'<span class="flag-bad">no</span>: {escape(tau["reason"])}'
+        if d.get("model") == "constant":
+            flag += " (constant η reported)"
+        hr.append(H.Raw(flag))
+        hr.append(H.Raw(f'<span class="small">{escape(row["warnings"] or "—")}</span>'))
+        html_rows.append(hr)
     df = pd.DataFrame(rows)
     if not R.paper_reference:
         df = df.drop(columns=[c for c in df.columns if c.startswith("paper_")])
     if not any_rendered:
         df = df.drop(columns=[c for c in df.columns if c.startswith("rendered_")])
     R.table(df, "fits")
-    parts = [H.table(["kind", "series", "η∞", "Δη", "τ (cycles)", "reduced χ²", "identifiable", "warnings"],
-                     html_rows, num_cols={2, 3, 4, 5})]
+    parts = [H.table(["kind", "series", "η", "η∞", "Δη", "τ (cycles)", "reduced χ²", "τ identifiable", "warnings"],
+                     html_rows, num_cols={3, 4, 5, 6}, cls="wide")]
     legend = "Fitted value ± standard error (lmfit). "
     if any_rendered:
         legend += "[rendered: …] the parameters the synthetic frames were rendered from. "
     if R.paper_reference:
         legend += f"[paper: …] {PAPER}, Fig. 3. "
-    legend += ("identifiable (ftlab.fit, docs/fit.md): the law beats a constant η (F-test, p < 0.05) and "
-               "τ has a finite error bar smaller than its value; otherwise the constant model is reported.")
+    legend += (f"τ identifiable: the fit is identifiable (ftlab.fit: the law beats a constant η, F-test p < 0.05), "
+               f"τ is not at a bound and its relative error is at most {100 * FL.TAU_REL_MAX:.0f} %; otherwise "
+               "τ is shown as a bound, τ ≤ τ̂ + 2σ.")
     parts.append(f'<p class="muted">{escape(legend)} Table: tables/fits.csv.</p>')
     if any_rendered:
         parts.append(_closing_loop(R, exps))
     R.computed_from.append(("tables/fits.csv", "ftlab.fit.fit_law(law='mehta') on each series' η(n): "
-                            "experiment η weighted by eta_err where given, simulation unweighted"))
-    # global fits
+                            "experiment η weighted by eta_err where given, a simulation ensemble by the "
+                            "standard error of its mean, a single run unweighted"))
     if R.global_fits:
         parts.append("<h3>Global fit: one η∞ shared by the starts of each kind</h3>")
         parts.append('<div class="figs">' + "".join(f"<div>{_global_block(R, kind, g)}</div>"
@@ -312,31 +405,32 @@ def _params_section(R: _Report, exps, sims) -> str:
 
 
 def _closing_loop(R: _Report, exps) -> str:
-    """Parameters recovered from the pixels against those rendered, in stderrs."""
+    """Parameters recovered from the pixels against those rendered, in stderrs
+    (one row per series and parameter, so that the table fits the page)."""
     rows, csv = [], []
     for s in exps:
         d = R.fits.get(s.label)
         if not s.rendered or d is None:
             continue
         cells = _param_cells(d)
-        hr, row = [s.label], {"series": s.label}
-        for p in MEHTA_PARAMS:
+        row = {"series": s.label}
+        for p, sym in zip(MEHTA_PARAMS, ("η∞", "Δη", "τ (cycles)")):
             v, e = cells[p]
             t = s.rendered.get(p)
             z = (v - t) / e if (v is not None and e and t is not None) else None
-            diff = f"{v - t:+.2g} (z {z:+.1f})" if z is not None else "—"
-            hr += [H.fmt_num(t), H.fmt_pm(v, e), diff]
+            rows.append([s.label, sym, H.fmt_num(t), H.fmt_pm(v, e),
+                         f"{v - t:+.2g}" if (v is not None and t is not None) else "—",
+                         f"{z:+.1f}" if z is not None else "—"])
             row.update({f"rendered_{p}": t, p: v, f"{p}_stderr": e, f"{p}_z": z})
-        rows.append(hr)
         csv.append(row)
     if not rows:
         return ""
     R.table(pd.DataFrame(csv), "closing_loop")
     R.computed_from.append(("tables/closing_loop.csv", "fitted (from frames → heights → η) against the "
                             "parameters the frames were rendered from; z = (fit − rendered)/stderr"))
-    head = ["series"] + [f"{sym} {w}" for sym in ("η∞", "Δη", "τ") for w in ("rendered", "recovered", "difference")]
     return ("<h3>Closing the loop: parameters recovered from pixels against those rendered</h3>"
-            + H.table(head, rows, num_cols=set(range(1, 10)))
+            + H.table(["series", "parameter", "rendered", "recovered", "difference", "z"], rows,
+                      num_cols={2, 3, 4, 5})
             + '<p class="muted">difference = recovered − rendered, and z = difference/stderr: |z| ≲ 2 means the '
             "imaging chain returns the law it was given within its own error bars; a larger |z| with a tiny "
             "difference is a bias far below any physical resolution (synthetic frames are nearly noise-free).</p>")
@@ -345,9 +439,8 @@ def _closing_loop(R: _Report, exps) -> str:
 def _global_block(R: _Report, kind: str, g: dict) -> str:
     """The shared-eta_inf fit of one kind: figure, per-series table, the test."""
     d, obj = g["dict"], g["obj"]
-    fit = need("ftlab.fit", "the global fit figure")
-    fig, ax = F.new_figure()
-    fit.plot_global(obj, g["data"], ax=ax)
+    group = [s for s in R.series[kind]]
+    fig = F.global_fit(obj, g["data"], [s.start for s in group], kind)
     parts = [R.fig(fig, f"global_{kind}", f"{kind}: Mehta law fitted to all starts at once with one shared "
                    "η∞ (dashed line, band ±1 stderr); title: the test of shared against separate η∞.")]
     rows, csv = [], []
@@ -381,31 +474,35 @@ def _pick_cycle(heights: pd.DataFrame, cycle):
     return None
 
 
+def _temperature_log(s):
+    """The experiment's temperature log (every row), when one was given."""
+    from ftlab.imaging import io
+
+    path = next((f.path for f in s.files if f.role == "temperature log"), None)
+    return io.read_temperature(path) if path is not None else None
+
+
 def _cycle_section(R: _Report, exps, cycle) -> str:
+    from ftlab.imaging import plots
+
     with_h = [s for s in exps if s.heights is not None]
     if not with_h:
         return R.note("No heights table given (heights.csv from `ftlab images process`): "
                       "Fig. 2 (bottom) and the frame figure left out.")
-    try:
-        plots = need("ftlab.imaging.plots", "the one-cycle figure (Fig. 2, bottom)",
-                     ("plot_time_series", "plot_overlay"))
-    except MissingStage as exc:
-        return R.note(f"Time series left out: {exc}.")
     parts = []
     s = with_h[0]
     c = _pick_cycle(s.heights, cycle)
-    if "T_pile_C" not in s.heights.columns:
+    log = _temperature_log(s)
+    if "T_pile_C" not in s.heights.columns and log is None:
         parts.append(R.note(f"{s.label}: no temperature log (T_pile_C); the figure shows heights only."))
-    fig = F.one_cycle(plots, s.heights, c)
+    fig = F.one_cycle(plots, s.heights, c, log=log)
     what = f"cycle {c}" if c is not None else "all frames"
-    parts.append(R.fig(fig, "one_cycle", f"Fig. 2 (bottom), {s.label}, {what}: temperature in the pile, "
-                       "water height and grain height against time."))
+    parts.append(R.fig(fig, "one_cycle", f"Fig. 2 (bottom), {s.label}, {what}: temperature in the pile "
+                       f"({'every row of the log' if log is not None else 'at the frame times'}), water height "
+                       "and grain height against time."))
     R.computed_from.append(("figures/one_cycle", f"{s.label}: heights.csv columns time_s, h_water_mm, "
-                            "h_grain_mm, T_pile_C"))
-    try:
-        parts.append(_overlay(R, s, c, plots))
-    except MissingStage as exc:
-        parts.append(R.note(f"Frame figure left out: {exc}."))
+                            "h_grain_mm" + ("; the temperature log" if log is not None else ", T_pile_C")))
+    parts.append(_overlay(R, s, c, plots))
     return "".join(parts)
 
 
@@ -424,8 +521,7 @@ def _overlay(R: _Report, s, c, plots) -> str:
     picks = [0]
     if "h_grain_mm" in rows.columns and len(rows) > 1:
         picks.append(int(np.argmax(rows["h_grain_mm"].to_numpy(float))))
-    io = need("ftlab.imaging.io", "the frame figure", ("read_frame",))
-    from ftlab.report.inputs import InputFile
+    from ftlab.imaging import io
 
     frames, shown, titles = [], [], []
     for i in dict.fromkeys(picks):
@@ -449,16 +545,25 @@ def _overlay(R: _Report, s, c, plots) -> str:
     return "".join(parts)
 
 
+def _ks_of(s) -> tuple[np.ndarray, np.ndarray] | None:
+    """Per-cycle KS distance of a run: the ``ks`` column of cycles.csv, else
+    bulk_summary of the cells files it has."""
+    c = s.cycles
+    if "ks" in c.columns:
+        v = pd.to_numeric(c["ks"], errors="coerce").to_numpy(float)
+        ok = np.isfinite(v)
+        if ok.any():
+            return c["cycle"].to_numpy(float)[ok], v[ok]
+    return None
+
+
 def _structure_section(R: _Report, sims) -> str:
+    from ftlab import structure
+
     if not sims:
         return R.note("No simulation run given: Figs. 5 and 6 left out.")
-    try:
-        structure = need("ftlab.structure", "the Voronoi figures (Figs. 5 and 6)",
-                         ("bulk_summary", "plot_pdf", "plot_sigma_eta"))
-    except MissingStage as exc:
-        return R.note(f"Voronoi figures left out: {exc}.")
     parts = []
-    cells, labels, summary = [], [], []
+    cells, labels, colors, summary = [], [], [], []
     for s in sims:
         if len(s.cells) == 0:
             parts.append(R.note(f"{s.label}: no voronoi/cells_NNN.csv in {s.run_dir}: left out of Fig. 5."))
@@ -466,43 +571,197 @@ def _structure_section(R: _Report, sims) -> str:
         picks = sorted({min(s.cells), max(s.cells)})
         for c in picks:
             df = read_cells(s.cells[c])
-            from ftlab.report.inputs import InputFile
-
             s.files.append(InputFile.of(f"Voronoi cells, cycle {c}", s.cells[c]))
             cells.append(df)
+            colors.append(F.color_of(s.start) if c == max(s.cells) else "0.45")
             labels.append(f"{s.label}, {'initial' if c == min(s.cells) and c == 0 else f'cycle {c}'}")
             try:
                 b = structure.bulk_summary(df)
             except InputError as exc:
                 raise InputError(f"{s.cells[c]}: {exc}") from None
             d3 = (2.0 * float(df["radius"].mean())) ** 3  # bulk_summary needs radius: d = 2 <r>
-            summary.append({"series": s.label, "cycle": c, **{k: b.get(k) for k in
-                            ("n_bulk", "mu_v", "sigma_v", "eta", "k", "ks")},
+            summary.append({"series": s.label, "cycle": c, "bulk_margin_d": s.bulk_margin,
+                            **{k: b.get(k) for k in ("n_bulk", "mu_v", "sigma_v", "eta", "k", "ks")},
                             "mu_v_d3": b.get("mu_v") / d3, "sigma_v_d3": b.get("sigma_v") / d3})
     if cells:
-        parts.append(R.fig(F.voronoi_pdfs(structure, cells, labels), "voronoi_pdf",
+        parts.append(R.fig(F.voronoi_pdfs(structure, cells, labels, colors=colors), "voronoi_pdf",
                            "Fig. 5: PDF of the Voronoi volumes of the bulk cells, normalised as (V − μ_v)/σ_v, "
-                           "initial piles and after cycling; the line is the Gamma distribution."))
+                           "initial piles (grey) and after cycling (the start's colour); the line is the k-Gamma "
+                           "distribution. KS: Kolmogorov–Smirnov distance of each set to its k-Gamma (table)."))
         df = pd.DataFrame(summary)
         R.table(df, "voronoi_summary")
-        parts.append(H.table(["series", "cycle", "bulk cells", "μ_v / d³", "σ_v / d³", "η = V_grain/μ_v", "Gamma k"],
-                             [[r["series"], r["cycle"], r["n_bulk"], H.fmt_num(r["mu_v_d3"]), H.fmt_num(r["sigma_v_d3"]),
-                               H.fmt_num(r["eta"]), H.fmt_num(r["k"])] for r in summary],
-                             num_cols={1, 2, 3, 4, 5, 6}))
+        parts.append(H.table(["series", "cycle", "bulk margin", "bulk cells", "μ_v (d³)", "σ_v (d³)",
+                              "η_bulk = V_grain/μ_v", "Gamma k", "KS to k-Gamma"],
+                             [[r["series"], r["cycle"], f"{H.fmt_num(r['bulk_margin_d'])} d", r["n_bulk"],
+                               H.fmt_num(r["mu_v_d3"]), H.fmt_num(r["sigma_v_d3"]), H.fmt_num(r["eta"]),
+                               H.fmt_num(r["k"]), H.fmt_num(r["ks"], 3)] for r in summary],
+                             num_cols={1, 3, 4, 5, 6, 7, 8}))
         R.computed_from.append(("tables/voronoi_summary.csv",
-                                "ftlab.structure.bulk_summary on RUN/voronoi/cells_NNN.csv (bulk cells)"))
+                                "ftlab.structure.bulk_summary on RUN/voronoi/cells_NNN.csv (bulk cells: the run's "
+                                "bulk margin from wall, floor and top)"))
+    ks = [(*k, s.label, s.start) for s in sims if (k := _ks_of(s)) is not None]
+    if ks:
+        parts.append(R.fig(F.ks_vs_cycle(ks), "ks_cycle",
+                           "KS distance of each cycle's reduced Voronoi-volume PDF to the k-Gamma (cycles.csv "
+                           "column ks): how well the Gamma shape holds as the packing is cycled."))
+        rows = []
+        for s in sims:
+            k = _ks_of(s)
+            if k is None:
+                continue
+            sub = s.cycles.set_index("cycle")
+            for n, v in zip(*k):
+                sv = sub.loc[int(n)].get("sigma_v") if "sigma_v" in sub.columns else None
+                kk = sub.loc[int(n)].get("k") if "k" in sub.columns else None
+                rows.append([s.label, int(n), H.fmt_num(float(sv)) if sv is not None else "—",
+                             H.fmt_num(float(kk)) if kk is not None and np.isfinite(float(kk)) else "—",
+                             H.fmt_num(float(v), 3)])
+        parts.append("<details><summary>KS distance, σ_v and k per cycle</summary>"
+                     + H.table(["series", "cycle", "σ_v (d³)", "Gamma k", "KS"], rows, num_cols={1, 2, 3, 4})
+                     + "</details>")
+    else:
+        parts.append(R.note("No run has a ks column in cycles.csv (runs made before it was added): the KS "
+                            "distance per cycle is left out; Fig. 5's table has it for the cycles with cells."))
     tracks = [(s.cycles["eta_bulk"].to_numpy(float), s.cycles["sigma_v"].to_numpy(float), s.label)
               for s in sims if {"eta_bulk", "sigma_v"} <= set(s.cycles.columns)]
     if tracks:
-        parts.append(R.fig(F.sigma_vs_eta(structure, tracks), "sigma_eta",
-                           "Fig. 6: standard deviation σ_v of the Voronoi volumes against η along each run "
-                           "(one point per cycle); dashed: Aste & Di Matteo's master curve as a guide."))
-        R.computed_from.append(("figures/sigma_eta", "RUN/cycles.csv columns eta_bulk, sigma_v"))
+        cols = [F.color_of(s.start) for s in sims if {"eta_bulk", "sigma_v"} <= set(s.cycles.columns)]
+        margins = ", ".join(sorted({f"{H.fmt_num(s.bulk_margin)} d" for s in sims}))
+        parts.append(R.fig(F.sigma_vs_eta(structure, tracks, colors=cols), "sigma_eta",
+                           "Fig. 6: standard deviation σ_v of the bulk Voronoi volumes (in d³) against η_bulk "
+                           f"along each run (bulk margin {margins}), one point per cycle, arrows in cycle order, "
+                           "the start filled; dashed: constant Aste–Di Matteo k as a guide."))
+        R.computed_from.append(("figures/sigma_eta", "RUN/cycles.csv columns eta_bulk, sigma_v (sigma_v in d³)"))
     else:
         parts.append(R.note("No run has columns eta_bulk and sigma_v in cycles.csv: Fig. 6 left out."))
     figs = [p for p in parts if p.startswith("<figure")]
     rest = [p for p in parts if not p.startswith("<figure")]
     return '<div class="figs">' + "".join(figs) + "</div>" + "".join(rest)
+
+
+def _camera_section(R: _Report, sims) -> str:
+    """Pixel-eta of the virtual camera against the true eta of the packing."""
+    with_cam = [s for s in sims if s.camera is not None]
+    if not with_cam:
+        return R.note("No virtual-camera frames given (--sim-camera FRAMES: `ftlab images render-run RUN` then "
+                      "its two `ftlab images` commands): the end-to-end accuracy of the imaging method is left out.")
+    rows, table, csv = [], [], []
+    for s in with_cam:
+        tr = s.camera["truth"]
+        tr = tr[tr["phase"].astype(str) == "warm"].groupby("cycle", as_index=False)["eta_true"].mean()
+        eta = s.camera["eta"]
+        err = eta["eta_err"].to_numpy(float) if "eta_err" in eta.columns else None
+        rows.append({"label": s.label, "start": s.start, "n": eta["cycle"].to_numpy(float),
+                     "eta_pixel": eta["eta"].to_numpy(float), "eta_pixel_err": err,
+                     "n_true": tr["cycle"].to_numpy(float), "eta_true": tr["eta_true"].to_numpy(float)})
+        true = dict(zip(tr["cycle"].astype(int), tr["eta_true"]))
+        for i, c in enumerate(eta["cycle"].astype(int)):
+            t = true.get(int(c))
+            d = float(eta["eta"].iloc[i]) - t if t is not None else None
+            table.append([s.label, int(c), H.fmt_num(t), H.fmt_num(float(eta["eta"].iloc[i])),
+                          H.fmt_num(d, 2) if d is not None else "—"])
+            csv.append({"series": s.label, "cycle": int(c), "eta_true": t, "eta_pixel": float(eta["eta"].iloc[i]),
+                        "eta_pixel_err": err[i] if err is not None else None, "difference": d})
+        missing = sorted(set(true) - set(eta["cycle"].astype(int)))
+        if missing:
+            R.note(f"{s.label}: virtual camera: cycles {missing} have no pixel-η (no good end-of-thaw frame: "
+                   "the bed interface was flagged in every one)")
+    R.table(pd.DataFrame(csv), "camera")
+    R.computed_from.append(("tables/camera.csv", "render-run truth.csv (eta_true: η_height of each cycle's packing "
+                            "in the camera's one view) against its eta.csv (frames → heights → η)"))
+    return (R.fig(F.camera_vs_truth(rows), "camera",
+                  "The virtual camera: each cycle's simulated packing rendered as back-lit frames "
+                  "(ftlab images render-run) and measured by the lab's chain (images process, images cycles), "
+                  "against η_height of the same packing seen from the same side. Below: pixel-η − η.")
+            + H.table(["series", "cycle", "η_height (packing)", "pixel-η", "difference"], table,
+                      num_cols={1, 2, 3, 4}))
+
+
+def _flags_section(R: _Report, exps, sims) -> tuple[str, list[str]]:
+    """Per series: its η definition and bulk margin, capped settles, rejected
+    frames, whether τ is determined. Returns (html, one-line warnings)."""
+    rows, warn = [], []
+    for s in exps:
+        rej = FL.rejected_frames(s)
+        tau = FL.tau_status(R.fits.get(s.label))
+        rej_txt = f"{rej[0]} of {rej[1]}" if rej else "— (no heights table)"
+        if rej and rej[0]:
+            warn.append(f"experiment {s.label}: {rej[0]} of {rej[1]} frames rejected (bed interface flagged)")
+        if not tau["ok"]:
+            warn.append(f"experiment {s.label}: τ not identifiable ({tau['reason']}); shown as {tau['text']}")
+        rows.append(["experiment", s.label, FL.ETA_DEFINITIONS["experiment"], "—", "—", rej_txt,
+                     H.Raw(_ok_cell(tau))])
+    for s in sims:
+        capped, total, which = FL.unsettled(s)
+        tau = FL.tau_status(R.fits.get(s.label))
+        what = "(realisation, cycle) settles" if s.is_ensemble else "cycles"
+        cap_txt = (f"{capped} of {total} {what}" + (f" (cycles {_ranges(which)})" if which else "")) if total else "—"
+        if capped:
+            warn.append(f"simulation {s.label}: {capped} of {total} {what} ended at the settle cap "
+                        "(static = 0; raise freeze_thaw.settle_max_steps or settle_ke)")
+        if not tau["ok"]:
+            warn.append(f"simulation {s.label}: τ not identifiable ({tau['reason']}); shown as {tau['text']}")
+        defin = FL.ETA_DEFINITIONS[s.eta_col]
+        margin = f"{H.fmt_num(s.bulk_margin)} d (η_bulk, σ_v)"
+        rows.append(["simulation", s.label, defin, margin,
+                     H.Raw(f'<span class="flag-bad">{escape(cap_txt)}</span>' if capped else escape(cap_txt)),
+                     "—", H.Raw(_ok_cell(tau))])
+    html = H.table(["kind", "series", "η compared (definition)", "bulk margin", "settle cap hit",
+                    "frames rejected", "τ determined?"], rows, cls="wide")
+    return html, warn
+
+
+def _ok_cell(tau: dict) -> str:
+    if tau["ok"]:
+        return f"yes: {escape(tau['text'])}"
+    return f'<span class="flag-bad">no</span>: {escape(tau["text"])} ({escape(tau["reason"])})'
+
+
+def _ranges(v: list[int]) -> str:
+    """[1, 2, 3, 5] -> '1–3, 5'."""
+    out, i = [], 0
+    while i < len(v):
+        j = i
+        while j + 1 < len(v) and v[j + 1] == v[j] + 1:
+            j += 1
+        out.append(f"{v[i]}–{v[j]}" if j > i else f"{v[i]}")
+        i = j + 1
+    return ", ".join(out)
+
+
+def _verdicts(R: _Report, exps, sims) -> list[str]:
+    """One sentence per comparison, with its numbers."""
+    out = []
+    for st in dict.fromkeys(s.start for s in [*exps, *sims]):
+        e = [s for s in exps if s.start == st]
+        m = [s for s in sims if s.start == st]
+        for a in e:
+            for b in m:
+                fa, fb = R.fits.get(a.label), R.fits.get(b.label)
+                if not fa or not fb:
+                    continue
+                pa, pb = _param_cells(fa), _param_cells(fb)
+                if pa["eta_inf"][0] is None or pb["eta_inf"][0] is None:
+                    continue
+                d, z = FL.compare(pa["eta_inf"], pb["eta_inf"])
+                ta, tb = FL.tau_status(fa), FL.tau_status(fb)
+                out.append(f"{st} start, η∞: experiment {H.fmt_pm(*pa['eta_inf'])} against simulation "
+                           f"({_eta_label(b, b.eta_col)}) {H.fmt_pm(*pb['eta_inf'])}: difference {d:+.4f}, they "
+                           f"{FL.agreement(z)}. τ: experiment {ta['text']}, simulation {tb['text']} cycles "
+                           "(the simulation's D/d differs from the experiment's, so τ is not expected to match).")
+    for kind, g in R.global_fits.items():
+        c = g["dict"].get("comparison", {})
+        sh = (g["dict"].get("shared") or {}).get("eta_inf") or {}
+        if c.get("verdict"):
+            out.append(f"{kind}: does η∞ depend on the start? {c['verdict']} (shared η∞ "
+                       f"{H.fmt_pm(sh.get('value'), sh.get('stderr'))}, F-test p = {H.fmt_num(c.get('p_value'))}).")
+    for s in sims:
+        if s.summary and isinstance(s.summary.get("eta_inf_map"), dict):
+            a, b = s.summary.get("eta_inf_mehta") or {}, s.summary["eta_inf_map"]
+            out.append(f"simulation {s.label}: ensemble η∞ from the Mehta fit {H.fmt_num(a.get('value'))} "
+                       f"[{H.fmt_num(a.get('lo'))}, {H.fmt_num(a.get('hi'))}], from the one-cycle map's fixed "
+                       f"point {H.fmt_num(b.get('value'))} [{H.fmt_num(b.get('lo'))}, {H.fmt_num(b.get('hi'))}].")
+    return out
 
 
 def _flat_toml(d: dict, prefix="") -> list[list]:
@@ -527,7 +786,9 @@ def _provenance_section(R: _Report, exps, sims, record) -> str:
     for s in exps:
         R.computed_from.append((f"η(n), {s.label}", s.eta_source))
     for s in sims:
-        R.computed_from.append((f"η(n), {s.label}", f"{s.run_dir}/cycles.csv column {s.eta_col}"))
+        src = (f"{s.run_dir}/ensemble.csv column {s.eta_col}_mean (scene {s.scene_name})" if s.is_ensemble
+               else f"{s.run_dir}/cycles.csv column {s.eta_col}")
+        R.computed_from.append((f"η(n), {s.label}", f"{src}: {FL.ETA_DEFINITIONS[s.eta_col]}"))
     parts.append(H.table(["result", "computed from"], [[a, b] for a, b in R.computed_from]))
     for s in sims:
         parts.append(f"<h3>Simulation {escape(s.label)}: {escape(str(s.run_dir))}</h3>")
@@ -536,11 +797,12 @@ def _provenance_section(R: _Report, exps, sims, record) -> str:
                     if not isinstance(v, (dict, list)) and not (isinstance(v, str) and "\n" in v)}
             parts.append(H.table(["manifest key", "value"], [[k, v] for k, v in keep.items()]))
         if s.scene:
-            parts.append("<details open><summary>scene parameters (resolved scene.toml)</summary>"
+            parts.append("<details><summary>scene parameters (resolved scene.toml)</summary>"
                          + H.table(["key", "value"], _flat_toml(s.scene)) + "</details>")
     parts.append("<h3>Versions</h3>")
     parts.append(H.table(["package", "version"], [[k, v] for k, v in versions().items()]))
-    return "".join(parts)
+    return ("<details><summary>Inputs, checksums, what each number was computed from, run manifests, "
+            "scenes and versions (click to open)</summary>" + "".join(parts) + "</details>")
 
 
 def _disambiguate(given, loaded, tag) -> None:
@@ -583,39 +845,41 @@ def build_report(experiments=(), simulations=(), out=".", *, paper_reference: bo
     out = Path(out)
     exps = [load_experiment(e if isinstance(e, ExperimentInput) else ExperimentInput(Path(e)))
             for e in experiments]
-    sims = [load_simulation(s if isinstance(s, SimulationInput) else SimulationInput(Path(s)))
-            for s in simulations]
+    sim_inputs = [s if isinstance(s, SimulationInput) else SimulationInput(Path(s)) for s in simulations]
+    loaded = [load_simulation(s) for s in sim_inputs]
+    sims = [r for group in loaded for r in group]
     if not exps and not sims:
         raise InputError("ftlab report: nothing to report; give --experiment and/or --simulation")
     _disambiguate(experiments, exps, lambda s: f"{s.files[0].path.parent.name}/{s.files[0].path.name}")
-    _disambiguate(simulations, sims, lambda s: s.run_dir.name)
+    _disambiguate([g for g, grp in zip(sim_inputs, loaded) for _ in grp], sims, lambda s: s.run_dir.name)
     labels = [s.label for s in [*exps, *sims]]
     if len(set(labels)) != len(labels):
         dup = next(lb for lb in labels if labels.count(lb) > 1)
         raise InputError(f"two series share the label {dup!r}; give each its own with --label / --sim-label")
     options = {"paper_reference": paper_reference, "cycle": cycle, "title": title,
-               "labels": labels, "rendered": [e.rendered for e in exps]}
+               "labels": labels, "rendered": [e.rendered for e in exps],
+               "sim_eta": [s.eta_col for s in sims]}
     record = _inputs_record(exps, sims, options)
     key = record["digest"]  # what the guard compares: the inputs named, and the options
     _guard_out(out, record, force)
     previous = _previous_outputs(out)
     out.mkdir(parents=True, exist_ok=True)
     R = _Report(out, paper_reference)
+    R.series = {"experiment": exps, "simulation": sims}
     for s in [*exps, *sims]:
         R.notes.extend(s.notes)
     fit_notes = _fit_all(R, exps, sims)
-    def safe(fn, *a):
-        try:
-            return fn(*a)
-        except MissingStage as exc:  # a module of another stage is not in this build
-            return R.note(f"Left out: {exc}.")
-
     sections = [
-        ("eta", "Packing fraction against cycle (Fig. 3)", fit_notes + safe(_eta_section, R, exps, sims)),
-        ("params", "Fitted parameters", safe(_params_section, R, exps, sims)),
-        ("cycle", "One freeze–thaw cycle (Fig. 2)", safe(_cycle_section, R, exps, cycle)),
-        ("structure", "Voronoi structure (Figs. 5 and 6)", safe(_structure_section, R, sims)),
+        ("eta", "Packing fraction against cycle (Fig. 3), on one observable", fit_notes + _eta_section(R, exps, sims)),
+        ("params", "Fitted parameters", _params_section(R, exps, sims)),
     ]
+    if sims:
+        sections.append(("camera", "The virtual camera: pixel-η against the packing's η", _camera_section(R, sims)))
+    sections += [
+        ("cycle", "One freeze–thaw cycle (Fig. 2)", _cycle_section(R, exps, cycle)),
+        ("structure", "Voronoi structure (Figs. 5 and 6)", _structure_section(R, sims)),
+    ]
+    flags_html, warns = _flags_section(R, exps, sims)
     record = _inputs_record(exps, sims, options)  # now with the frames and cells read
     sections.append(("provenance", "Provenance", _provenance_section(R, exps, sims, record)))
     rows = []
@@ -624,16 +888,23 @@ def build_report(experiments=(), simulations=(), out=".", *, paper_reference: bo
             x, y, _ = _series_xy(kind, s)
             d = R.fits.get(s.label)
             eta_inf = _pcell((d or {}).get("params", {}).get("eta_inf")) if d else "—"
-            rows.append([kind, s.label, len(x), H.fmt_num(float(y[0])), H.fmt_num(float(y[-1])), eta_inf])
-    verdicts = "".join(f"<li>{escape(k)}: {escape(str(g['dict'].get('comparison', {}).get('verdict', '—')))}</li>"
-                       for k, g in R.global_fits.items())
+            view = "η (bed height)" if kind == "experiment" else _eta_label(s, s.eta_col)
+            rows.append([kind, s.label, view, len(x), H.fmt_num(float(y[0])), H.fmt_num(float(y[-1])), eta_inf,
+                         FL.tau_status(d)["text"]])
+    verdicts = _verdicts(R, exps, sims)
+    box = ('<div class="verdict"><h3>Verdict</h3><ul>'
+           + ("".join(f"<li>{escape(v)}</li>" for v in verdicts) or
+              "<li>No comparison: give an experiment and a simulation series of the same start.</li>")
+           + "</ul>"
+           + ("<p><b>Flags</b></p><ul>" + "".join(f'<li class="flag-bad">{escape(w)}</li>' for w in warns) + "</ul>"
+              if warns else "<p><b>Flags</b>: none (every settle static, no frame rejected, every τ determined).</p>")
+           + "</div>")
     notes = "".join(f"<li>{escape(n)}</li>" for n in R.notes) or "<li>none: every section is present</li>"
-    sections.insert(0, ("summary", "Series and notes",
-                        "<p>Series, each labelled by its initial packing:</p>"
-                        + H.table(["kind", "series", "points", "η first", "η last", "η∞ (Mehta fit)"], rows,
-                                  num_cols={2, 3, 4, 5})
-                        + (f"<p>Does η∞ depend on the start? (global fit, shared η∞)</p><ul>{verdicts}</ul>"
-                           if verdicts else "")
+    sections.insert(0, ("summary", "Summary",
+                        box + "<p>Series, each labelled by its initial packing, and what each η is:</p>"
+                        + H.table(["kind", "series", "η", "points", "η first", "η last", "η∞ (Mehta fit)",
+                                   "τ (cycles)"], rows, num_cols={3, 4, 5, 6, 7})
+                        + flags_html
                         + f"<p>Notes (what is left out and why):</p><ul>{notes}</ul>"))
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     meta = f"ftlab {ftlab.__version__} · generated {now} · reference: {PAPER}"
@@ -641,10 +912,11 @@ def build_report(experiments=(), simulations=(), out=".", *, paper_reference: bo
     fits_json = {k: v for k, v in R.fits.items()}
     write_json(out / "report.json", {
         "ftlab": ftlab.__version__, "key": key, "inputs": record, "fits": fits_json,
-        "global_fits": {k: v["dict"] for k, v in R.global_fits.items()},
-        "figures": R.figures, "tables": R.tables, "notes": R.notes, "versions": versions(),
+        "fits_second_view": R.fits_other, "global_fits": {k: v["dict"] for k, v in R.global_fits.items()},
+        "figures": R.figures, "tables": R.tables, "notes": R.notes, "flags": warns, "verdicts": verdicts,
+        "versions": versions(),
     })
     _drop_stale(out, previous, R.figures, R.tables)
     return {"html": out / "report.html", "fits": fits_json,
             "global_fits": {k: v["dict"] for k, v in R.global_fits.items()},
-            "figures": R.figures, "tables": R.tables, "notes": R.notes}
+            "figures": R.figures, "tables": R.tables, "notes": R.notes, "flags": warns, "verdicts": verdicts}

@@ -1,8 +1,6 @@
 """``ftlab report`` and ``ftlab demo``. Light: argparse only at import."""
 from __future__ import annotations
 
-import argparse
-
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -29,11 +27,16 @@ def register(sub) -> None:
     p.add_argument("--label", nargs="+", action="extend", default=[], metavar="TEXT",
                    help="legend label per experiment (default: its initial packing)")
     p.add_argument("--simulation", nargs="+", action="extend", default=[], metavar="RUN",
-                   help="RUN folder of `ftlab sim run`, one per series")
+                   help="RUN folder of `ftlab sim run`, or an ensemble folder of `ftlab ensemble` (one series "
+                        "per scene, with bands), one per argument")
     p.add_argument("--sim-label", nargs="+", action="extend", default=[], metavar="TEXT",
                    help="legend label per simulation run (default: its initial packing)")
-    p.add_argument("--sim-eta", choices=("eta_bulk", "eta_height"), default="eta_bulk",
-                   help="which packing fraction of cycles.csv to fit (default: eta_bulk, the paper's)")
+    p.add_argument("--sim-camera", nargs="+", action="extend", default=[], metavar="FRAMES",
+                   help="per simulation: frames folder of `ftlab images render-run RUN`, measured with the two "
+                        "commands of its camera.json (pixel-eta against the packing's eta)")
+    p.add_argument("--sim-eta", choices=("eta_height", "eta_bulk"), default="eta_height",
+                   help="the simulation's packing fraction set beside the experiment (default: eta_height, the "
+                        "experiment's bed-height definition; the other is shown as a second view)")
     p.add_argument("--cycle", type=int, default=None, help="cycle shown in the one-cycle figure")
     p.add_argument("--paper-reference", action="store_true",
                    help="add the paper's fitted values as a reference column")
@@ -79,7 +82,9 @@ def _report(args) -> int:
                             h0_mm=opts["h0-mm"][i])
             for i, p in enumerate(args.experiment)]
     labels = _per_series(args.sim_label, len(args.simulation), "--sim-label", "--simulation")
-    sims = [SimulationInput(Path(p), label=labels[i], eta_col=args.sim_eta)
+    cams = _per_series(args.sim_camera, len(args.simulation), "--sim-camera", "--simulation")
+    sims = [SimulationInput(Path(p), label=labels[i], eta_col=args.sim_eta,
+                            camera=Path(cams[i]) if cams[i] else None)
             for i, p in enumerate(args.simulation)]
     res = build_report(exps, sims, args.out, paper_reference=args.paper_reference, cycle=args.cycle,
                        force=args.force)

@@ -38,7 +38,6 @@ import ftlab
 from ftlab.errors import FtlabError, InputError
 from ftlab.provenance import atomic_write_text, sha256, versions, write_json
 from ftlab.reference import MEHTA_FITS
-from ftlab.report.inputs import need
 
 REPO = Path(__file__).resolve().parents[2]
 SEED = 20130601  # the recorded seed of the sample frame series
@@ -119,7 +118,6 @@ def tiny_pile(path: Path, seed: int, d: float = 1e-3, tube: float = 5e-3, layers
     layer in the hollows of the one below (pitch d sqrt(2/3)), 3 % apart and
     jittered by 0.5 % so that the Delaunay tessellation is not degenerate.
     Returns the number of grains."""
-    need("ftlab.sim.io", "the reduced demo's tiny pile", ("save_snapshot",))
     from ftlab.sim.io import save_snapshot
     from ftlab.sim.state import State
 
@@ -262,15 +260,20 @@ def _voronoi_from_snapshots(run: Path) -> None:
     simulation did not write them (``ftlab voronoi`` on each)."""
     import re
 
-    st = need("ftlab.structure", "demo stage 'sim' (Voronoi cells of the snapshots)", ("read_packing", "analyze"))
+    from ftlab import structure as st
+
     snaps = {int(m.group(1)): p for p in sorted((run / "snapshots").glob("cycle_*.npz"))
              if (m := re.match(r"cycle_(\d+)\.npz$", p.name))}
     if not snaps:
         raise FtlabError(f"{run}: neither voronoi/cells_NNN.csv nor snapshots/cycle_NNN.npz; "
                          "the demo needs the packing of the first and last cycle")
+    from ftlab.report.inputs import scene_bulk_margin
+
+    scene = tomllib.loads((run / "scene.toml").read_text()) if (run / "scene.toml").is_file() else None
+    margin = scene_bulk_margin(scene)  # the run's own margin, as its cycles.csv used
     for c in sorted({min(snaps), max(snaps)}):
         pk = st.read_packing(snaps[c])
-        cells, _ = st.analyze(pk.positions, pk.radii, pk.container, ids=pk.ids)
+        cells, _ = st.analyze(pk.positions, pk.radii, pk.container, ids=pk.ids, bulk_margin=margin)
         atomic_write_text(run / "voronoi" / f"cells_{c:03d}.csv", cells.to_csv(index=False))
 
 
@@ -320,7 +323,8 @@ def run_demo(out, *, quick: bool = False, quiet: bool = False, reduced: bool = F
                 "seed": cfg.seed + i, "render": cfg.render}
 
         def render(frames=frames, eta_true=eta_true, seed=cfg.seed + i):
-            synth = need("ftlab.imaging.synth", "demo stage 'render' (sample frames)", ("render_series",))
+            from ftlab.imaging import synth
+
             if frames.exists():
                 shutil.rmtree(frames)  # our own half-finished stage (no marker)
             synth.render_series(frames, eta_true, frames_per_cycle=cfg.frames_per_cycle, seed=seed,
@@ -331,7 +335,8 @@ def run_demo(out, *, quick: bool = False, quiet: bool = False, reduced: bool = F
         heights = folder / "heights.csv"
 
         def process(frames=frames, heights=heights):
-            imaging = need("ftlab.imaging", "demo stage 'heights' (frames -> heights)", ("process_frames",))
+            from ftlab import imaging
+
             cal = _read_calibration(frames)
             times = frames / "times.csv"
             temp = frames / "temperature.csv"
@@ -352,7 +357,8 @@ def run_demo(out, *, quick: bool = False, quiet: bool = False, reduced: bool = F
         def cycles(heights=heights, eta_csv=eta_csv, frames=frames):
             import pandas as pd
 
-            imaging = need("ftlab.imaging", "demo stage 'eta' (heights -> eta(n))", ("cycles_from_heights",))
+            from ftlab import imaging
+
             cal = _read_calibration(frames)
             # as in the lab: eta from the weighed grain mass and the initial bed height
             df = imaging.cycles_from_heights(pd.read_csv(heights), grain_mass_g=cal["grain_mass_g"],
@@ -379,7 +385,8 @@ def run_demo(out, *, quick: bool = False, quiet: bool = False, reduced: bool = F
         run = out / "simulation" / start
 
         def simulate(scene=scene, run=run, text=text):
-            ft = need("ftlab.sim.freeze_thaw", "demo stage 'sim' (DEM freeze-thaw)", ("run_protocol",))
+            from ftlab.sim import freeze_thaw as ft
+
             atomic_write_text(scene, text)  # written only here: a refused stage leaves DIR as it was
             rc = ft.run_protocol(scene, run, resume=run.exists(), quiet=quiet)
             if rc:

@@ -1,5 +1,6 @@
 """A self-contained HTML page: inline CSS, figures as data: URIs, no scripts,
-no external requests. Readable on a laptop screen, printable (A4)."""
+no external requests. Readable on a laptop screen, printable (A4): tables
+wrap inside the page width, figures never split, provenance collapsed."""
 from __future__ import annotations
 
 import math
@@ -9,38 +10,50 @@ CSS = """
 :root { --fg:#1d1d1f; --muted:#5f6368; --rule:#d0d4d9; --bg2:#f5f7fa; --bad:#a3261b; }
 * { box-sizing: border-box; }
 body { font: 15px/1.5 system-ui, -apple-system, "Segoe UI", Roboto, "DejaVu Sans", sans-serif;
-       color: var(--fg); max-width: 1100px; margin: 0 auto; padding: 1.5rem 1.5rem 4rem; }
+       color: var(--fg); max-width: 1180px; margin: 0 auto; padding: 1.5rem 1.5rem 4rem; }
 h1 { font-size: 1.6rem; margin: 0 0 .3rem; }
 h2 { font-size: 1.25rem; border-bottom: 1px solid var(--rule); padding-bottom: .2rem; margin-top: 2.2rem; }
 h3 { font-size: 1.05rem; margin: 1.4rem 0 .4rem; }
 p.meta, .muted { color: var(--muted); font-size: .9rem; }
+.small { font-size: .78rem; color: var(--muted); }
 nav ol { columns: 2; font-size: .92rem; }
 figure { margin: 1rem 0; break-inside: avoid; page-break-inside: avoid; }
 figure img { max-width: 100%; height: auto; border: 1px solid var(--rule); }
 figcaption { font-size: .88rem; color: var(--muted); margin-top: .3rem; }
-.figs { display: grid; grid-template-columns: repeat(auto-fit, minmax(420px, 1fr)); gap: 1rem; }
-table { border-collapse: collapse; font-size: .86rem; margin: .6rem 0 1rem; break-inside: avoid; }
-th, td { border: 1px solid var(--rule); padding: .25rem .5rem; text-align: left; vertical-align: top; }
+.figs { display: grid; grid-template-columns: repeat(auto-fit, minmax(460px, 1fr)); gap: 1rem; }
+table { border-collapse: collapse; font-size: .84rem; margin: .6rem 0 1rem; max-width: 100%; }
+table.wide { width: 100%; table-layout: auto; }
+th, td { border: 1px solid var(--rule); padding: .25rem .45rem; text-align: left; vertical-align: top;
+         overflow-wrap: anywhere; }
 th { background: var(--bg2); }
-td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
-.scroll { overflow-x: auto; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; overflow-wrap: normal; }
+thead { display: table-header-group; }
+tr { break-inside: avoid; page-break-inside: avoid; }
 .note { background: #fff8e1; border-left: 4px solid #f0b400; padding: .4rem .7rem; margin: .5rem 0; font-size: .9rem; }
+.verdict { border: 2px solid #3c6e9f; background: #f3f7fb; padding: .4rem 1rem .6rem; margin: .8rem 0 1.2rem; }
+.verdict h3 { margin-top: .4rem; }
+.verdict li { margin: .25rem 0; }
 .flag-bad { color: var(--bad); font-weight: 600; }
 td code { word-break: break-all; font-size: .75rem; }
 span.path { word-break: break-all; }
 code, pre { font-family: ui-monospace, "DejaVu Sans Mono", monospace; font-size: .82rem; }
 pre { background: var(--bg2); padding: .6rem; overflow-x: auto; white-space: pre-wrap; word-break: break-all; }
 details { margin: .4rem 0; }
+details > summary { cursor: pointer; color: #3c6e9f; }
 @media print {
-  body { max-width: none; padding: 0; font-size: 10.5pt; }
-  nav, details > summary { display: none; }
-  details { display: block; }
-  h2 { break-after: avoid; page-break-after: avoid; }
+  body { max-width: none; padding: 0; font-size: 10pt; }
+  nav { display: none; }
+  h2 { break-after: avoid; page-break-after: avoid; break-before: auto; }
+  h3 { break-after: avoid; page-break-after: avoid; }
   .figs { display: block; }
-  .scroll { overflow: visible; }
+  figure img { max-height: 240mm; width: auto; max-width: 100%; }
+  table { font-size: 8pt; }
+  .verdict { break-inside: avoid; }
+  details > summary { color: var(--muted); }
+  details > summary::after { content: " (collapsed in the HTML page; open it there)"; }
   a { color: inherit; text-decoration: none; }
 }
-@page { size: A4; margin: 15mm; }
+@page { size: A4; margin: 14mm; }
 """
 
 
@@ -70,7 +83,7 @@ def fmt_pm(value, stderr) -> str:
 def table(header: list[str], rows: list[list], num_cols: set[int] | None = None, cls: str = "") -> str:
     """An HTML table; cells are escaped text unless given as ``Raw``."""
     num_cols = num_cols or set()
-    out = [f'<div class="scroll"><table class="{cls}"><thead><tr>']
+    out = [f'<table class="{cls}"><thead><tr>']
     out += [f"<th>{escape(h)}</th>" for h in header]
     out.append("</tr></thead><tbody>")
     for r in rows:
@@ -79,7 +92,7 @@ def table(header: list[str], rows: list[list], num_cols: set[int] | None = None,
             td = '<td class="num">' if j in num_cols else "<td>"
             out.append(td + (c.html if isinstance(c, Raw) else escape(str(c))) + "</td>")
         out.append("</tr>")
-    out.append("</tbody></table></div>")
+    out.append("</tbody></table>")
     return "".join(out)
 
 
