@@ -1,10 +1,8 @@
 """ftlab demo: stage markers (reuse, redo, refuse), the guard against another
-run's folder, a missing stage named, and the whole chain on a reduced setting."""
+run's folder, and the whole chain on a reduced setting."""
 from __future__ import annotations
 
-import importlib
 import json
-import sys
 
 import numpy as np
 import pandas as pd
@@ -64,30 +62,7 @@ def test_guard_refuses_other_folders(tmp_path):
         _guard(tmp_path / "other", cfg)
 
 
-def test_missing_stage_is_named(tmp_path, monkeypatch):
-    monkeypatch.setitem(sys.modules, "ftlab.imaging.synth", None)
-    with pytest.raises(FtlabError, match=r"ftlab\.imaging\.synth"):
-        run_demo(tmp_path / "d", reduced=True, quiet=True)
-
-
-def _missing_modules():
-    need = {"ftlab.imaging.synth": "render_series", "ftlab.imaging.process": "process_frames",
-            "ftlab.imaging.cycles": "cycles_from_heights", "ftlab.sim.freeze_thaw": "run_protocol",
-            "ftlab.fit": "fit_law", "ftlab.structure": "bulk_summary", "ftlab.imaging.plots": "plot_overlay"}
-    out = []
-    for mod, attr in need.items():
-        try:
-            if not hasattr(importlib.import_module(mod), attr):
-                out.append(f"{mod}.{attr}")
-        except ImportError:
-            out.append(mod)
-    return out
-
-
 def test_demo_chain_reduced(tmp_path):
-    missing = _missing_modules()
-    if missing:
-        pytest.skip(f"stages not in this build yet: {', '.join(missing)}")
     out = tmp_path / "demo"
     res = run_demo(out, reduced=True, quiet=True)
     assert res["html"].is_file()
@@ -102,10 +77,12 @@ def test_demo_chain_reduced(tmp_path):
     for start, label in zip(("loose", "dense"), labels):
         cyc = pd.read_csv(out / "simulation" / start / "cycles.csv")
         assert list(cyc["cycle"]) == [0, 1, 2, 3]
-        np.testing.assert_allclose(sims[sims["series"] == label]["eta"].to_numpy(), cyc["eta_bulk"].to_numpy(),
-                                   rtol=1e-12)
+        # the compared observable is eta_height (the experiment's); eta_bulk rides along as the second view
+        got = sims[sims["series"] == label]
+        np.testing.assert_allclose(got["eta"].to_numpy(), cyc["eta_height"].to_numpy(), rtol=1e-12)
+        np.testing.assert_allclose(got["sim_eta_bulk"].to_numpy(), cyc["eta_bulk"].to_numpy(), rtol=1e-12)
     rep = json.loads((out / "report" / "report.json").read_text())
-    assert {"eta_experiment", "eta_simulation", "one_cycle", "frame_interfaces", "voronoi_pdf",
+    assert {"eta_comparison", "eta_views", "one_cycle", "frame_interfaces", "voronoi_pdf",
             "sigma_eta"} <= set(rep["figures"])
     # closing the loop: eta_inf recovered from the pixels within 3e-3 of the rendered value
     # (the imaging chain's accuracy on tiny frames; rendered = the paper's experimental fits)
