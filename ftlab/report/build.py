@@ -130,9 +130,10 @@ class _Report:
         self.series: dict[str, list] = {}  # kind -> the loaded series, in order
 
     def fig(self, fig, name, caption) -> str:
+        wide = fig.get_figwidth() > 7.5  # a figure of several panels spans the page
         b64 = F.save(fig, self.figdir, name)
         self.figures.append(name)
-        return H.figure(b64, name, caption)
+        return H.figure(b64, name, caption, wide=wide)
 
     def table(self, df: pd.DataFrame, name: str) -> None:
         self.tabdir.mkdir(parents=True, exist_ok=True)
@@ -360,7 +361,7 @@ def _params_section(R: _Report, exps, sims) -> str:
         if d.get("model") == "constant":
             flag += " (constant η reported)"
         hr.append(H.Raw(flag))
-        hr.append(H.Raw(f'<span class="small">{escape(row["warnings"] or "—")}</span>'))
+        hr.append(row["warnings"] or "—")
         html_rows.append(hr)
     df = pd.DataFrame(rows)
     if not R.paper_reference:
@@ -369,7 +370,7 @@ def _params_section(R: _Report, exps, sims) -> str:
         df = df.drop(columns=[c for c in df.columns if c.startswith("rendered_")])
     R.table(df, "fits")
     parts = [H.table(["kind", "series", "η", "η∞", "Δη", "τ (cycles)", "reduced χ²", "τ identifiable", "warnings"],
-                     html_rows, num_cols={3, 4, 5, 6}, cls="wide")]
+                     html_rows, num_cols={3, 4, 5, 6}, cls="wide", col_class={8: "warn"})]
     legend = "Fitted value ± standard error (lmfit). "
     if any_rendered:
         legend += "[rendered: …] the parameters the synthetic frames were rendered from. "
@@ -707,7 +708,7 @@ def _flags_section(R: _Report, exps, sims) -> tuple[str, list[str]]:
                      H.Raw(f'<span class="flag-bad">{escape(cap_txt)}</span>' if capped else escape(cap_txt)),
                      "—", H.Raw(_ok_cell(tau))])
     html = H.table(["kind", "series", "η compared (definition)", "bulk margin", "settle cap hit",
-                    "frames rejected", "τ determined?"], rows, cls="wide")
+                    "frames rejected", "τ determined?"], rows, cls="wide", col_class={2: "def"})
     return html, warn
 
 
@@ -747,7 +748,7 @@ def _verdicts(R: _Report, exps, sims) -> list[str]:
                 ta, tb = FL.tau_status(fa), FL.tau_status(fb)
                 out.append(f"{st} start, η∞: experiment {H.fmt_pm(*pa['eta_inf'])} against simulation "
                            f"({_eta_label(b, b.eta_col)}) {H.fmt_pm(*pb['eta_inf'])}: difference {d:+.4f}, they "
-                           f"{FL.agreement(z)}. τ: experiment {ta['text']}, simulation {tb['text']} cycles "
+                           f"{FL.agreement(z)}. τ (cycles): experiment {ta['text']}, simulation {tb['text']} "
                            "(the simulation's D/d differs from the experiment's, so τ is not expected to match).")
     for kind, g in R.global_fits.items():
         c = g["dict"].get("comparison", {})

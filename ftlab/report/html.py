@@ -21,10 +21,14 @@ figure { margin: 1rem 0; break-inside: avoid; page-break-inside: avoid; }
 figure img { max-width: 100%; height: auto; border: 1px solid var(--rule); }
 figcaption { font-size: .88rem; color: var(--muted); margin-top: .3rem; }
 .figs { display: grid; grid-template-columns: repeat(auto-fit, minmax(460px, 1fr)); gap: 1rem; }
+.figs figure.wide { grid-column: 1 / -1; }
+figure.wide img { display: block; margin: 0 auto; }
 table { border-collapse: collapse; font-size: .84rem; margin: .6rem 0 1rem; max-width: 100%; }
 table.wide { width: 100%; table-layout: auto; }
 th, td { border: 1px solid var(--rule); padding: .25rem .45rem; text-align: left; vertical-align: top;
-         overflow-wrap: anywhere; }
+         overflow-wrap: break-word; }
+td.warn { width: 26%; font-size: .76rem; color: var(--muted); }
+td.def { width: 34%; font-size: .8rem; }
 th { background: var(--bg2); }
 td.num { text-align: right; font-variant-numeric: tabular-nums; overflow-wrap: normal; }
 thead { display: table-header-group; }
@@ -80,16 +84,21 @@ def fmt_pm(value, stderr) -> str:
     return f"{value:.{decimals}f} ± {stderr:.{decimals}f}"
 
 
-def table(header: list[str], rows: list[list], num_cols: set[int] | None = None, cls: str = "") -> str:
-    """An HTML table; cells are escaped text unless given as ``Raw``."""
+def table(header: list[str], rows: list[list], num_cols: set[int] | None = None, cls: str = "",
+          col_class: dict[int, str] | None = None) -> str:
+    """An HTML table; cells are escaped text unless given as ``Raw``.
+    ``num_cols``: right-aligned numeric columns; ``col_class``: a CSS class per column."""
     num_cols = num_cols or set()
+    col_class = dict(col_class or {})
+    for j in num_cols:
+        col_class[j] = (col_class.get(j, "") + " num").strip()
     out = [f'<table class="{cls}"><thead><tr>']
     out += [f"<th>{escape(h)}</th>" for h in header]
     out.append("</tr></thead><tbody>")
     for r in rows:
         out.append("<tr>")
         for j, c in enumerate(r):
-            td = '<td class="num">' if j in num_cols else "<td>"
+            td = f'<td class="{col_class[j]}">' if j in col_class else "<td>"
             out.append(td + (c.html if isinstance(c, Raw) else escape(str(c))) + "</td>")
         out.append("</tr>")
     out.append("</tbody></table>")
@@ -103,8 +112,9 @@ class Raw:
         self.html = html
 
 
-def figure(b64png: str, name: str, caption: str) -> str:
-    return (f'<figure id="fig-{escape(name)}"><img alt="{escape(caption)}" '
+def figure(b64png: str, name: str, caption: str, wide: bool = False) -> str:
+    cls = ' class="wide"' if wide else ""
+    return (f'<figure id="fig-{escape(name)}"{cls}><img alt="{escape(caption)}" '
             f'src="data:image/png;base64,{b64png}">'
             f"<figcaption>{escape(caption)} <span class=\"muted\">(figures/{escape(name)}.png, .pdf)</span>"
             "</figcaption></figure>")
