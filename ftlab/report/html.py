@@ -50,7 +50,8 @@ details > summary { cursor: pointer; color: #3c6e9f; }
   h2 { break-after: avoid; page-break-after: avoid; break-before: auto; }
   h3 { break-after: avoid; page-break-after: avoid; }
   .figs { display: block; }
-  figure img { max-height: 240mm; width: auto; max-width: 100%; }
+  figure img { max-height: 230mm; width: auto; max-width: 100%; }
+  figure:not(.wide) img { max-width: 72%; }
   table { font-size: 8pt; }
   .verdict { break-inside: avoid; }
   details > summary { color: var(--muted); }
