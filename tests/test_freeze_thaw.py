@@ -122,9 +122,11 @@ def test_one_cycle_end_to_end(pile_dir):
     assert 1.0 < float(r1["links_per_grain"]) < 15.0
     # the voids overlapped no grain at insertion (tolerance 1e-9 d)
     assert float(r1["min_gap_d"]) > -1e-9
-    # packing fractions in the physical range, Voronoi cells written per cycle
+    # packing fractions in the physical range, Voronoi cells written per cycle; eta_height
+    # (the experiment's bed-height definition: the side-view silhouette, wall layer
+    # included) of this small, rough-topped pile lies well below eta_bulk: 0.40 at least
     for r in rows:
-        assert 0.45 < float(r["eta_bulk"]) < 0.7 and 0.45 < float(r["eta_height"]) < 0.7
+        assert 0.45 < float(r["eta_bulk"]) < 0.7 and 0.40 < float(r["eta_height"]) < float(r["eta_bulk"])
         assert float(r["sigma_v"]) > 0
     for n in (0, 1):
         with open(run / "voronoi" / f"cells_{n:03d}.csv") as f:

@@ -217,8 +217,8 @@ def test_an_ensemble_folder_gives_one_series_per_scene_with_bands(tmp_path):
     lab = next(lb for lb in labels if "quick_loose" in lb)
     assert res["fits"][lab]["params"]["eta_inf"]["value"] == pytest.approx(ref["params"]["eta_inf"]["value"],
                                                                           rel=1e-12)
-    # realisation 0 of each scene hit the settle cap at cycle 3: 1 of 4*9 settles per scene
-    assert sum("1 of 36 (realisation, cycle) settles ended at the settle cap" in w for w in res["flags"]) == 2
+    # realisation 0 of each scene hit the settle cap at cycle 3: 1 of 4 x 8 protocol settles per scene
+    assert sum("1 of 32 (realisation, cycle) settles ended at the settle cap" in w for w in res["flags"]) == 2
 
 
 # --------------------------------------------------------------------------- the virtual camera

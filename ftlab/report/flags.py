@@ -59,16 +59,15 @@ def tau_status(fit: dict | None) -> dict:
 def unsettled(sim) -> tuple[int, int, list[int]]:
     """(capped, total, cycles) of a run: settles that ended at the cap."""
     c = sim.cycles
+    proto = c["cycle"].to_numpy(int) >= 1  # cycle 0 is the pile (its pour has its own check)
     if "unsettled" in c.columns:  # an ensemble: realisations per cycle
-        n = c["n"].to_numpy(int) if "n" in c.columns else np.ones(len(c), int)
-        k = c["unsettled"].to_numpy(int)
-        return int(k.sum()), int(n.sum()), [int(x) for x in c["cycle"][k > 0]]
+        n = (c["n"].to_numpy(int) if "n" in c.columns else np.ones(len(c), int))[proto]
+        k = c["unsettled"].to_numpy(int)[proto]
+        return int(k.sum()), int(n.sum()), [int(x) for x in c["cycle"].to_numpy(int)[proto][k > 0]]
     if "static" not in c.columns:
         return 0, 0, []
     st = c["static"].astype(str).str.strip().str.lower()
     capped = st.isin(("0", "false", "0.0"))
-    # cycle 0 is the pile (its pour has its own check); the protocol's cycles are 1..N
-    proto = c["cycle"].to_numpy(int) >= 1
     return int((capped & proto).sum()), int(proto.sum()), [int(x) for x in c["cycle"][capped & proto]]
 
 
