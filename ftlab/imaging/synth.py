@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Sequence
 
@@ -79,6 +79,10 @@ class SceneConfig:
     band_mm: float = 0.3  #: thickness of a 'line' meniscus band
     band_t: float = 0.22  #: darkest transmission of the meniscus band
     wall_style: str = "bands"  #: 'bands' (dark outer and inner lines), 'plain' (uniform), 'soft' (graded)
+    drift_px: float = 0.0  #: camera random walk: std of each frame's step, px, in x and in y (render_series)
+    wall_bubbles: int = 0  #: air bubbles stuck on the inner wall above the bed, after the first thaw
+    condensation: float = 0.0  #: fraction of the bore above the meniscus covered by droplets, after the first thaw
+    frost: float = 0.0  #: fraction of the tube's silhouette covered by frost specks on the outer glass, frozen frames
 
     def resolved_mm_per_px(self) -> float:
         return float(self.mm_per_px) if self.mm_per_px else 0.025 * 1280.0 / self.image_size[0]
@@ -99,6 +103,7 @@ class Scene:
     grain_row0: float  # nominal bed top row at zero shift (scene coords)
     water_row0: float
     mottle: np.ndarray = field(repr=False)
+    seed: int = 0  # for the clutter (bubbles, droplets, frost), drawn from its own stream
 
 
 def _rot(cfg: SceneConfig):
@@ -107,18 +112,55 @@ def _rot(cfg: SceneConfig):
     return ((W - 1) / 2.0, (H - 1) / 2.0, math.cos(th), math.sin(th))
 
 
-def _to_image(cfg, xs, ys):
+def _to_image(cfg, xs, ys, shift=(0.0, 0.0)):
+    """Scene -> image coordinates: rotation by the camera roll (``tilt_deg``)
+    about the frame centre, then the camera's translation ``shift`` (dx, dy) px."""
     xc, yc, c, s = _rot(cfg)
     xs = np.asarray(xs, float) - xc
     ys = np.asarray(ys, float) - yc
-    return xc + c * xs - s * ys, yc + s * xs + c * ys
+    return xc + c * xs - s * ys + shift[0], yc + s * xs + c * ys + shift[1]
 
 
-def _to_scene(cfg, x, y):
+def _to_scene(cfg, x, y, shift=(0.0, 0.0)):
     xc, yc, c, s = _rot(cfg)
-    x = np.asarray(x) - xc
-    y = np.asarray(y) - yc
+    x = np.asarray(x) - xc - shift[0]
+    y = np.asarray(y) - yc - shift[1]
     return xc + c * x + s * y, yc - s * x + c * y
+
+
+def _vertical_line_cols(scene, u, rows, shift=(0.0, 0.0)):
+    """Image column, at image ``rows``, of the scene's vertical line at ``u`` px from the axis."""
+    W, H = scene.cfg.image_size
+    xc, yc = (W - 1) / 2.0, (H - 1) / 2.0
+    th = math.radians(scene.cfg.tilt_deg)
+    return xc + (scene.xa0 + u - xc) / math.cos(th) - math.tan(th) * (np.asarray(rows, float) - shift[1] - yc) + shift[0]
+
+
+MAX_PIXELS = 64_000_000  #: largest frame the renderer accepts (W * H)
+
+
+def _check_config(cfg: SceneConfig) -> None:
+    """Refuse settings the renderer cannot draw, one line naming the setting."""
+    W, H = cfg.image_size
+    if W < 64 or H < 64:
+        raise InputError(f"image_size={W}x{H}: frames must be at least 64x64 px")
+    if W * H > MAX_PIXELS:
+        raise InputError(f"image_size={W}x{H}: {W * H / 1e6:.0f} Mpx is more than the renderer's "
+                         f"{MAX_PIXELS / 1e6:.0f} Mpx; choose a smaller --size")
+    for name in ("noise", "blur_px", "drift_px", "hot_pixels", "ice_cloudiness", "condensation", "frost"):
+        v = float(getattr(cfg, name))
+        if not (math.isfinite(v) and v >= 0):
+            raise InputError(f"{name}={v}: expected a finite value >= 0")
+    for name in ("hot_pixels", "ice_cloudiness", "condensation", "frost"):
+        if float(getattr(cfg, name)) > 1:
+            raise InputError(f"{name}={getattr(cfg, name)}: expected a fraction in [0, 1]")
+    jq = cfg.jpeg_quality
+    if jq is not None:
+        qs = list(jq) if isinstance(jq, (tuple, list)) else [jq]
+        if len(qs) not in (1, 2) or not all(1 <= int(q) <= 100 for q in qs) or int(qs[0]) > int(qs[-1]):
+            raise InputError(f"jpeg_quality={jq}: expected a quality 1..100 or a range (low, high)")
+    if int(cfg.wall_bubbles) < 0 or int(cfg.ice_cracks) < 0:
+        raise InputError("wall_bubbles / ice_cracks: expected counts >= 0")
 
 
 def make_scene(cfg: SceneConfig = SceneConfig(), seed: int = 0, max_rise_px: float = 0.0) -> Scene:
@@ -128,9 +170,8 @@ def make_scene(cfg: SceneConfig = SceneConfig(), seed: int = 0, max_rise_px: flo
     need; the bed is generated that far below the frame so that it never
     shows a bottom edge.
     """
+    _check_config(cfg)
     W, H = cfg.image_size
-    if W < 64 or H < 64:
-        raise InputError(f"image_size={cfg.image_size}: frames must be at least 64x64 px")
     if cfg.bit_depth not in (8, 16):
         raise InputError(f"bit_depth={cfg.bit_depth}: expected 8 or 16")
     if cfg.wall_style not in ("bands", "plain", "soft"):
@@ -167,7 +208,7 @@ def make_scene(cfg: SceneConfig = SceneConfig(), seed: int = 0, max_rise_px: flo
     rs = np.clip(rs, 0.6 * rb, 1.4 * rb)
     # Smooth random field for cloudy-ice mottling (low resolution, upsampled later).
     mottle = rng.standard_normal((max(H // 32, 4), max(W // 32, 4))).astype(np.float32)
-    return Scene(cfg, mpp, xa0, r_in, r_out, xs, ys, rs, g0, cfg.water_row_frac * (H - 1), mottle)
+    return Scene(cfg, mpp, xa0, r_in, r_out, xs, ys, rs, g0, cfg.water_row_frac * (H - 1), mottle, seed)
 
 
 def _meniscus_drop(scene: Scene, u):
@@ -184,15 +225,16 @@ def _cov(d):
     return np.clip(d + 0.5, 0.0, 1.0)
 
 
-def _static(scene: Scene) -> dict:
-    """Per-pixel quantities that do not change from frame to frame (cached on the scene)."""
+def _static(scene: Scene, shift=(0.0, 0.0)) -> dict:
+    """Per-pixel quantities that do not change from frame to frame (cached on
+    the scene for the last camera shift)."""
     st = getattr(scene, "_static_cache", None)
-    if st is not None:
+    if st is not None and st["shift"] == tuple(shift):
         return st
     geo = scene.cfg
     W, H = geo.image_size
     yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
-    xs, ys = _to_scene(geo, xx, yy)
+    xs, ys = _to_scene(geo, xx, yy, shift)
     u = xs - np.float32(scene.xa0)
     a = np.abs(u)
     w = scene.r_out - scene.r_in
@@ -213,7 +255,7 @@ def _static(scene: Scene) -> dict:
               outside=(base * (1.0 - inside)).astype(np.float32),
               drop=_meniscus_drop(scene, u).astype(np.float32),
               slope_n=np.sqrt(1.0 + slope * slope).astype(np.float32),
-              tilt_rows=abs(math.sin(math.radians(geo.tilt_deg))) * W / 2 + 2, xx=xx, yy=yy)
+              tilt_rows=abs(math.sin(math.radians(geo.tilt_deg))) * W / 2 + 2, xx=xx, yy=yy, shift=tuple(shift))
     scene._static_cache = st
     return st
 
@@ -222,9 +264,8 @@ def _light(scene: Scene, cfg: SceneConfig) -> np.ndarray:
     key = (cfg.gradient, cfg.vignetting)
     cache = scene.__dict__.setdefault("_light_cache", {})
     if key not in cache:
-        st = _static(scene)
-        xx, yy = st["xx"], st["yy"]
         W, H = scene.cfg.image_size
+        yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
         xc, yc = (W - 1) / 2.0, (H - 1) / 2.0
         gx, gy = cfg.gradient
         rr = ((xx - xc) ** 2 + (yy - yc) ** 2) / (xc * xc + yc * yc)
@@ -234,7 +275,8 @@ def _light(scene: Scene, cfg: SceneConfig) -> np.ndarray:
 
 def render_frame(scene: Scene, grain_shift_px: float = 0.0, water_shift_px: float = 0.0,
                  *, frozen: bool = False, rng: np.random.Generator | None = None,
-                 cfg: SceneConfig | None = None) -> tuple[np.ndarray, dict]:
+                 cfg: SceneConfig | None = None, camera_shift_px: tuple[float, float] = (0.0, 0.0),
+                 after_thaw: bool = False) -> tuple[np.ndarray, dict]:
     """Render one frame.
 
     Parameters
@@ -252,6 +294,11 @@ def render_frame(scene: Scene, grain_shift_px: float = 0.0, water_shift_px: floa
     cfg : SceneConfig, optional
         Overrides the degradation settings of ``scene.cfg`` (blur, noise,
         bit depth, ...); the geometry keeps the scene's.
+    camera_shift_px : (dx, dy)
+        Translation of the camera's picture (px, right and down): everything
+        drawn, truth included, moves by it; the light field stays.
+    after_thaw : bool
+        Draw what a thawed tube carries (``wall_bubbles``, ``condensation``).
 
     Returns
     -------
@@ -269,7 +316,8 @@ def render_frame(scene: Scene, grain_shift_px: float = 0.0, water_shift_px: floa
     geo = scene.cfg
     rng = rng or np.random.default_rng(0)
     W, H = geo.image_size
-    st = _static(scene)
+    shift = (float(camera_shift_px[0]), float(camera_shift_px[1]))
+    st = _static(scene, shift)
     ys, inside = st["ys"], st["inside"]
     # --- inside the bore: air / meniscus band / water --------------------------
     v_apex = scene.water_row0 - water_shift_px
@@ -297,12 +345,10 @@ def render_frame(scene: Scene, grain_shift_px: float = 0.0, water_shift_px: floa
         below[r0:r1] = bl
     trans = (st["outside"] + inside * medium).astype(np.float32)
     # --- beads -----------------------------------------------------------------
-    bx, by = _to_image(geo, scene.bead_x, scene.bead_y - grain_shift_px)
-    th = math.radians(geo.tilt_deg)
+    bx, by = _to_image(geo, scene.bead_x, scene.bead_y - grain_shift_px, shift)
     rows = np.arange(H, dtype=float)
-    xc, yc = (W - 1) / 2.0, (H - 1) / 2.0
-    x_lo = xc + (scene.xa0 - scene.r_in - xc) / math.cos(th) - math.tan(th) * (rows - yc)
-    x_hi = xc + (scene.xa0 + scene.r_in - xc) / math.cos(th) - math.tan(th) * (rows - yc)
+    x_lo = _vertical_line_cols(scene, -scene.r_in, rows, shift)
+    x_hi = _vertical_line_cols(scene, scene.r_in, rows, shift)
     keep = (by - scene.bead_r < H + 1) & (by + scene.bead_r > -1)
     K.draw_beads(trans, bx[keep], by[keep], scene.bead_r[keep], x_lo, x_hi, geo.bead_t_centre, geo.bead_t_rim,
                  geo.bead_rim_power)
@@ -311,14 +357,15 @@ def render_frame(scene: Scene, grain_shift_px: float = 0.0, water_shift_px: floa
     g = float(np.nanmedian(prof[np.isfinite(prof)]))
     for _ in range(2):
         iy = min(max(g, 0.0), H - 1.0)
-        xl = xc + (scene.xa0 - scene.r_in - xc) / math.cos(th) - math.tan(th) * (iy - yc)
-        xr = xc + (scene.xa0 + scene.r_in - xc) / math.cos(th) - math.tan(th) * (iy - yc)
+        xl = float(_vertical_line_cols(scene, -scene.r_in, iy, shift))
+        xr = float(_vertical_line_cols(scene, scene.r_in, iy, shift))
         cols = np.arange(int(math.floor(xl)) + 1, int(math.ceil(xr)))
         cols = cols[(cols > xl) & (cols < xr)]
         p = prof[cols]
         g = float(p.mean())
     if not np.all(np.isfinite(p)):  # pragma: no cover - the bed always covers
         raise RuntimeError("bead bed does not cover the inner width")
+    _clutter(scene, trans, cfg, shift, x_lo, x_hi, frozen=frozen, after_thaw=after_thaw)
     # --- ice ---------------------------------------------------------------------
     if frozen and (cfg.ice_cloudiness > 0 or cfg.ice_cracks > 0):
         ice = below * inside
@@ -355,7 +402,8 @@ def render_frame(scene: Scene, grain_shift_px: float = 0.0, water_shift_px: floa
     full = 255.0 if cfg.bit_depth == 8 else 65535.0
     out = np.clip(np.rint(img * full), 0, full).astype(np.uint8 if cfg.bit_depth == 8 else np.uint16)
     if cfg.jpeg_quality:
-        q = int(cfg.jpeg_quality)
+        jq = cfg.jpeg_quality
+        q = int(rng.integers(int(jq[0]), int(jq[1]) + 1)) if isinstance(jq, (tuple, list)) else int(jq)
         if cfg.bit_depth == 8:
             out = cv2.imdecode(cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, q])[1], cv2.IMREAD_GRAYSCALE)
         else:
@@ -366,11 +414,11 @@ def render_frame(scene: Scene, grain_shift_px: float = 0.0, water_shift_px: floa
         gains = np.array([0.82, 0.97, 1.0])  # BGR: a warm panel
         out = np.clip(out[..., None] * gains, 0, full).astype(out.dtype)
     # --- truth -----------------------------------------------------------------------
-    ax_x, ax_y = _to_image(geo, scene.xa0, v_apex)
-    _, cl = _to_image(geo, scene.xa0 - scene.r_in, v_top)
-    _, crr = _to_image(geo, scene.xa0 + scene.r_in, v_top)
-    ol = xc + (scene.xa0 - scene.r_out - xc) / math.cos(th) - math.tan(th) * (g - yc)
-    orr = xc + (scene.xa0 + scene.r_out - xc) / math.cos(th) - math.tan(th) * (g - yc)
+    ax_x, ax_y = _to_image(geo, scene.xa0, v_apex, shift)
+    _, cl = _to_image(geo, scene.xa0 - scene.r_in, v_top, shift)
+    _, crr = _to_image(geo, scene.xa0 + scene.r_in, v_top, shift)
+    ol = float(_vertical_line_cols(scene, -scene.r_out, g, shift))
+    orr = float(_vertical_line_cols(scene, scene.r_out, g, shift))
     truth = {
         "grain_row_px": g,
         "grain_roughness_px": float(p.std()),
@@ -382,8 +430,74 @@ def render_frame(scene: Scene, grain_shift_px: float = 0.0, water_shift_px: floa
         "inner_right_px": float(xr),
         "outer_left_px": float(ol),
         "outer_right_px": float(orr),
+        "camera_dx_px": shift[0],
+        "camera_dy_px": shift[1],
     }
     return out, truth
+
+
+def _clutter_layout(scene: Scene) -> dict:
+    """Positions (scene px) and radii of the wall bubbles, condensation droplets
+    and frost specks; fixed for a scene (drawn once from its seed)."""
+    lay = getattr(scene, "_clutter_cache", None)
+    if lay is not None:
+        return lay
+    cfg = scene.cfg
+    W, H = cfg.image_size
+    rng = np.random.default_rng(scene.seed + 104729)
+    mm = 1.0 / scene.mpp
+    rb = 0.5 * cfg.bead_mm * mm
+    # bubbles: on the inner wall, between the meniscus and the bed top
+    nb = int(cfg.wall_bubbles)
+    r_b = rng.uniform(0.08, 0.35, nb) * mm
+    side = np.where(rng.uniform(size=nb) < 0.5, -1.0, 1.0)
+    u_b = side * (scene.r_in - 0.4 * r_b)
+    top = scene.water_row0 + 0.15 * (scene.grain_row0 - scene.water_row0)
+    y_b = rng.uniform(top, max(scene.grain_row0 - 3 * rb, top + 1), nb)
+    # condensation: droplets on the bore's glass above the contact line
+    y_air = scene.water_row0 - cfg.meniscus_rise_mm * mm - 4
+    area = max(y_air, 0.0) * 2 * scene.r_in
+    r_d = 0.06 * mm
+    nd = int(min(cfg.condensation, 0.9) * area / (math.pi * r_d * r_d))
+    d_r = rng.uniform(0.5, 1.5, nd) * r_d
+    d_u = rng.uniform(-scene.r_in, scene.r_in, nd)
+    d_y = rng.uniform(0.0, max(y_air, 1.0), nd)
+    # frost: specks over the whole silhouette of the tube
+    r_f = 1.5
+    nf = int(min(cfg.frost, 0.9) * H * 2 * scene.r_out / (math.pi * r_f * r_f))
+    f_r = rng.uniform(0.5, 2.5, nf)
+    f_u = rng.uniform(-scene.r_out, scene.r_out, nf)
+    f_y = rng.uniform(0.0, H, nf)
+    f_t = rng.uniform(0.55, 0.9, nf)
+    lay = dict(bubbles=(u_b, y_b, r_b), drops=(d_u, d_y, d_r), frost=(f_u, f_y, f_r, f_t))
+    scene._clutter_cache = lay
+    return lay
+
+
+def _clutter(scene, trans, cfg, shift, x_lo, x_hi, *, frozen, after_thaw):
+    """Multiply ``trans`` by wall bubbles and condensation (after a thaw) and by
+    frost on the outer glass (frozen frames), each drawn as a small ball lens."""
+    from ftlab.imaging import _synth_kernels as K
+
+    if not ((after_thaw and (cfg.wall_bubbles > 0 or cfg.condensation > 0)) or (frozen and cfg.frost > 0)):
+        return
+    lay = _clutter_layout(scene)
+    geo = scene.cfg
+    if after_thaw:
+        for key, tc, tr, pw in (("bubbles", 0.95, 0.12, 4.0), ("drops", 0.97, 0.5, 2.0)):
+            u, y, r = lay[key]
+            if u.size:
+                x, yi = _to_image(geo, scene.xa0 + u, y, shift)
+                K.draw_beads(trans, x, yi, r, x_lo, x_hi, tc, tr, pw)
+    if frozen and cfg.frost > 0:
+        u, y, r, t = lay["frost"]
+        rows = np.arange(trans.shape[0], dtype=float)
+        o_lo = _vertical_line_cols(scene, -scene.r_out, rows, shift)
+        o_hi = _vertical_line_cols(scene, scene.r_out, rows, shift)
+        x, yi = _to_image(geo, scene.xa0 + u, y, shift)
+        for lo, hi in ((0.55, 0.7), (0.7, 0.9)):  # two speck strengths
+            m = (t >= lo) & (t < hi)
+            K.draw_beads(trans, x[m], yi[m], r[m], o_lo, o_hi, hi, lo, 1.0)
 
 
 # ----------------------------------------------------------------------------------
@@ -536,6 +650,13 @@ def render_series(out_dir, eta_per_cycle: Sequence[float], *, frames_per_cycle: 
         ``mm_per_px = 0.025 * 1280 / W`` unless ``mm_per_px`` is given.
     noise, blur_px, tilt_deg, bit_depth, colour, jpeg_quality, ice_cloudiness, ice_cracks
         Degradations (see :class:`SceneConfig`); ice is drawn on frozen frames.
+        ``tilt_deg`` is the camera roll; ``jpeg_quality`` may be a (low, high)
+        range, drawn per frame.
+    **scene_kw
+        Any other :class:`SceneConfig` field: ``hot_pixels``, ``drift_px``
+        (camera random walk, px per frame), ``wall_bubbles`` and
+        ``condensation`` (from the end of the first thaw on), ``frost``
+        (frozen frames), bead and meniscus looks.
     h0_mm : float
         Absolute initial bed height (mm above the tube bottom).
     seed : int
@@ -605,6 +726,10 @@ def render_series(out_dir, eta_per_cycle: Sequence[float], *, frames_per_cycle: 
         if q.name.startswith("frame_"):
             q.unlink()
     rng = np.random.default_rng(seed + 1)
+    # camera drift: a random walk of the picture, its own stream (same frames otherwise)
+    steps = np.random.default_rng(seed + 65537).standard_normal((len(frames), 2)) * float(cfg.drift_px)
+    steps[0] = 0.0
+    drift = np.cumsum(steps, axis=0)
     truth_rows, paths = [], []
     it = range(len(frames))
     if progress:
@@ -612,13 +737,15 @@ def render_series(out_dir, eta_per_cycle: Sequence[float], *, frames_per_cycle: 
         it = tqdm(it, desc="render", file=__import__("sys").stderr)
     for i in it:
         fr = frames.iloc[i]
+        thawed = int(fr.cycle) >= 2 or (int(fr.cycle) == 1 and float(fr.s) >= 0.62)
         img, tr = render_frame(scene, float(dh[i]) / mpp, float(fr.h_water_rel_mm) / mpp,
-                               frozen=bool(fr.frozen), rng=rng)
+                               frozen=bool(fr.frozen), rng=rng, camera_shift_px=tuple(drift[i]),
+                               after_thaw=thawed)
         name = f"frame_{i:05d}.{fmt}"
         if not cv2.imwrite(str(out / name), img):  # pragma: no cover
             raise InputError(f"{out / name}: could not write the frame")
         paths.append(out / name)
-        degraded = bool(fr.frozen) and (ice_cloudiness >= 0.3 or ice_cracks > 0)
+        degraded = bool(fr.frozen) and (ice_cloudiness >= 0.3 or ice_cracks > 0 or cfg.frost > 0)
         truth_rows.append(dict(frame=i, file=name, time_s=float(fr.time_s), cycle=int(fr.cycle), phase=fr.phase,
                                T_pile_C=float(fr.T_pile_C), h_grain_mm=float(fr.h_grain_mm),
                                h_water_rel_mm=float(fr.h_water_rel_mm), frozen=bool(fr.frozen),
