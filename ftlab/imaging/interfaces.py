@@ -47,7 +47,9 @@ class DetectOptions:
     axis_halfwidth_frac: float = 0.3  #: meniscus columns: |x - axis| < frac * inner radius
     edge_frac: float = 0.04  #: edge threshold as a fraction of the interface contrast
     noise_k: float = 5.0  #: ... and at least this many noise sigmas
-    err_max_px: float = 0.15  #: flag an interface whose standard error exceeds this
+    err_max_px: float = 0.15  #: note 'noisy' when the standard error exceeds this (the value is kept)
+    err_scale: float = 1.0  #: factor on the propagated standard errors (calibrated on renders, docs/imaging.md)
+    occluded_frac: float = 0.25  #: flag 'occluded' when more columns than this find an edge far above the bed
     min_cols_frac: float = 0.6  #: flag when fewer columns than this found the edge
     min_contrast: float = 0.12  #: flag when contrast / water level is below this
     cloudy_ratio: float = 0.75  #: flag ice when water level / air level is below this
@@ -128,7 +130,8 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
     img : ndarray (H, W), float32
         Grey frame (any scale; rows grow downwards).
     geom : TubeGeometry
-        From :func:`ftlab.imaging.tube.detect_tube` or ``manual_tube``.
+        From :func:`ftlab.imaging.tube.detect_tube` or ``manual_tube`` (or
+        :func:`ftlab.imaging.tube.track_tube` for this frame).
     opts : DetectOptions
 
     Returns
@@ -136,19 +139,84 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
     dict
         ``grain_row_px``, ``grain_roughness_px``, ``grain_err_px``,
         ``grain_cols_frac``, ``grain_contrast``, ``grain_ok``, ``grain_flag``,
-        ``water_row_px``, ``water_err_px``, ``water_curvature``,
+        ``grain_note``, ``water_row_px``, ``water_err_px``, ``water_curvature``,
         ``water_contact_left_px``, ``water_contact_right_px``, ``water_contrast``,
-        ``water_ok``, ``water_flag``, ``axis_col_px``. A flagged interface keeps
-        its estimate where one exists (NaN where none) with ``*_ok`` False and
-        the reasons, ';'-separated, in ``*_flag``.
+        ``water_ok``, ``water_flag``, ``water_note``, ``axis_col_px``. A flagged
+        interface (the value cannot be trusted) keeps its estimate where one
+        exists (NaN where none) with ``*_ok`` False and the reasons,
+        ';'-separated, in ``*_flag``; ``*_note`` says what made the frame hard
+        without making the value wrong (its error bar says how much).
     """
     img = np.asarray(img, dtype=np.float32)
-    H, W = img.shape
-    method = SUBPIXEL[opts.subpixel]
     out = dict(grain_row_px=NAN, grain_roughness_px=NAN, grain_err_px=NAN, grain_cols_frac=0.0,
                grain_contrast=NAN, water_row_px=NAN, water_err_px=NAN, water_curvature=NAN,
                water_contact_left_px=NAN, water_contact_right_px=NAN, water_contrast=NAN, axis_col_px=NAN)
-    gflags, wflags = [], []
+    g = _Marks()
+    w = _Marks()
+    pr = _profiles(img, geom, opts)
+    bed = _bed_coarse(pr, g)
+    men = _meniscus_coarse(img, geom, pr, bed, out)
+    _bed_fine(img, geom, opts, pr, bed, men, out, g)
+    tau = _meniscus_fine(img, geom, opts, pr, bed, men, out, w)
+    if men.a_c is not None:
+        _contact_lines(img, geom, opts, pr, men, tau, out)
+    _clarity(pr, bed, men, opts, g)
+    _saturation(img, pr, opts, out, g, w)
+    for key, m in (("grain", g), ("water", w)):
+        flags = list(dict.fromkeys(m.flags))
+        out[f"{key}_ok"] = not flags
+        out[f"{key}_flag"] = ";".join(flags)
+        out[f"{key}_note"] = ";".join(dict.fromkeys(m.notes))
+    return out
+
+
+@dataclass
+class _Marks:
+    """Reasons collected for one interface: flags (the value is wrong) and notes
+    (the frame is hard; the error bar carries it)."""
+
+    flags: list = None
+    notes: list = None
+
+    def __post_init__(self):
+        self.flags, self.notes = [], []
+
+
+@dataclass
+class _Profiles:
+    """Row profiles over the central columns of the search rows ``ytop:ybot``."""
+
+    ytop: int
+    ybot: int
+    c0: int
+    c1: int
+    win: float
+    P: np.ndarray  # mean intensity per row
+    Ps: np.ndarray  # ... smoothed
+    Ss: np.ndarray  # texture (mean |horizontal difference|) per row, smoothed
+    nb: int  # rows at the bottom taken as 'inside the bed'
+    s_bed: float
+    s_clear: float
+
+
+@dataclass
+class _Bed:
+    g_c: int | None  # coarse bed top (row within the search rows)
+    y_clean: int | None  # last clear-water row above it
+    g_p: int | None  # the darkness cue's bed top
+    p_top: float
+
+
+@dataclass
+class _Men:
+    a_c: int | None  # coarse water surface (row within the search rows)
+    air: float  # air level above the meniscus
+
+
+def _profiles(img, geom, opts) -> _Profiles:
+    import cv2
+
+    H, W = img.shape
     ytop, ybot = (0, H) if opts.roi_rows is None else (max(0, int(opts.roi_rows[0])), min(H, int(opts.roi_rows[1])))
     if ytop >= ybot:
         from ftlab.errors import InputError
@@ -158,229 +226,311 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
     il, ir = float(geom.col("inner_left", ym)), float(geom.col("inner_right", ym))
     win = ir - il
     c0, c1 = int(math.ceil(il + 0.1 * win)), int(math.floor(ir - 0.1 * win))
-    import cv2
-
-    cols = np.arange(c0, c1, 2)
     sub = img[ytop:ybot]
-    P = sub[:, cols].mean(axis=1)
-    # texture: horizontal differences of a 3x3-box-smoothed copy (noise / 3)
-    blk = cv2.blur(np.ascontiguousarray(sub[:, c0:c1]), (3, 3))
+    P = sub[:, c0:c1:2].mean(axis=1)
+    # texture: horizontal differences of a median-then-box smoothed copy; the
+    # median removes hot pixels and most JPEG ringing, the box averages noise
+    blk = cv2.blur(cv2.medianBlur(np.ascontiguousarray(sub[:, c0:c1]), 3), (3, 3))
     S = np.abs(blk[:, 4::2] - blk[:, :-4:2]).mean(axis=1)
     Ps, Ss = _smooth1(P), _smooth1(S)
-    n = Ps.size
-    nb = max(4, n // 20)
-    s_bed = float(np.median(Ss[-nb:]))
-    s_clear = float(np.percentile(Ss, 10))
-    # ---------------- bed: coarse --------------------------------------------
-    g_c = y_clean = None
-    if s_bed > 1.5 * s_clear + 0.002 * float(np.max(Ps)):
-        th = s_clear + 0.5 * (s_bed - s_clear)
-        low = Ss < th
-        for y in range(n - 1, 3, -1):
-            if low[y] and low[y - 1] and low[y - 2] and low[y - 3]:
-                g_c = y + 1
-                break
-        if g_c is not None and g_c < n - 2:
-            th15 = s_clear + 0.15 * (s_bed - s_clear)
-            y_clean = g_c
-            lim_walk = max(g_c - int(0.08 * n) - 4, 0)
-            while y_clean > lim_walk and Ss[y_clean] >= th15:
-                y_clean -= 1
-            if y_clean == lim_walk and Ss[y_clean] >= th15:
-                gflags.append("textured_water")  # texture goes on far above the bed top
-        else:
-            g_c = None
-    # second, independent cue: the bed is darker than the water above it
-    p_bed, p_top = float(np.median(Ps[-nb:])), float(np.max(Ps))
-    g_p = None
-    if p_top - p_bed > 0.1 * p_top:
-        thr = p_bed + 0.35 * (p_top - p_bed)
-        for y in range(n - 1, 3, -1):
-            if Ps[y] > thr and Ps[y - 1] > thr and Ps[y - 2] > thr:
-                g_p = y + 1
-                break
-    if g_p is not None and g_p >= n - 2:
-        g_p = None
+    nb = max(4, Ps.size // 20)
+    return _Profiles(ytop, ybot, c0, c1, win, P, Ps, Ss, nb, float(np.median(Ss[-nb:])),
+                     float(np.percentile(Ss, 10)))
+
+
+# ---------------- bed: coarse --------------------------------------------------
+def _texture_top(pr: _Profiles, g: _Marks):
+    """Bed top from the texture profile (the bed is the only textured region)."""
+    Ss, n = pr.Ss, pr.Ss.size
+    if not pr.s_bed > 1.5 * pr.s_clear + 0.002 * float(np.max(pr.Ps)):
+        return None, None
+    low = Ss < pr.s_clear + 0.5 * (pr.s_bed - pr.s_clear)
+    g_c = None
+    for y in range(n - 1, 3, -1):
+        if low[y] and low[y - 1] and low[y - 2] and low[y - 3]:
+            g_c = y + 1
+            break
+    if g_c is None or g_c >= n - 2:
+        return None, None
+    th15 = pr.s_clear + 0.15 * (pr.s_bed - pr.s_clear)
+    y_clean = g_c
+    lim_walk = max(g_c - int(0.08 * n) - 4, 0)
+    while y_clean > lim_walk and Ss[y_clean] >= th15:
+        y_clean -= 1
+    if y_clean == lim_walk and Ss[y_clean] >= th15:
+        g.notes.append("textured_water")  # texture goes on far above the bed top
+    return g_c, y_clean
+
+
+def _darkness_top(pr: _Profiles):
+    """Bed top from the mean-intensity profile (the bed is darker than the water)."""
+    Ps, n = pr.Ps, pr.Ps.size
+    p_bed, p_top = float(np.median(Ps[-pr.nb:])), float(np.max(Ps))
+    if not p_top - p_bed > 0.1 * p_top:
+        return None
+    thr = p_bed + 0.35 * (p_top - p_bed)
+    for y in range(n - 1, 3, -1):
+        if Ps[y] > thr and Ps[y - 1] > thr and Ps[y - 2] > thr:
+            return y + 1 if y + 1 < n - 2 else None
+    return None
+
+
+def _bed_coarse(pr: _Profiles, g: _Marks) -> _Bed:
+    g_c, y_clean = _texture_top(pr, g)
+    g_p = _darkness_top(pr)
+    n = pr.Ps.size
     tol = max(10, 0.03 * n)
     if g_c is None and g_p is not None:
-        gflags.append("no_bed_texture")
-    elif g_c is not None and (g_p is None or abs(g_c - g_p) > tol):
-        # texture and darkness disagree (cloudy ice, fog, a textured band): trust neither
-        gflags.append("ambiguous_bed")
-        if g_p is not None:
-            g_c = None
+        g.notes.append("no_bed_texture")
+    elif g_c is not None and g_p is None:
+        g.flags.append("ambiguous_bed")  # texture without the darker bed: a textured band, not the bed
+    elif g_c is not None and abs(g_c - g_p) > tol:
+        # texture and darkness disagree (noise, haze, a textured band): the darkness cue, an average over
+        # most of the width, is the robust one; the fine search and the clarity checks judge the result
+        g.notes.append("cues_disagree")
+        g_c = None
     if g_c is None and g_p is not None:
         # carry on from the darkness cue so the meniscus search stays above the bed
-        g_c = g_p
-        y_clean = g_p
-        p_w = p_bed + 0.85 * (float(np.median(Ps[max(g_p - int(0.1 * n), 0):max(g_p - 3, 1)])) - p_bed)
-        while y_clean > 0 and Ps[y_clean] < p_w:
+        g_c = y_clean = g_p
+        p_bed = float(np.median(pr.Ps[-pr.nb:]))
+        p_w = p_bed + 0.85 * (float(np.median(pr.Ps[max(g_p - int(0.1 * n), 0):max(g_p - 3, 1)])) - p_bed)
+        while y_clean > 0 and pr.Ps[y_clean] < p_w:
             y_clean -= 1
-    # ---------------- meniscus: coarse ---------------------------------------
+    return _Bed(g_c, y_clean, g_p, float(np.max(pr.Ps)))
+
+
+# ---------------- meniscus: coarse ---------------------------------------------
+def _meniscus_coarse(img, geom, pr: _Profiles, bed: _Bed, out) -> _Men:
+    """The dark meniscus band in the mean profile of the columns near the axis."""
+    sub = img[pr.ytop:pr.ybot]
+    ym = 0.5 * (pr.ytop + pr.ybot)
     ax_mid = float(geom.axis(ym))
-    acols = np.arange(int(ax_mid - 0.1 * win), int(ax_mid + 0.1 * win) + 1)
-    lim = (y_clean - 6) if y_clean is not None else n
-    a_c = None
-    air = NAN
-    if lim > 12:
-        Pa = _smooth1(sub[:lim, acols].mean(axis=1))
-        w_lvl = float(np.median(Pa[int(0.8 * lim):])) if y_clean is not None else float(np.percentile(Pa, 80))
-        y_min = int(np.argmin(Pa))
-        p_min = float(Pa[y_min])
-        c_w = w_lvl - p_min
-        out["water_contrast"] = c_w / max(w_lvl, 1e-9)
-        if c_w > 0.08 * w_lvl:
-            y = y_min
-            while y < lim - 1 and Pa[y] < p_min + 0.5 * c_w:
-                y += 1
-            if y < lim - 3:
-                a_c = y
-            if y_min > 5:
-                air = float(np.percentile(Pa[:y_min], 90))
-    # ---------------- bed: fine ------------------------------------------------
-    if g_c is None:
-        gflags.append("no_bed_interface")
+    acols = np.arange(int(ax_mid - 0.1 * pr.win), int(ax_mid + 0.1 * pr.win) + 1)
+    n = pr.Ps.size
+    lim = (bed.y_clean - 6) if bed.y_clean is not None else n
+    if lim <= 12:
+        return _Men(None, NAN)
+    Pa = _smooth1(sub[:lim, acols].mean(axis=1))
+    w_lvl = float(np.median(Pa[int(0.8 * lim):])) if bed.y_clean is not None else float(np.percentile(Pa, 80))
+    y_min = int(np.argmin(Pa))
+    p_min = float(Pa[y_min])
+    c_w = w_lvl - p_min
+    out["water_contrast"] = c_w / max(w_lvl, 1e-9)
+    if not c_w > 0.08 * w_lvl:
+        return _Men(None, NAN)
+    y = y_min
+    while y < lim - 1 and Pa[y] < p_min + 0.5 * c_w:
+        y += 1
+    air = float(np.percentile(Pa[:y_min], 90)) if y_min > 5 else NAN
+    return _Men(y if y < lim - 3 else None, air)
+
+
+# ---------------- bed: fine ------------------------------------------------------
+def _noise_stats(resp):
+    """Noise of an edge-response patch holding no edge: robust sigma, the
+    correlation of samples 2 rows apart, and the integrated autocorrelation
+    along a row (how many neighbouring columns share one noise value)."""
+    if resp.shape[0] < 2 or resp.shape[1] < 8:
+        return 1e-12, 0.0, 1.0
+    sd = 1.4826 * float(np.median(np.abs(resp))) + 1e-12
+    r = np.clip(resp, -5 * sd, 5 * sd).astype(np.float64)
+    r = r - r.mean()
+    v = float(np.mean(r * r)) + 1e-30
+    rho_v2 = float(np.mean(r[2:] * r[:-2]) / v) if r.shape[0] > 2 else 0.0
+    tau = 1.0
+    for k in range(1, min(16, r.shape[1] // 4)):
+        rho = float(np.mean(r[:, k:] * r[:, :-k]) / v)
+        if rho < 0.05:
+            break
+        tau += 2.0 * rho
+    return sd, min(max(rho_v2, -0.9), 0.95), tau
+
+
+def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Marks):
+    """Per column, the first darkening edge coming down from the water."""
+    if bed.g_c is None:
+        g.flags.append("no_bed_interface")
+        return
+    H = img.shape[0]
+    ytop, P, n = pr.ytop, pr.P, pr.Ps.size
+    if bed.g_p is not None and bed.p_top > 0:
+        # water (or ice) just above the bed against the brightest rows (air): cloudy ice is dim
+        wl = float(np.median(pr.Ps[max(bed.y_clean - int(0.08 * n), 0):max(bed.y_clean - 3, 1)]))
+        if wl / bed.p_top < opts.cloudy_ratio:
+            g.flags.append("cloudy_ice")
+    g_abs, yc_abs = bed.g_c + ytop, bed.y_clean + ytop
+    r0 = max(yc_abs - max(8, g_abs - yc_abs), ytop + 2)
+    if men.a_c is not None:
+        r0 = max(r0, men.a_c + ytop + 4)
+    r1 = min(g_abs + max(4 * (g_abs - yc_abs), int(0.06 * H)) + 12, pr.ybot - 1)
+    xl = float(geom.col("inner_left", g_abs)) + opts.wall_margin_px
+    xr = float(geom.col("inner_right", g_abs)) - opts.wall_margin_px
+    x0, x1 = int(math.floor(xl)) + 1, int(math.ceil(xr))
+    w_lvl = float(np.median(P[max(bed.y_clean - 12, 0):max(bed.y_clean - 2, 1)]))
+    b_lvl = float(np.median(P[-pr.nb:]))
+    contrast = (w_lvl - b_lvl) / max(w_lvl, 1e-9)
+    out["grain_contrast"] = contrast
+    napr = min(12, r0 - max(r0 - 12, ytop + 1))
+    resp, _ = _deriv(img, r0 - napr, r1, x0, x1, opts.smooth_px, -1.0)
+    resp = resp[:, ::opts.col_step]
+    sd, rho_v2, tau_h = _noise_stats(resp[:napr]) if napr > 1 else (1e-12, 0.0, 1.0)
+    tau = max(opts.edge_frac * (w_lvl - b_lvl), opts.noise_k * sd)
+    rows, curv, width, peak = _run(resp, napr, resp.shape[0], 1, tau, method=SUBPIXEL[opts.subpixel])
+    ok = _robust(rows, floor=2.0, upper_only=True)
+    frac = float(ok.mean()) if ok.size else 0.0
+    out["grain_cols_frac"] = frac
+    early = float((np.isfinite(rows) & ~ok).mean()) if ok.size else 0.0
+    if early > opts.occluded_frac:
+        # edges well above the bed in many columns: something in front of the bed (debris, a crack, a bubble)
+        g.flags.append("occluded")
+    elif early > 0.05:
+        g.notes.append("textured_water")
+    if ok.sum() < 3:
+        g.flags.append("no_bed_interface")
     else:
-        if g_p is not None and p_top > 0:
-            # water (or ice) just above the bed against the brightest rows (air): cloudy ice is dim
-            wl = float(np.median(Ps[max(y_clean - int(0.08 * n), 0):max(y_clean - 3, 1)]))
-            if wl / p_top < opts.cloudy_ratio and "cloudy_ice" not in gflags:
-                gflags.append("cloudy_ice")
-        g_abs = g_c + ytop
-        yc_abs = y_clean + ytop
-        r0 = max(yc_abs - max(8, g_abs - yc_abs), ytop + 2)
-        if a_c is not None:
-            r0 = max(r0, a_c + ytop + 4)
-        r1 = min(g_abs + max(4 * (g_abs - yc_abs), int(0.06 * H)) + 12, ybot - 1)
-        xl = float(geom.col("inner_left", g_abs)) + opts.wall_margin_px
-        xr = float(geom.col("inner_right", g_abs)) - opts.wall_margin_px
-        x0, x1 = int(math.floor(xl)) + 1, int(math.ceil(xr))
-        w_lvl = float(np.median(P[max(y_clean - 12, 0):max(y_clean - 2, 1)]))
-        b_lvl = float(np.median(P[-nb:]))
-        contrast = (w_lvl - b_lvl) / max(w_lvl, 1e-9)
-        out["grain_contrast"] = contrast
-        napr = min(6, r0 - max(r0 - 6, 0))
-        resp, _ = _deriv(img, r0 - napr, r1, x0, x1, opts.smooth_px, -1.0)
-        resp = resp[:, ::opts.col_step]
-        sd = 1.4826 * float(np.median(np.abs(resp[:napr]))) + 1e-12 if napr > 1 else 1e-12
-        tau = max(opts.edge_frac * (w_lvl - b_lvl), opts.noise_k * sd)
-        rows, curv, width, peak = _run(resp, napr, resp.shape[0], 1, tau, method)
-        ok = _robust(rows, floor=2.0, upper_only=True)
-        frac = float(ok.mean()) if ok.size else 0.0
-        out["grain_cols_frac"] = frac
-        early = float((np.isfinite(rows) & ~ok).mean()) if ok.size else 0.0
-        if early > 0.05:
-            # edges well above the bed in many columns: cracks, bubbles or debris in the water/ice
-            gflags.append("textured_water")
-        if ok.sum() >= 3:
-            r = rows[ok] + (r0 - napr)
-            out["grain_row_px"] = float(r.mean())
-            out["grain_roughness_px"] = float(r.std())
-            sig_loc = 0.71 * sd / np.maximum(np.abs(curv[ok]), 1e-12)
-            corr = max(1.0, 2.5 * max(opts.smooth_px, 0.5) / opts.col_step)
-            out["grain_err_px"] = float(np.sqrt(np.mean(sig_loc ** 2)) / math.sqrt(ok.sum() / corr))
-            wmed = float(np.nanmedian(width[ok])) if np.isfinite(width[ok]).any() else NAN
-            if wmed > opts.max_edge_sigma_px:
-                gflags.append("blurred")
-        else:
-            gflags.append("no_bed_interface")
-        if frac < opts.min_cols_frac and "no_bed_interface" not in gflags:
-            gflags.append("few_columns")
-        if contrast < opts.min_contrast:
-            gflags.append("low_contrast")
-        if np.isfinite(out["grain_err_px"]) and out["grain_err_px"] > opts.err_max_px:
-            gflags.append("noisy")
-    # ---------------- meniscus: fine -------------------------------------------
-    if a_c is None:
-        wflags.append("no_meniscus")
+        r = rows[ok] + (r0 - napr)
+        out["grain_row_px"] = float(r.mean())
+        out["grain_roughness_px"] = float(r.std())
+        # 3-point peak offset 0.5 (a - d) / curv: its noise is sd sqrt(2 (1 - rho_2)) / (2 |curv|) per column;
+        # the mean over the kept columns has n / tau_h independent samples (tau_h: the noise's correlation)
+        sig_loc = sd * math.sqrt(2.0 * (1.0 - rho_v2)) / (2.0 * np.maximum(np.abs(curv[ok]), 1e-12))
+        n_eff = max(ok.sum() / tau_h, 1.0)
+        out["grain_err_px"] = float(opts.err_scale * np.sqrt(np.mean(sig_loc ** 2) / n_eff))
+        wmed = float(np.nanmedian(width[ok])) if np.isfinite(width[ok]).any() else NAN
+        if wmed > opts.max_edge_sigma_px:
+            g.flags.append("blurred")
+    if frac < opts.min_cols_frac and "no_bed_interface" not in g.flags:
+        g.flags.append("few_columns")
+    if contrast < opts.min_contrast:
+        g.flags.append("low_contrast")
+    if np.isfinite(out["grain_err_px"]) and out["grain_err_px"] > opts.err_max_px:
+        g.notes.append("noisy")
+
+
+# ---------------- meniscus: fine -------------------------------------------------
+def _quadratic_apex(xs, y, ok):
+    """Robust quadratic fit y = c0 + c1 x + c2 x^2 (iterative 4-MAD rejection):
+    coefficients, covariance (from the residuals and their correlation along
+    x) and the kept mask; None if fewer than 5 points."""
+    keep = ok.copy()
+    coef = None
+    for _ in range(4):
+        X = np.stack([np.ones(keep.sum()), xs[keep], xs[keep] ** 2], axis=1)
+        coef, *_ = np.linalg.lstsq(X, y[keep], rcond=None)
+        res = y - (coef[0] + coef[1] * xs + coef[2] * xs ** 2)
+        s = 1.4826 * np.median(np.abs(res[keep])) + 0.02
+        new = ok & (np.abs(res) < 4 * s + 0.5)
+        if new.sum() < 5 or np.array_equal(new, keep):
+            break
+        keep = new
+    X = np.stack([np.ones(keep.sum()), xs[keep], xs[keep] ** 2], axis=1)
+    res = y[keep] - X @ coef
+    dof = max(keep.sum() - 3, 1)
+    s2 = float(res @ res) / dof
+    # neighbouring columns share noise (blur, smoothing, JPEG blocks): integrated autocorrelation of the residuals
+    tau = 1.0
+    v = float(res @ res) / max(res.size, 1) + 1e-30
+    for k in range(1, min(20, res.size // 4)):
+        rho = float(res[k:] @ res[:-k]) / (res.size - k) / v
+        if rho < 0.05:
+            break
+        tau += 2.0 * rho
+    cov = s2 * tau * np.linalg.inv(X.T @ X)
+    return coef, cov, keep
+
+
+def _meniscus_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, w: _Marks) -> float:
+    """Per column near the axis, the first brightening edge coming up from the
+    water (the surface); a robust quadratic through them, read on the axis."""
+    if men.a_c is None:
+        w.flags.append("no_meniscus")
+        return NAN
+    ytop = pr.ytop
+    a_abs = men.a_c + ytop
+    ax = float(geom.axis(a_abs))
+    out["axis_col_px"] = ax
+    rin = 0.5 * (float(geom.col("inner_right", a_abs)) - float(geom.col("inner_left", a_abs)))
+    half = opts.axis_halfwidth_frac * rin
+    x0, x1 = int(math.ceil(ax - half)), int(math.floor(ax + half)) + 1
+    dwin = int(0.06 * 2 * rin + 8)
+    r_lo = max(a_abs - dwin, ytop + 1)
+    r_hi = min(a_abs + 12, (bed.y_clean + ytop - 3) if bed.y_clean is not None else pr.ybot - 1)
+    resp, _ = _deriv(img, r_lo, r_hi, x0, x1, opts.smooth_px, +1.0)
+    resp = resp[:, ::opts.col_step]
+    xs = np.arange(x0, x1)[::opts.col_step] - ax
+    nbot = min(5, resp.shape[0] // 4)
+    sd = 1.4826 * float(np.median(np.abs(resp[-nbot:]))) + 1e-12 if nbot >= 2 else 1e-12
+    cw = float(out["water_contrast"]) * w_lvl_guess(pr.P, bed.y_clean)
+    tau = max(opts.edge_frac * cw, opts.noise_k * sd)
+    rows, curv, width, peak = _run(resp, resp.shape[0] - 1, -1, -1, tau, SUBPIXEL[opts.subpixel])
+    ok = np.isfinite(rows)
+    frac = float(ok.mean())
+    if ok.sum() >= 5:
+        coef, cov, keep = _quadratic_apex(xs, rows + r_lo, ok)
+        out["water_row_px"] = float(coef[0])
+        out["water_err_px"] = float(opts.err_scale * math.sqrt(cov[0, 0]))
+        out["water_curvature"] = float(coef[2])
+        frac = float(keep.mean())
+        if coef[2] > 3 * math.sqrt(cov[2, 2]) and coef[2] * half ** 2 > 1.0:
+            w.flags.append("not_concave")
     else:
-        a_abs = a_c + ytop
-        ax = float(geom.axis(a_abs))
-        out["axis_col_px"] = ax
-        rin = 0.5 * (float(geom.col("inner_right", a_abs)) - float(geom.col("inner_left", a_abs)))
-        half = opts.axis_halfwidth_frac * rin
-        x0, x1 = int(math.ceil(ax - half)), int(math.floor(ax + half)) + 1
-        dwin = int(0.06 * 2 * rin + 8)
-        r_lo = max(a_abs - dwin, ytop + 1)
-        r_hi = min(a_abs + 12, (y_clean + ytop - 3) if y_clean is not None else ybot - 1)
-        resp, _ = _deriv(img, r_lo, r_hi, x0, x1, opts.smooth_px, +1.0)
-        resp = resp[:, ::opts.col_step]
-        xs = np.arange(x0, x1)[::opts.col_step] - ax
-        nbot = min(5, resp.shape[0] // 4)
-        sd = 1.4826 * float(np.median(np.abs(resp[-nbot:]))) + 1e-12 if nbot >= 2 else 1e-12
-        cw = float(out["water_contrast"]) * w_lvl_guess(P, y_clean)
-        tau = max(opts.edge_frac * cw, opts.noise_k * sd)
-        rows, curv, width, peak = _run(resp, resp.shape[0] - 1, -1, -1, tau, method)
-        ok = np.isfinite(rows)
-        frac = float(ok.mean())
-        if ok.sum() >= 5:
-            y = rows + r_lo
-            keep = ok.copy()
-            coef = None
-            for _ in range(4):
-                X = np.stack([np.ones(keep.sum()), xs[keep], xs[keep] ** 2], axis=1)
-                coef, *_ = np.linalg.lstsq(X, y[keep], rcond=None)
-                res = y - (coef[0] + coef[1] * xs + coef[2] * xs ** 2)
-                s = 1.4826 * np.median(np.abs(res[keep])) + 0.02
-                new = ok & (np.abs(res) < 4 * s + 0.5)
-                if new.sum() < 5 or np.array_equal(new, keep):
-                    break
-                keep = new
-            X = np.stack([np.ones(keep.sum()), xs[keep], xs[keep] ** 2], axis=1)
-            res = y[keep] - X @ coef
-            dof = max(keep.sum() - 3, 1)
-            s2 = float(res @ res) / dof
-            cov = s2 * np.linalg.inv(X.T @ X)
-            corr = max(1.0, 2.5 * max(opts.smooth_px, 0.5) / opts.col_step)
-            out["water_row_px"] = float(coef[0])
-            out["water_err_px"] = float(math.sqrt(cov[0, 0] * corr))
-            out["water_curvature"] = float(coef[2])
-            frac = float(keep.mean())
-            if coef[2] > 3 * math.sqrt(cov[2, 2] * corr) and coef[2] * half ** 2 > 1.0:
-                wflags.append("not_concave")
-        else:
-            wflags.append("no_meniscus")
-        if frac < opts.min_cols_frac and "no_meniscus" not in wflags:
-            wflags.append("few_columns")
-        if np.isfinite(out["water_err_px"]) and out["water_err_px"] > opts.err_max_px:
-            wflags.append("noisy")
-        if out["water_contrast"] < opts.min_contrast:
-            wflags.append("low_contrast")
-        # contact lines: upper edge of the band next to each wall
-        top = max(int(a_abs - 1.2 * rin), ytop + 1)
-        if a_abs - top > 6:
-            for side, sgn in (("left", +1), ("right", -1)):
-                e = float(geom.col("inner_" + side, a_abs)) + sgn * (opts.wall_margin_px + 1)
-                e2 = e + sgn * 0.08 * 2 * rin
-                c_a, c_b = int(min(e, e2)), int(max(e, e2)) + 1
-                resp, _ = _deriv(img, top, a_abs, c_a, c_b, opts.smooth_px, -1.0)
-                rows, *_ = _run(resp, 0, resp.shape[0], 1, tau, method)
-                if np.isfinite(rows).mean() >= 0.3:
-                    out[f"water_contact_{side}_px"] = float(np.nanmedian(rows) + top)
-    # ---------------- ice / clarity checks ---------------------------------------
-    if a_c is not None and y_clean is not None and y_clean - a_c > 16:
-        wr = slice(a_c + 6, y_clean - 6)
-        if np.isfinite(air) and air > 0:
-            ratio = float(np.median(P[wr])) / air
-            if ratio < opts.cloudy_ratio:
-                gflags.append("cloudy_ice")
-        if float(np.max(Ss[wr])) > s_clear + 0.3 * (s_bed - s_clear) and "textured_water" not in gflags:
-            gflags.append("textured_water")
-    # ---------------- saturation: clipped pixels carry no edge position -------
+        w.flags.append("no_meniscus")
+    if frac < opts.min_cols_frac and "no_meniscus" not in w.flags:
+        w.flags.append("few_columns")
+    if np.isfinite(out["water_err_px"]) and out["water_err_px"] > opts.err_max_px:
+        w.notes.append("noisy")
+    if out["water_contrast"] < opts.min_contrast:
+        w.flags.append("low_contrast")
+    return tau
+
+
+def _contact_lines(img, geom, opts, pr: _Profiles, men: _Men, tau, out):
+    """Upper edge of the meniscus band next to each wall."""
+    a_abs = men.a_c + pr.ytop
+    rin = 0.5 * (float(geom.col("inner_right", a_abs)) - float(geom.col("inner_left", a_abs)))
+    top = max(int(a_abs - 1.2 * rin), pr.ytop + 1)
+    if a_abs - top <= 6:
+        return
+    for side, sgn in (("left", +1), ("right", -1)):
+        e = float(geom.col("inner_" + side, a_abs)) + sgn * (opts.wall_margin_px + 1)
+        e2 = e + sgn * 0.08 * 2 * rin
+        c_a, c_b = int(min(e, e2)), int(max(e, e2)) + 1
+        resp, _ = _deriv(img, top, a_abs, c_a, c_b, opts.smooth_px, -1.0)
+        rows, *_ = _run(resp, 0, resp.shape[0], 1, tau, SUBPIXEL[opts.subpixel])
+        if np.isfinite(rows).mean() >= 0.3:
+            out[f"water_contact_{side}_px"] = float(np.nanmedian(rows) + top)
+
+
+# ---------------- ice / clarity checks ---------------------------------------------
+def _clarity(pr: _Profiles, bed: _Bed, men: _Men, opts, g: _Marks):
+    """Between the meniscus and the bed: dim water is cloudy ice (its
+    scattering moves the edge: a flag); texture there (bubbles, cracks,
+    droplets) is a note, as the bed search judges its own columns."""
+    if men.a_c is None or bed.y_clean is None or bed.y_clean - men.a_c <= 16:
+        return
+    wr = slice(men.a_c + 6, bed.y_clean - 6)
+    if np.isfinite(men.air) and men.air > 0:
+        if float(np.median(pr.P[wr])) / men.air < opts.cloudy_ratio:
+            g.flags.append("cloudy_ice")
+    if float(np.percentile(pr.Ss[wr], 90)) > pr.s_clear + 0.3 * (pr.s_bed - pr.s_clear):
+        g.notes.append("textured_water")
+
+
+# ---------------- saturation: clipped pixels carry no edge position -----------------
+def _saturation(img, pr: _Profiles, opts, out, g: _Marks, w: _Marks):
+    H = img.shape[0]
     top_val = float(img.max())
-    for key, flags in (("grain_row_px", gflags), ("water_row_px", wflags)):
+    for key, marks in (("grain_row_px", g), ("water_row_px", w)):
         r = out[key]
         if np.isfinite(r):
-            band = img[max(int(r) - 8, 0):min(int(r) + 9, H), c0:c1]
+            band = img[max(int(r) - 8, 0):min(int(r) + 9, H), pr.c0:pr.c1]
+            # hot pixels are single saturated pixels, not a clipped band: count what survives a 3x3 median
             if band.size and float((band >= top_val * (1 - 1e-6)).mean()) > opts.max_saturated_frac:
-                flags.append("saturated")
-    gflags = list(dict.fromkeys(gflags))
-    wflags = list(dict.fromkeys(wflags))
-    out["grain_ok"] = not gflags
-    out["grain_flag"] = ";".join(gflags)
-    out["water_ok"] = not wflags
-    out["water_flag"] = ";".join(wflags)
-    return out
+                import cv2
+
+                med = cv2.medianBlur(np.ascontiguousarray(band), 3)
+                if float((med >= top_val * (1 - 1e-6)).mean()) > opts.max_saturated_frac:
+                    marks.flags.append("saturated")
 
 
 def w_lvl_guess(P, y_clean):
