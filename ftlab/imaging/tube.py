@@ -200,3 +200,116 @@ def calibration(geom: TubeGeometry, mm_per_px: float | None, tube_outer_mm: floa
             raise InputError(f"--tube-outer-mm {tube_outer_mm}: expected a positive diameter")
         return float(tube_outer_mm) / geom.outer_width_px, f"tube outer diameter {tube_outer_mm:g} mm"
     raise InputError("calibration missing: give --mm-per-px V or --tube-outer-mm D (the tube's outer diameter)")
+
+
+#: Smoothing (px) applied before the horizontal gradient when tracking the walls.
+TRACK_SMOOTH_PX = 1.2
+
+
+def _edge_peak(q: np.ndarray, lo: int, hi: int) -> tuple[float, float]:
+    """Sub-pixel position and Gaussian sigma of the largest peak of q[lo:hi]
+    (parabola through the logarithms of the three samples; NaN sigma when
+    they are not all positive)."""
+    lo, hi = max(lo, 1), min(hi, q.size - 1)
+    if hi - lo < 3:
+        return float("nan"), float("nan")
+    i = lo + int(np.argmax(q[lo:hi]))
+    a, b, c = q[i - 1], q[i], q[i + 1]
+    if not (b > a and b >= c):
+        return float("nan"), float("nan")
+    if a > 0 and b > 0 and c > 0:
+        den = math.log(a) - 2 * math.log(b) + math.log(c)
+        if den < 0:
+            off = 0.5 * (math.log(a) - math.log(c)) / den
+            return i + float(np.clip(off, -0.5, 0.5)), math.sqrt(-1.0 / den)
+    return _subpix_peak(q, i), float("nan")
+
+
+def track_tube(img: np.ndarray, ref: TubeGeometry, *, n_bands: int = 8,
+               search_px: float = 6.0) -> tuple[TubeGeometry, dict]:
+    """Re-locate the tube in one frame near a reference geometry (camera drift, roll).
+
+    The two outer wall edges (the silhouette, undistorted by refraction) are
+    found in ``n_bands`` bands of rows as the peak of the row-median
+    horizontal gradient within ``search_px`` of the reference lines, and
+    fitted with two lines of one common slope. The inner edges move with
+    their wall. The edge's Gaussian width gives the frame's blur: a blurred
+    step seen through the tracking filter has sigma^2 = blur^2 + 1.2^2 (the
+    smoothing) + 1/3 (central difference) + 1/12 (pixel).
+
+    Parameters
+    ----------
+    img : ndarray (H, W)
+        Grey frame.
+    ref : TubeGeometry
+        The series' geometry (from :func:`detect_tube`).
+    n_bands, search_px : int, float
+        Bands of rows; how far (px) an edge may have moved from ``ref``.
+
+    Returns
+    -------
+    geom : TubeGeometry
+        This frame's geometry; ``ref`` itself when fewer than 3 bands found
+        both edges consistently.
+    info : dict
+        ``tube_tracked`` (bool), ``tube_shift_px`` (axis shift from ``ref`` at
+        the middle row, px, + right), ``tube_tilt_deg`` (the tube's angle in
+        this frame), ``blur_px`` (Gaussian sigma of the optics, px; NaN if the
+        edge is too sharp or too noisy to tell).
+    """
+    import cv2
+
+    H, W = img.shape
+    yc = ref.yc
+    edges = np.linspace(0, H, n_bands + 1).astype(int)
+    yb = 0.5 * (edges[:-1] + edges[1:] - 1)
+    pos = {}
+    sig = []
+    for side, sign in (("outer_left", -1.0), ("outer_right", 1.0)):
+        xr = ref.col(side, yb)
+        a = max(int(math.floor(xr.min() - search_px)) - 4, 0)
+        b = min(int(math.ceil(xr.max() + search_px)) + 5, W)
+        if b - a < 8:
+            return ref, dict(tube_tracked=False, tube_shift_px=0.0, tube_tilt_deg=ref.tilt_deg, blur_px=NAN_T)
+        strip = cv2.GaussianBlur(np.ascontiguousarray(img[:, a:b], dtype=np.float32), (0, 0), TRACK_SMOOTH_PX)
+        gx = np.zeros_like(strip)
+        gx[:, 1:-1] = 0.5 * (strip[:, 2:] - strip[:, :-2]) * sign
+        xs = np.full(n_bands, np.nan)
+        for k in range(n_bands):
+            q = np.median(gx[edges[k]:edges[k + 1]:2], axis=0)
+            c = xr[k] - a
+            x, s = _edge_peak(q, int(math.floor(c - search_px)), int(math.ceil(c + search_px)) + 1)
+            xs[k] = x + a
+            sig.append(s)
+        pos[side] = xs
+    ok = np.isfinite(pos["outer_left"]) & np.isfinite(pos["outer_right"])
+    if ok.sum() < 3:
+        return ref, dict(tube_tracked=False, tube_shift_px=0.0, tube_tilt_deg=ref.tilt_deg, blur_px=NAN_T)
+    ys = yb - yc
+    keep = ok.copy()
+    for _ in range(2):
+        L, R, y = pos["outer_left"][keep], pos["outer_right"][keep], ys[keep]
+        dy = y - y.mean()
+        slope = float((dy @ (L - L.mean()) + dy @ (R - R.mean())) / (2 * (dy @ dy) + 1e-12))
+        res = np.maximum(np.abs(pos["outer_left"] - L.mean() - slope * (ys - y.mean())),
+                         np.abs(pos["outer_right"] - R.mean() - slope * (ys - y.mean())))
+        new = ok & (res < max(1.0, 3 * 1.4826 * float(np.median(res[keep]))))
+        if new.sum() < 3 or np.array_equal(new, keep):
+            break
+        keep = new
+    l0 = float(np.mean(pos["outer_left"][keep] - slope * ys[keep]))
+    r0 = float(np.mean(pos["outer_right"][keep] - slope * ys[keep]))
+    if abs(math.degrees(math.atan(slope)) - ref.tilt_deg) > 0.5 or abs(0.5 * (l0 + r0) - 0.5 * (ref.outer_left + ref.outer_right)) > search_px:
+        return ref, dict(tube_tracked=False, tube_shift_px=0.0, tube_tilt_deg=ref.tilt_deg, blur_px=NAN_T)
+    dl, dr = l0 - ref.outer_left, r0 - ref.outer_right
+    geom = TubeGeometry(l0, r0, ref.inner_left + dl, ref.inner_right + dr, slope, yc, ref.edge_strength)
+    s = np.asarray(sig, float)
+    s = s[np.isfinite(s)]
+    blur = NAN_T
+    if s.size >= 3:
+        b2 = float(np.median(s)) ** 2 - TRACK_SMOOTH_PX ** 2 - 1.0 / 3.0 - 1.0 / 12.0
+        blur = math.sqrt(b2) if b2 > 0 else 0.0
+    return geom, dict(tube_tracked=True, tube_shift_px=0.5 * (dl + dr), tube_tilt_deg=geom.tilt_deg, blur_px=blur)
+
+
+NAN_T = float("nan")
