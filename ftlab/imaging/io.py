@@ -1,9 +1,11 @@
 """Reading frames, frame times and the temperature log.
 
-Frames: a folder of PNG/TIFF files (8- or 16-bit, grey or colour, sorted by
-name), an explicit list of paths, a list of arrays, or a video file. A frame
-that cannot be decoded is not an error of the series: :func:`read_frame`
-returns ``(None, reason)`` and the series goes on with a flagged row.
+Frames: a folder of PNG/TIFF files (8-, 12- or 16-bit, grey or colour,
+sorted by name), an explicit list of paths, a list of arrays, or a video
+file. A multi-page TIFF (a stack, as Fiji and many lab cameras save) gives
+one frame per page, named ``stack.tif#0``, ``stack.tif#1``, ... A frame that
+cannot be decoded is not an error of the series: :func:`read_frame` returns
+``(None, reason)`` and the series goes on with a flagged row.
 """
 from __future__ import annotations
 
@@ -32,9 +34,26 @@ class FrameSource:
     video: Path | None = None
     arrays: tuple | None = None
     fps: float | None = None
+    pages: tuple[int | None, ...] | None = None  #: page of a multi-page TIFF per frame (None: the whole file)
 
     def __len__(self) -> int:
         return len(self.names)
+
+    def majority_shape(self) -> tuple[int, int] | None:
+        """(rows, columns) most frames have, read from the headers (PNG, TIFF)
+        or the arrays without decoding; None when it cannot be told that way."""
+        from collections import Counter
+
+        if self.arrays is not None:
+            shapes = [np.shape(a)[:2] for a in self.arrays]
+        elif self.video is not None:
+            return None
+        else:
+            shapes = [s for s in (_header_shape(p, pg) for p, pg in zip(self.paths, self._pages())) if s]
+        return Counter(shapes).most_common(1)[0][0] if shapes else None
+
+    def _pages(self):
+        return self.pages if self.pages is not None else (None,) * len(self.names)
 
     def iter_raw(self) -> Iterator[tuple[object, str]]:
         """Yield (raw, reason): raw bytes of a file, an array, or None."""
@@ -53,11 +72,90 @@ class FrameSource:
             finally:
                 cap.release()
             return
-        for p in self.paths:
-            try:
-                yield p.read_bytes(), ""
-            except OSError as exc:
-                yield None, f"cannot read file ({exc.strerror or exc})"
+        stack = None  # the multi-page TIFF being read, kept open over its pages
+        try:
+            for p, page in zip(self.paths, self._pages()):
+                if page is None:
+                    try:
+                        yield p.read_bytes(), ""
+                    except OSError as exc:
+                        yield None, f"cannot read file ({exc.strerror or exc})"
+                    continue
+                if stack is None or stack[0] != p:
+                    if stack is not None:
+                        stack[1].close()
+                    stack = (p, _open_tiff(p))
+                yield _tiff_page(stack[1], page)
+        finally:
+            if stack is not None:
+                stack[1].close()
+
+
+def _open_tiff(path):
+    import tifffile
+
+    return tifffile.TiffFile(path)
+
+
+def _tiff_page(tf, i) -> tuple[object, str]:
+    """One page of an open TIFF as an array (colour pages in OpenCV's BGR order)."""
+    try:
+        a = tf.pages[i].asarray()
+    except (ValueError, OSError, IndexError, RuntimeError) as exc:
+        return None, f"TIFF page {i} could not be decoded ({exc})"
+    if a.ndim == 3 and a.shape[2] in (3, 4):
+        a = np.ascontiguousarray(a[..., 2::-1])
+    return a, ""
+
+
+def tiff_pages(path) -> int:
+    """Number of pages (frames) of a TIFF file; 1 when it cannot be told (the
+    decoder then reports the problem for that frame)."""
+    try:
+        import tifffile
+
+        with tifffile.TiffFile(path) as tf:
+            return len(tf.pages)
+    except (ValueError, OSError, IndexError, RuntimeError, KeyError):
+        return 1
+
+
+def _header_shape(path, page):
+    """(rows, columns) from a PNG or TIFF header; None when it cannot be told."""
+    try:
+        if path.suffix.lower() == ".png":
+            with open(path, "rb") as f:
+                h = f.read(24)
+            if len(h) == 24 and h[:8] == b"\x89PNG\r\n\x1a\n" and h[12:16] == b"IHDR":
+                return int.from_bytes(h[20:24], "big"), int.from_bytes(h[16:20], "big")
+            return None
+        import tifffile
+
+        with tifffile.TiffFile(path) as tf:
+            return tuple(tf.pages[page or 0].shape[:2])
+    except (ValueError, OSError, IndexError, RuntimeError, KeyError):
+        return None
+
+
+def _stack_source(paths) -> "FrameSource":
+    names, ps, pages = _expand_stacks(paths)
+    return FrameSource(names, ps, pages=pages if any(pg is not None for pg in pages) else None)
+
+
+def _expand_stacks(paths) -> tuple[tuple[str, ...], tuple, tuple]:
+    """Names, paths and pages with each multi-page TIFF opened into its pages."""
+    names, ps, pages = [], [], []
+    for p in paths:
+        n = tiff_pages(p) if p.suffix.lower() in (".tif", ".tiff") else 1
+        if n > 1:
+            names += [f"{p.name}#{i}" for i in range(n)]
+            ps += [p] * n
+            pages += list(range(n))
+        else:
+            names.append(p.name)
+            ps.append(p)
+            pages.append(None)
+    return tuple(names), tuple(ps), tuple(pages)
 
 
 def _quiet_cv2():
@@ -90,7 +188,7 @@ def open_frames(frames) -> FrameSource:
         for p in paths:
             if not p.exists():
                 raise InputError(f"{p}: frame file not found")
-        return FrameSource(tuple(p.name for p in paths), paths)
+        return _stack_source(paths)
     p = Path(frames)
     if not p.exists():
         raise InputError(f"{p}: not found (expected a folder of PNG/TIFF frames or a video file)")
@@ -102,7 +200,7 @@ def open_frames(frames) -> FrameSource:
                 f"{p}: no PNG/TIFF frames in this folder (found {len(list(p.iterdir()))} entries"
                 + (f", e.g. {', '.join(others)}" if others else "") + ")"
             )
-        return FrameSource(tuple(q.name for q in files), tuple(files))
+        return _stack_source(files)
     if p.suffix.lower() in VIDEO_EXT:
         cv2 = _quiet_cv2()
         cap = cv2.VideoCapture(str(p))
@@ -115,7 +213,7 @@ def open_frames(frames) -> FrameSource:
             raise InputError(f"{p}: the video holds no frames")
         return FrameSource(tuple(f"{p.name}#{i}" for i in range(n)), (None,) * n, video=p, fps=fps)
     if p.suffix.lower() in IMAGE_EXT:
-        return FrameSource((p.name,), (p,))
+        return _stack_source([p])
     raise InputError(f"{p}: unknown file type {p.suffix!r}; expected a folder of PNG/TIFF frames or a video "
                      f"({', '.join(VIDEO_EXT)})")
 
