@@ -8,13 +8,16 @@ when ``h_grain0_mm`` / ``h_water0_mm`` are given), the quality columns
 diagnostics (``grain_roughness_px``, ``grain_err_px``, ``grain_cols_frac``,
 ``grain_contrast``, ``water_err_px``, ``water_curvature``,
 ``water_contact_left_px``, ``water_contact_right_px``, ``water_contrast``,
-``axis_col_px``); with a temperature log also ``T_pile_C`` (``T_air_C``),
-and ``cycle``, ``phase`` when cycles can be segmented. The table's
-``attrs`` hold the tube geometry and calibration (also written to
-``heights.json`` by the CLI).
+``axis_col_px``), the notes ``grain_note, water_note`` (what made a frame
+hard without making its value wrong) and the tube tracked in each frame
+(``tube_tracked, tube_shift_px, tube_tilt_deg, blur_px``); with a
+temperature log also ``T_pile_C`` (``T_air_C``), and ``cycle``, ``phase``
+when cycles can be segmented. The table's ``attrs`` hold the reference tube
+geometry and calibration (also written to ``heights.json`` by the CLI).
 
-A frame that cannot be read, or whose size differs from the first, is a
-flagged row; the series goes on.
+A frame that cannot be read, or whose size differs from the series' (the
+size most of its frames have), is a flagged row naming why; the series goes
+on.
 """
 from __future__ import annotations
 
@@ -26,24 +29,30 @@ import numpy as np
 from ftlab.errors import InputError
 from ftlab.imaging.interfaces import DetectOptions, measure_interfaces
 from ftlab.imaging.io import decode, frame_times, open_frames, read_temperature, temperature_at
-from ftlab.imaging.tube import TubeGeometry, calibration, detect_tube, manual_tube
+from ftlab.imaging.tube import calibration, detect_tube, manual_tube, track_tube
 
 COLUMNS = ["frame", "file", "time_s", "grain_row_px", "water_row_px", "h_grain_mm", "h_water_mm",
            "frame_ok", "frame_flag", "grain_ok", "grain_flag", "water_ok", "water_flag",
            "grain_roughness_px", "grain_err_px", "grain_cols_frac", "grain_contrast",
            "water_err_px", "water_curvature", "water_contact_left_px", "water_contact_right_px",
-           "water_contrast", "axis_col_px"]
+           "water_contrast", "axis_col_px", "grain_note", "water_note",
+           "tube_tracked", "tube_shift_px", "tube_tilt_deg", "blur_px"]
 
 
 def _worker(args):
-    raw, reason, geom, opts, shape = args
+    raw, reason, geom, opts, shape, track = args
     img, why = (None, reason) if reason else decode(raw)
     if img is None:
         return None, why
     if shape is not None and img.shape != shape:
-        return None, f"size {img.shape[1]}x{img.shape[0]} differs from the series' {shape[1]}x{shape[0]}"
+        return None, (f"size {img.shape[1]}x{img.shape[0]} differs from the series' {shape[1]}x{shape[0]} "
+                      "(the size most of its frames have)")
     try:
-        return measure_interfaces(img, geom, opts), ""
+        if track:
+            geom, info = track_tube(img, geom)
+        else:
+            info = dict(tube_tracked=False, tube_shift_px=0.0, tube_tilt_deg=geom.tilt_deg, blur_px=float("nan"))
+        return {**measure_interfaces(img, geom, opts), **info}, ""
     except (ValueError, IndexError, ArithmeticError, np.linalg.LinAlgError) as exc:
         # one odd frame must not stop the series: it becomes a flagged row
         return None, f"detector error: {type(exc).__name__}: {exc}"
@@ -63,7 +72,8 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
                    inner_cols: tuple[float, float] | None = None, axis_col: float | None = None,
                    vertical_scale: float = 1.0, h_grain0_mm: float | None = None,
                    h_water0_mm: float | None = None, options: DetectOptions | None = None,
-                   segment: bool = True, workers: int = 1, progress: bool = False, **detect_kw):
+                   segment: bool = True, workers: int = 1, progress: bool = False, track: bool = True,
+                   **detect_kw):
     """Measure both interfaces in every frame of a series.
 
     Parameters
@@ -96,6 +106,9 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
         Processes decoding and measuring frames in parallel.
     progress : bool
         tqdm bar on stderr.
+    track : bool
+        Re-locate the tube's outer walls in every frame (camera drift and
+        roll; :func:`ftlab.imaging.tube.track_tube`); off with a hand-set tube.
 
     Returns
     -------
@@ -124,9 +137,9 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     if temperature is not None:
         log = temperature if isinstance(temperature, pd.DataFrame) else read_temperature(temperature)
     n = len(src)
-    # --- reference: the first readable frame(s) give the tube -----------------
+    # --- reference: the series' size is its frames' majority; its first readable frames give the tube ----
+    shape = src.majority_shape()
     geom = None
-    shape = None
     first_reason = ""
     ref_imgs = []
     for raw, reason in src.iter_raw():
@@ -149,7 +162,8 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
         geom = detect_tube(ref, name=src.names[0])
     mpp, how = calibration(geom, mm_per_px, tube_outer_mm)
     # --- every frame ----------------------------------------------------------------
-    jobs = ((raw, reason, geom, opts, shape) for raw, reason in src.iter_raw())
+    track = track and inner_cols is None
+    jobs = ((raw, reason, geom, opts, shape, track) for raw, reason in src.iter_raw())
     bar = _progress(n, progress)
     results = []
     if workers > 1:
@@ -181,6 +195,9 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     for c in COLUMNS:
         if c not in df:
             df[c] = np.nan
+    for c in ("grain_note", "water_note"):
+        df[c] = df[c].fillna("").astype(str)
+    df["tube_tracked"] = df["tube_tracked"].fillna(False).astype(bool)
     _series_checks(df)
     # --- heights --------------------------------------------------------------------
     cos = math.cos(math.atan(geom.slope))
