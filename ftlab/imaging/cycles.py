@@ -15,8 +15,15 @@ height of cycle n is H_n = H_0 + (h_n - h_0), h the plateau mean of
 or M / (rho A eta0) when both ``eta0`` and the mass are given. With only
 ``eta0`` and ``h0_mm``: eta_n = eta0 H_0 / H_n (the mass cancels).
 
-Error: eta_err = eta * sqrt(s_n^2 + (c * |H_n - H_0|)^2) / H_n, s_n the standard
-error of the plateau mean (its scatter), c the relative calibration error.
+Plateau height: the mean of the plateau frames weighted by 1 / err^2, err
+the per-frame error ``grain_err_mm`` (or ``grain_err_px`` times the scale);
+its standard error s_n = sqrt(1 / sum w) * max(1, sqrt(chi^2 / (k - 1))), so
+scatter beyond the frames' own error bars widens it (Birge ratio). Without
+per-frame errors: the plain mean and its scatter's standard error.
+
+Error: eta_err = eta * sqrt(s_n^2 + (c * |H_n - H_0|)^2) / H_n, c the relative
+calibration error. Cycle 0 gets its own plateau's s_n like every cycle (the
+error of the reference height itself is common to all cycles).
 
 Thermal expansion (option): eta at the plateau temperature T is
 eta * (1 + beta_g (T - T_ref)) / (1 + (2/3) beta_t (T - T_ref)), with
@@ -121,6 +128,30 @@ def segment_cycles(df, *, warm_tol_C: float = 2.0):
                      "shows no freezing rise); give --temperature LOG.csv")
 
 
+def _frame_errors_mm(df, idx):
+    """Per-frame bed-height errors (mm) of the rows ``idx``: ``grain_err_mm``,
+    else ``grain_err_px`` times the table's scale; NaN where unknown."""
+    if "grain_err_mm" in df:
+        return df["grain_err_mm"].to_numpy(float)[idx]
+    if "grain_err_px" in df and df.attrs.get("mm_per_px"):
+        return df["grain_err_px"].to_numpy(float)[idx] * float(df.attrs["mm_per_px"])
+    return np.full(len(idx), np.nan)
+
+
+def _plateau_mean(h, e):
+    """Weighted mean of plateau heights and its standard error (see module doc)."""
+    k = h.size
+    if np.all(np.isfinite(e) & (e > 0)):
+        w = 1.0 / e ** 2
+        m = float(np.sum(w * h) / np.sum(w))
+        s = math.sqrt(1.0 / float(np.sum(w)))
+        if k >= 2:
+            s *= max(1.0, math.sqrt(float(np.sum(w * (h - m) ** 2)) / (k - 1)))
+        return m, s
+    m = float(h.mean())
+    return m, float(h.std(ddof=1) / math.sqrt(k)) if k >= 2 else 0.0
+
+
 def cycles_from_heights(heights_df, *, eta0: float | None = None, grain_mass_g: float | None = None,
                         grain_density: float = 2500.0, h0_mm: float | None = None, tube_inner_mm: float = 18.4,
                         n_last: int = 3, warm_tol_C: float = 2.0, thermal_expansion: bool = False,
@@ -191,11 +222,7 @@ def cycles_from_heights(heights_df, *, eta0: float | None = None, grain_mass_g: 
             skipped.append(int(c))
             continue
         h = df["h_grain_mm"].to_numpy(float)[idx]
-        if idx.size >= 2:
-            sem = float(h.std(ddof=1) / math.sqrt(idx.size))
-        else:
-            e = df["grain_err_px"].to_numpy(float)[idx] if "grain_err_px" in df else np.array([np.nan])
-            sem = float(e[0] * (df.attrs.get("mm_per_px") or 0.0)) if np.isfinite(e[0]) else 0.0
+        h_mean, sem = _plateau_mean(h, _frame_errors_mm(df, idx))
         T = float(np.nanmean(df["T_pile_C"].to_numpy(float)[idx])) if "T_pile_C" in df else float("nan")
         hw = float("nan")
         if "h_water_mm" in df and "water_ok" in df:
@@ -204,7 +231,7 @@ def cycles_from_heights(heights_df, *, eta0: float | None = None, grain_mass_g: 
             wi = np.flatnonzero(wsel)[-n_last:]
             if wi.size:
                 hw = float(np.mean(df["h_water_mm"].to_numpy(float)[wi]))
-        rows.append(dict(cycle=int(c), time_s=float(df["time_s"].to_numpy(float)[idx].mean()), h_rel=float(h.mean()),
+        rows.append(dict(cycle=int(c), time_s=float(df["time_s"].to_numpy(float)[idx].mean()), h_rel=h_mean,
                          sem=sem, n_frames=int(idx.size), T_pile_C=T, h_water_mm=hw))
     if skipped:
         warnings.warn(f"cycles without a good end-of-thaw plateau were left out: {skipped}", stacklevel=2)

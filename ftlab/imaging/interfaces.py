@@ -49,6 +49,8 @@ class DetectOptions:
     noise_k: float = 5.0  #: ... and at least this many noise sigmas
     err_max_px: float = 0.15  #: note 'noisy' when the standard error exceeds this (the value is kept)
     err_scale: float = 1.0  #: factor on the propagated standard errors (calibrated on renders, docs/imaging.md)
+    grain_floor_col_px: float = 0.03  #: per-column error of the sub-pixel estimator on a noiseless edge (renders)
+    water_floor_px: float = 0.008  #: apex error floor: near the axis every column has the same sub-pixel phase
     occluded_frac: float = 0.25  #: flag 'occluded' when more columns than this find an edge far above the bed
     min_cols_frac: float = 0.6  #: flag when fewer columns than this found the edge
     min_contrast: float = 0.12  #: flag when contrast / water level is below this
@@ -395,7 +397,8 @@ def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Mar
         # the mean over the kept columns has n / tau_h independent samples (tau_h: the noise's correlation)
         sig_loc = sd * math.sqrt(2.0 * (1.0 - rho_v2)) / (2.0 * np.maximum(np.abs(curv[ok]), 1e-12))
         n_eff = max(ok.sum() / tau_h, 1.0)
-        out["grain_err_px"] = float(opts.err_scale * np.sqrt(np.mean(sig_loc ** 2) / n_eff))
+        var = (np.mean(sig_loc ** 2) + opts.grain_floor_col_px ** 2) / n_eff
+        out["grain_err_px"] = float(opts.err_scale * np.sqrt(var))
         wmed = float(np.nanmedian(width[ok])) if np.isfinite(width[ok]).any() else NAN
         if wmed > opts.max_edge_sigma_px:
             g.flags.append("blurred")
@@ -468,7 +471,7 @@ def _meniscus_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, w:
     if ok.sum() >= 5:
         coef, cov, keep = _quadratic_apex(xs, rows + r_lo, ok)
         out["water_row_px"] = float(coef[0])
-        out["water_err_px"] = float(opts.err_scale * math.sqrt(cov[0, 0]))
+        out["water_err_px"] = float(opts.err_scale * math.sqrt(cov[0, 0] + opts.water_floor_px ** 2))
         out["water_curvature"] = float(coef[2])
         frac = float(keep.mean())
         if coef[2] > 3 * math.sqrt(cov[2, 2]) and coef[2] * half ** 2 > 1.0:

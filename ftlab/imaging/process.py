@@ -36,7 +36,7 @@ COLUMNS = ["frame", "file", "time_s", "grain_row_px", "water_row_px", "h_grain_m
            "grain_roughness_px", "grain_err_px", "grain_cols_frac", "grain_contrast",
            "water_err_px", "water_curvature", "water_contact_left_px", "water_contact_right_px",
            "water_contrast", "axis_col_px", "grain_note", "water_note",
-           "tube_tracked", "tube_shift_px", "tube_tilt_deg", "blur_px"]
+           "tube_tracked", "tube_shift_px", "tube_tilt_deg", "blur_px", "grain_err_mm", "water_err_mm"]
 
 
 def _worker(args):
@@ -203,6 +203,8 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     cos = math.cos(math.atan(geom.slope))
     scale_v = mpp * vertical_scale / cos  # mm per image row along the tube axis
     ref_frame = {}
+    for name in ("grain", "water"):
+        df[f"{name}_err_mm"] = df[f"{name}_err_px"] * scale_v
     for name, h0 in (("grain", h_grain0_mm), ("water", h_water0_mm)):
         good = df[f"{name}_ok"].astype(bool) & df[f"{name}_row_px"].notna()
         if good.any():
