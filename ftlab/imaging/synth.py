@@ -687,6 +687,7 @@ def render_series(out_dir, eta_per_cycle: Sequence[float], *, frames_per_cycle: 
                       bead_mm=bead_mm, noise=noise, blur_px=blur_px, tilt_deg=tilt_deg, bit_depth=bit_depth,
                       colour=colour, jpeg_quality=jpeg_quality, ice_cloudiness=ice_cloudiness,
                       ice_cracks=ice_cracks, **scene_kw)
+    _check_config(cfg)
     frames, log = history(eta_per_cycle, frames_per_cycle=frames_per_cycle, period_s=period_s, h0_mm=h0_mm,
                           water_rise_mm=water_rise_mm, grain_heave_mm=grain_heave_mm, seed=seed)
     mpp = cfg.resolved_mm_per_px()

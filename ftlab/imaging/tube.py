@@ -207,21 +207,21 @@ TRACK_SMOOTH_PX = 1.2
 
 
 def _edge_peak(q: np.ndarray, lo: int, hi: int) -> tuple[float, float]:
-    """Sub-pixel position and Gaussian sigma of the largest peak of q[lo:hi]
-    (parabola through the logarithms of the three samples; NaN sigma when
-    they are not all positive)."""
-    lo, hi = max(lo, 1), min(hi, q.size - 1)
+    """Sub-pixel position and Gaussian sigma of the largest peak of q[lo:hi]:
+    a least-squares parabola through the logarithms of the five samples
+    around it (NaN sigma when they are not all positive)."""
+    lo, hi = max(lo, 2), min(hi, q.size - 2)
     if hi - lo < 3:
         return float("nan"), float("nan")
     i = lo + int(np.argmax(q[lo:hi]))
-    a, b, c = q[i - 1], q[i], q[i + 1]
-    if not (b > a and b >= c):
+    v = q[i - 2:i + 3].astype(np.float64)
+    if not (v[2] > v[1] and v[2] >= v[3]):
         return float("nan"), float("nan")
-    if a > 0 and b > 0 and c > 0:
-        den = math.log(a) - 2 * math.log(b) + math.log(c)
-        if den < 0:
-            off = 0.5 * (math.log(a) - math.log(c)) / den
-            return i + float(np.clip(off, -0.5, 0.5)), math.sqrt(-1.0 / den)
+    if np.all(v > 0):
+        x = np.arange(-2.0, 3.0)
+        c2, c1, _ = np.polyfit(x, np.log(v), 2)
+        if c2 < 0:
+            return i + float(np.clip(-c1 / (2 * c2), -0.5, 0.5)), math.sqrt(-1.0 / (2 * c2))
     return _subpix_peak(q, i), float("nan")
 
 
@@ -235,7 +235,7 @@ def track_tube(img: np.ndarray, ref: TubeGeometry, *, n_bands: int = 8,
     fitted with two lines of one common slope. The inner edges move with
     their wall. The edge's Gaussian width gives the frame's blur: a blurred
     step seen through the tracking filter has sigma^2 = blur^2 + 1.2^2 (the
-    smoothing) + 1/3 (central difference) + 1/12 (pixel).
+    smoothing) + 1/12 (the one-pixel difference) + 1/12 (the pixel's area).
 
     Parameters
     ----------
@@ -273,13 +273,13 @@ def track_tube(img: np.ndarray, ref: TubeGeometry, *, n_bands: int = 8,
             return ref, dict(tube_tracked=False, tube_shift_px=0.0, tube_tilt_deg=ref.tilt_deg, blur_px=NAN_T)
         strip = cv2.GaussianBlur(np.ascontiguousarray(img[:, a:b], dtype=np.float32), (0, 0), TRACK_SMOOTH_PX)
         gx = np.zeros_like(strip)
-        gx[:, 1:-1] = 0.5 * (strip[:, 2:] - strip[:, :-2]) * sign
+        gx[:, 1:] = (strip[:, 1:] - strip[:, :-1]) * sign  # at x - 1/2: one-pixel box, the least non-Gaussian
         xs = np.full(n_bands, np.nan)
         for k in range(n_bands):
             q = np.median(gx[edges[k]:edges[k + 1]:2], axis=0)
             c = xr[k] - a
             x, s = _edge_peak(q, int(math.floor(c - search_px)), int(math.ceil(c + search_px)) + 1)
-            xs[k] = x + a
+            xs[k] = x + a - 0.5
             sig.append(s)
         pos[side] = xs
     ok = np.isfinite(pos["outer_left"]) & np.isfinite(pos["outer_right"])
@@ -307,7 +307,7 @@ def track_tube(img: np.ndarray, ref: TubeGeometry, *, n_bands: int = 8,
     s = s[np.isfinite(s)]
     blur = NAN_T
     if s.size >= 3:
-        b2 = float(np.median(s)) ** 2 - TRACK_SMOOTH_PX ** 2 - 1.0 / 3.0 - 1.0 / 12.0
+        b2 = float(np.median(s)) ** 2 - TRACK_SMOOTH_PX ** 2 - 1.0 / 6.0
         blur = math.sqrt(b2) if b2 > 0 else 0.0
     return geom, dict(tube_tracked=True, tube_shift_px=0.5 * (dl + dr), tube_tilt_deg=geom.tilt_deg, blur_px=blur)
 

@@ -1,0 +1,244 @@
+"""Imaging on hard frames: JPEG, noise, roll, drift, hot pixels, bubbles,
+condensation; calibrated per-frame errors; tube tracking; TIFF stacks;
+odd-sized frames; the imaging CLI's input checks.
+
+References: the renderer's truth (geometry it draws, independent of the
+detector), camera shifts and roll the test itself applies, arrays the test
+writes into a TIFF stack, and hand-computed plateau statistics.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from ftlab.imaging import cycles_from_heights, process_frames, synth
+from ftlab.imaging.interfaces import measure_interfaces
+from ftlab.imaging.io import decode
+from ftlab.imaging.tube import detect_tube, track_tube
+
+SIZE = (640, 512)
+MPP = 0.05  # beads 10 px across, as in the demo frames
+
+
+@pytest.fixture(autouse=True)
+def _raise_on_fp_trouble():
+    old = np.seterr(all="raise")
+    yield
+    np.seterr(**old)
+
+
+def _hard_series(n, seed, drift=0.3, **kw):
+    """Frames with random bed/water shifts and a drifting camera; (frames, truths)."""
+    cfg = synth.SceneConfig(image_size=SIZE, mm_per_px=MPP, **kw)
+    scene = synth.make_scene(cfg, seed=seed, max_rise_px=8)
+    rng = np.random.default_rng(seed + 1)
+    walk = np.random.default_rng(seed + 2)
+    shift = np.zeros(2)
+    frames, truths = [], []
+    for _ in range(n):
+        img, tr = synth.render_frame(scene, walk.uniform(0, 5), walk.uniform(0, 3), rng=rng,
+                                     camera_shift_px=tuple(shift), after_thaw=True)
+        frames.append(img)
+        truths.append(tr)
+        shift = shift + drift * walk.standard_normal(2)
+    return frames, pd.DataFrame(truths)
+
+
+HARD = dict(noise=0.03, blur_px=1.35, jpeg_quality=(72, 88), hot_pixels=3e-4, tilt_deg=-0.41,
+            wall_bubbles=10, condensation=0.3)
+
+
+def test_hard_clear_frames_are_accepted_and_errors_calibrated():
+    # JPEG q72-88, 3 % noise, defocus 1.35 px, roll -0.41 deg, hot pixels, drift, bubbles, droplets:
+    # every frame is clear (nothing hides an interface), so none may be flagged; the z-scores
+    # (error minus the series' mean error, over the frame's own error estimate) must spread like
+    # a unit normal: over 3 x 10 frames the sample sd of 30 N(0,1) draws lies in [0.6, 1.5] with
+    # probability > 0.999 (chi-square, 29 dof), leaving room for a modest mis-calibration.
+    z = {"grain": [], "water": []}
+    for seed in (11, 12, 13):
+        frames, truth = _hard_series(10, seed, **HARD)
+        df = process_frames(frames, mm_per_px=MPP, fps=1.0, segment=False)
+        assert df.grain_ok.all(), df.grain_flag.unique()
+        assert df.water_ok.all(), df.water_flag.unique()
+        for key in z:
+            e = df[f"{key}_row_px"].to_numpy() - truth[f"{key}_row_px"].to_numpy()
+            # debiased RMS far inside the goals for the hard series (0.2 px bed, 0.12 px water)
+            assert e.std() < {"grain": 0.1, "water": 0.08}[key]
+            # the constant offset of the bed top stays inside the +-0.3 px budget
+            assert abs(e.mean()) < 0.3
+            z[key] += list((e - e.mean()) / df[f"{key}_err_px"].to_numpy())
+    for key, v in z.items():
+        assert 0.6 < np.std(v) < 1.5, (key, np.std(v))
+
+
+def test_tracking_follows_drift_and_roll():
+    # the camera moves by shifts the test applies; the axis must follow within 0.05 px and the
+    # tube's angle in the image is -roll (x = x0 - tan(roll) (y - yc) for a rolled camera)
+    frames, truth = _hard_series(6, 21, drift=1.0, noise=0.02, blur_px=1.0, tilt_deg=-0.41, jpeg_quality=80)
+    ref = detect_tube(decode(frames[0])[0])
+    for img, (_, tr) in zip(frames, truth.iterrows()):
+        geom, info = track_tube(decode(img)[0], ref)
+        assert info["tube_tracked"]
+        assert geom.axis(tr["water_row_px"]) == pytest.approx(tr["axis_col_px"], abs=0.05)
+        assert info["tube_tilt_deg"] == pytest.approx(0.41, abs=0.03)
+
+
+@pytest.mark.parametrize("blur", [0.8, 1.0, 1.5])
+def test_blur_from_the_wall_edge(blur):
+    # the renderer blurs with a Gaussian of sigma = blur; the wall edge must give it back within 0.1 px,
+    # on average over where the edge falls on the pixel grid (camera shifts of 0, 1/4, 1/2, 3/4 px: the
+    # renderer's anti-aliasing, unlike a sensor's pixel area, vanishes for an edge on a pixel boundary)
+    cfg = synth.SceneConfig(image_size=SIZE, mm_per_px=MPP, noise=0.01, blur_px=blur)
+    scene = synth.make_scene(cfg, seed=3, max_rise_px=2)
+    est = []
+    for dx in (0.0, 0.25, 0.5, 0.75):
+        img, _ = synth.render_frame(scene, rng=np.random.default_rng(0), camera_shift_px=(dx, 0.0))
+        g = decode(img)[0]
+        est.append(track_tube(g, detect_tube(g))[1]["blur_px"])
+    assert np.mean(est) == pytest.approx(blur, abs=0.1)
+
+
+@pytest.mark.parametrize("bead_px,blur", [(8, 0.5), (8, 1.5), (30, 0.5), pytest.param(30, 1.5, marks=pytest.mark.xfail(
+    strict=True, reason="known: -0.36 px, the blurred thin-rim bias of large beads (docs/imaging.md)"))])
+def test_bed_top_offset_within_budget(bead_px, blur):
+    # grain_row_px estimates the mean top-surface row of the bed (docs/imaging.md); its offset from the
+    # drawn geometry must stay within +-0.3 px across defocus 0.5-1.5 px and beads 8-30 px
+    cfg = synth.SceneConfig(image_size=(1280, 1024), mm_per_px=0.037, bead_mm=bead_px * 0.037, noise=0.015,
+                            blur_px=blur)
+    scene = synth.make_scene(cfg, seed=5, max_rise_px=4)
+    rng = np.random.default_rng(1)
+    geo, err = None, []
+    for k in range(3):
+        img, tr = synth.render_frame(scene, 0.7 * k, 0.4 * k, rng=rng)
+        g = decode(img)[0]
+        geo = geo or detect_tube(g)
+        m = measure_interfaces(g, geo)
+        assert m["grain_ok"]
+        err.append(m["grain_row_px"] - tr["grain_row_px"])
+    assert abs(np.mean(err)) < 0.3
+
+
+def test_something_in_front_of_the_bed_is_flagged():
+    # a dark opaque band across the bore, 6 px above the bed top, hides the bed's edges in most columns:
+    # the value cannot be trusted, so the bed interface must be flagged (not just noted)
+    cfg = synth.SceneConfig(image_size=SIZE, mm_per_px=MPP, noise=0.01)
+    scene = synth.make_scene(cfg, seed=4, max_rise_px=2)
+    img, tr = synth.render_frame(scene, rng=np.random.default_rng(0))
+    g = decode(img)[0]
+    geo = detect_tube(g)
+    y = int(tr["grain_row_px"]) - 10
+    x0, x1 = int(tr["inner_left_px"]) + 20, int(tr["inner_right_px"]) - 20
+    g[y:y + 4, x0:x1] *= 0.3
+    m = measure_interfaces(g, geo)
+    assert not m["grain_ok"]
+
+
+# ---------------------------------------------------------------- TIFF stacks, odd sizes
+@pytest.mark.parametrize("bits", [8, 12, 16])
+def test_tiff_stack_gives_one_frame_per_page(tmp_path, bits):
+    import tifffile
+
+    frames, truth = _hard_series(20, 31, drift=0.0, noise=0.01, blur_px=0.8, bit_depth=8 if bits == 8 else 16)
+    if bits == 12:
+        frames = [(f >> 4).astype(np.uint16) for f in frames]  # a 12-bit camera in a 16-bit container
+    stack = tmp_path / "stack.tif"
+    tifffile.imwrite(stack, np.stack(frames))
+    df = process_frames(stack, mm_per_px=MPP, fps=2.0, segment=False)
+    # 20 pages -> 20 frames, named by page, each measured as the same page given as an array
+    assert len(df) == 20 and df.file[3] == "stack.tif#3"
+    ref = process_frames(list(frames), mm_per_px=MPP, fps=2.0, segment=False)
+    np.testing.assert_allclose(df.grain_row_px, ref.grain_row_px, atol=1e-9)
+    np.testing.assert_allclose(df.water_row_px, ref.water_row_px, atol=1e-9)
+    assert (df.grain_row_px - truth.grain_row_px).abs().max() < 0.3
+
+
+def test_odd_sized_first_frame_is_rejected_by_name(tmp_path):
+    import cv2
+
+    frames, truth = _hard_series(7, 41, drift=0.0, noise=0.01, blur_px=0.8)
+    small = cv2.resize(frames[0], (320, 256), interpolation=cv2.INTER_AREA)
+    cv2.imwrite(str(tmp_path / "f000.png"), small)
+    for i, f in enumerate(frames[1:], start=1):
+        cv2.imwrite(str(tmp_path / f"f{i:03d}.png"), f)
+    df = process_frames(tmp_path, mm_per_px=MPP, fps=1.0, segment=False)
+    # the series' size is the majority's (640x512): frame 0 is the odd one, named; the rest are measured
+    assert not df.frame_ok[0] and "320x256" in df.frame_flag[0] and "640x512" in df.frame_flag[0]
+    assert df.frame_ok[1:].all() and df.grain_ok[1:].all() and df.water_ok[1:].all()
+    assert (df.grain_row_px[1:] - truth.grain_row_px[1:]).abs().max() < 0.3
+
+
+# ---------------------------------------------------------------- plateau errors
+def test_plateau_error_from_frame_errors():
+    # three identical plateau frames with err 0.01 mm each: weighted mean = the height, its error
+    # 0.01 / sqrt(3) (no excess scatter); eta_err = eta * s / H exactly (no calibration term at cycle 0)
+    h = [0.0, 0.0, 0.0, -0.2, -0.2, -0.2]
+    df = pd.DataFrame(dict(time_s=np.arange(6.0), h_grain_mm=h, grain_ok=True, cycle=[0, 0, 0, 1, 1, 1],
+                           phase="warm", grain_err_mm=0.01))
+    e = cycles_from_heights(df, eta0=0.58, h0_mm=60.0, calib_rel_err=0.0)
+    s = 0.01 / math.sqrt(3)
+    assert e.eta_err[0] == pytest.approx(0.58 * s / 60.0, rel=1e-9)
+    assert e.eta_err[1] == pytest.approx(e.eta[1] * s / 59.8, rel=1e-9)
+    # scatter beyond the error bars widens s by the Birge ratio sqrt(chi2 / (k - 1))
+    df.loc[3:5, "h_grain_mm"] = [-0.19, -0.2, -0.21]
+    e = cycles_from_heights(df, eta0=0.58, h0_mm=60.0, calib_rel_err=0.0)
+    birge = math.sqrt((0.01 ** 2 + 0.01 ** 2) / 0.01 ** 2 / 2)
+    assert e.eta_err[1] == pytest.approx(e.eta[1] * s * birge / 59.8, rel=1e-9)
+
+
+# ---------------------------------------------------------------- CLI input checks
+@pytest.mark.parametrize("args,what", [
+    (["--law", "loose", "--size", "0x0"], "64x64"),
+    (["--law", "loose", "--size", "200000x200000"], "Mpx"),
+    (["--eta", "0.58"], "at least two"),
+    (["--law", "loose", "--noise", "-0.1"], "noise"),
+    (["--law", "loose", "--jpeg", "high"], "--jpeg"),
+])
+def test_synth_refuses_bad_settings(tmp_path, capsys, args, what):
+    from ftlab.cli import main
+
+    rc = main(["images", "synth", str(tmp_path / "o"), "--quiet", *args])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and what in err[0] and "Traceback" not in err[0]
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+def test_cycles_options_agree_with_the_advice(tmp_path, capsys):
+    from ftlab.cli import main
+
+    h = tmp_path / "h.csv"
+    pd.DataFrame(dict(time_s=np.arange(6.0), h_grain_mm=[0, 0, 0, -0.2, -0.2, -0.2], grain_ok=True,
+                      cycle=[0, 0, 0, 1, 1, 1], phase="warm", grain_err_mm=0.01)).to_csv(h, index=False)
+    rc = main(["images", "cycles", str(h), "--out", str(tmp_path / "e.csv")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "--eta0" in err[0] and "--grain-mass-g" in err[0]
+    # the combination the message offers is accepted: H0 = M / (rho A eta0)
+    m = 2.5e-3 * 0.58 * math.pi * 9.2 ** 2 * 60.0  # g: rho (g/mm^3) * eta0 * A (mm^2) * 60 mm
+    rc = main(["images", "cycles", str(h), "--out", str(tmp_path / "e.csv"), "--eta0", "0.58",
+               "--grain-mass-g", f"{m:.9g}"])
+    assert rc == 0
+    e = pd.read_csv(tmp_path / "e.csv")
+    assert e.h_grain_mm[0] == pytest.approx(60.0, rel=1e-6)
+
+
+def test_every_images_option_has_help_and_default(capsys):
+    import argparse
+
+    from ftlab.cli import main
+
+    for action in ("process", "cycles", "synth"):
+        with pytest.raises(SystemExit):
+            main(["images", action, "--help"])
+        text = capsys.readouterr().out
+        parser = argparse.ArgumentParser()
+        from ftlab.imaging.cli import register
+
+        register(parser.add_subparsers())
+        sub = parser._subparsers._group_actions[0].choices["images"]._subparsers._group_actions[0].choices[action]
+        for a in sub._actions:
+            if a.option_strings and a.dest != "help":
+                assert a.help, (action, a.option_strings)
+                if a.default not in (None, False, argparse.SUPPRESS):
+                    assert "default" in text
