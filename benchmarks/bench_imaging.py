@@ -1,6 +1,8 @@
 """Imaging benchmark: frames/s and the speed/accuracy of the detector's options.
 
     nice -n 10 .venv/bin/python benchmarks/bench_imaging.py [--frames 24] [--repeats 3] [--styles-only]
+    nice -n 10 .venv/bin/python benchmarks/bench_imaging.py --speed-only       # process CPU time, frames/s
+    nice -n 10 .venv/bin/python benchmarks/bench_imaging.py --degradations     # hard-frame accuracy table
 
 Prints markdown tables (copied into docs/imaging.md):
 1. frames/s for 1280x1024 8- and 16-bit PNG frames: decode only, detection
@@ -41,9 +43,17 @@ def main():
     ap.add_argument("--frames", type=int, default=8)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--styles-only", action="store_true")
+    ap.add_argument("--speed-only", action="store_true")
+    ap.add_argument("--degradations", action="store_true")
     a = ap.parse_args()
     if a.styles_only:
         styles()
+        return
+    if a.speed_only:
+        speed()
+        return
+    if a.degradations:
+        degradations()
         return
     import cv2
 
@@ -160,6 +170,90 @@ def styles(size=(1280, 1024), n=5):
         print(f"| {name} | {eg[np.argmax(np.abs(eg))]:+.3f} | {np.sqrt(np.mean(np.diff(eg) ** 2)):.3f} | "
               f"{ew[np.argmax(np.abs(ew))]:+.3f} | {np.sqrt(np.mean(np.diff(ew) ** 2)):.3f} | "
               f"{', '.join(sorted(flags)) or 'none'} |")
+
+
+def speed(n=12, repeats=5):
+    """decode + track + detect, 1 process, 1280x1024 8-bit PNG: median process CPU time per frame."""
+    import platform
+
+    import cv2
+
+    from ftlab.imaging import synth
+    from ftlab.imaging.process import process_frames
+
+    cv2.setNumThreads(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        scene = synth.make_scene(synth.SceneConfig(bit_depth=8), seed=1, max_rise_px=5)
+        rng = np.random.default_rng(0)
+        for i in range(n):
+            img, _ = synth.render_frame(scene, 0.3 * i, 0.2 * i, rng=rng)
+            cv2.imwrite(str(d / f"f{i:03d}.png"), img)
+        process_frames(d, mm_per_px=0.025, fps=1, segment=False)  # compile
+        ts = []
+        for _ in range(repeats):
+            t = time.process_time()
+            process_frames(d, mm_per_px=0.025, fps=1, segment=False)
+            ts.append((time.process_time() - t) / n)
+    m = statistics.median(ts)
+    print(f"decode + track + detect, 1 process, 1280x1024 8-bit: {1 / m:.1f} frames/s "
+          f"({m * 1e3:.1f} ms/frame process CPU, median of {repeats}; {platform.processor() or platform.machine()})")
+
+
+#: Degradations of the hard-frame table (1280x1024, 0.037 mm/px: beads 13.5 px, as in the issue's frames).
+DEGRADATIONS = {
+    "clean (noise 1 %, blur 0.8)": dict(noise=0.01, blur_px=0.8),
+    "noise 3 %": dict(noise=0.03, blur_px=0.8),
+    "defocus 0.55 px": dict(noise=0.015, blur_px=0.55),
+    "defocus 1.35 px": dict(noise=0.015, blur_px=1.35),
+    "JPEG q72": dict(noise=0.015, blur_px=1.0, jpeg_quality=72),
+    "JPEG q88": dict(noise=0.015, blur_px=1.0, jpeg_quality=88),
+    "hot pixels 5e-4": dict(noise=0.015, blur_px=1.0, hot_pixels=5e-4),
+    "roll -0.41 deg + drift 0.3 px/frame": dict(noise=0.015, blur_px=1.0, tilt_deg=-0.41, drift_px=0.3),
+    "wall bubbles + condensation": dict(noise=0.015, blur_px=1.0, wall_bubbles=12, condensation=0.3),
+    "all of them (noise 3 %, defocus 1.35, JPEG q72-88)": dict(
+        noise=0.03, blur_px=1.35, jpeg_quality=(72, 88), hot_pixels=3e-4, tilt_deg=-0.41, drift_px=0.3,
+        wall_bubbles=12, condensation=0.3),
+}
+
+
+def degradations(n=16, seed=4, options=None):
+    """Per degradation: debiased RMS, offset, reject rate and z-score spread of both interfaces
+    against the renderer's truth, with the tube tracked per frame as process_frames does."""
+    from ftlab.imaging import synth
+    from ftlab.imaging.interfaces import DetectOptions, measure_interfaces
+    from ftlab.imaging.io import decode
+    from ftlab.imaging.tube import detect_tube, track_tube
+
+    opts = options or DetectOptions()
+    print(f"\n## hard frames (1280x1024, 0.037 mm/px, {n} frames per row, random bed/water shifts)\n")
+    print("| degradation | bed debiased RMS px | bed offset px | bed rejected | bed z sd | "
+          "water debiased RMS px | water offset px | water rejected | water z sd |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, kw in DEGRADATIONS.items():
+        kw = dict(kw)
+        drift = kw.pop("drift_px", 0.0)
+        cfg = synth.SceneConfig(image_size=(1280, 1024), mm_per_px=0.037, **kw)
+        scene = synth.make_scene(cfg, seed=seed, max_rise_px=8)
+        rng, walk = np.random.default_rng(seed + 1), np.random.default_rng(seed + 2)
+        shift, ref = np.zeros(2), None
+        rec = {"grain": ([], [], []), "water": ([], [], [])}
+        for _ in range(n):
+            img, tr = synth.render_frame(scene, walk.uniform(0, 6), walk.uniform(0, 4), rng=rng,
+                                         camera_shift_px=tuple(shift), after_thaw=True)
+            shift = shift + drift * walk.standard_normal(2)
+            g = decode(img)[0]
+            ref = ref or detect_tube(g)
+            m = measure_interfaces(g, track_tube(g, ref)[0], opts)
+            for key, (e, s, ok) in rec.items():
+                e.append(m[f"{key}_row_px"] - tr[f"{key}_row_px"])
+                s.append(m[f"{key}_err_px"])
+                ok.append(m[f"{key}_ok"])
+        cells = []
+        for key, (e, s, ok) in rec.items():
+            e, s, ok = np.array(e), np.array(s), np.array(ok)
+            cells += [f"{e.std():.3f}", f"{e.mean():+.3f}", f"{int((~ok).sum())}/{n}", f"{((e - e.mean()) / s).std():.2f}"]
+        print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":
