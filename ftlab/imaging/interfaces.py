@@ -398,6 +398,10 @@ def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Mar
         sig_loc = sd * math.sqrt(2.0 * (1.0 - rho_v2)) / (2.0 * np.maximum(np.abs(curv[ok]), 1e-12))
         n_eff = max(ok.sum() / tau_h, 1.0)
         var = (np.mean(sig_loc ** 2) + opts.grain_floor_col_px ** 2) / n_eff
+        # the inner width's ends fall between pixels: a column entering or leaving the mean (drift, roll)
+        # moves it by (its row - the mean) / n; the outermost kept columns say how far (a rough bed: far)
+        ends = np.concatenate([r[:3], r[-3:]]) - r.mean()
+        var += 0.5 * float(np.mean(ends ** 2)) / r.size ** 2
         out["grain_err_px"] = float(opts.err_scale * np.sqrt(var))
         wmed = float(np.nanmedian(width[ok])) if np.isfinite(width[ok]).any() else NAN
         if wmed > opts.max_edge_sigma_px:
