@@ -74,9 +74,10 @@ NAN = float("nan")
 
 
 def _smooth1(v, n=5):
-    k = np.ones(n) / n
-    pad = np.pad(v, n // 2, mode="edge")
-    return np.convolve(pad, k, mode="valid")
+    """Running mean over n samples, edges repeated."""
+    from scipy.ndimage import uniform_filter1d
+
+    return uniform_filter1d(np.asarray(v, np.float64), n, mode="nearest")
 
 
 def _deriv(img, r0, r1, c0, c1, smooth, sign):
@@ -232,7 +233,10 @@ def _profiles(img, geom, opts) -> _Profiles:
     P = sub[:, c0:c1:2].mean(axis=1)
     # texture: horizontal differences of a median-then-box smoothed copy; the
     # median removes hot pixels and most JPEG ringing, the box averages noise
-    blk = cv2.blur(cv2.medianBlur(np.ascontiguousarray(sub[:, c0:c1]), 3), (3, 3))
+    # (on an 8-bit copy scaled to the frame's top value: the 3x3 median is several times faster there)
+    top = float(sub[:, c0:c1].max()) + 1e-12
+    u8 = cv2.convertScaleAbs(np.ascontiguousarray(sub[:, c0:c1]), alpha=255.0 / top)
+    blk = cv2.blur(cv2.medianBlur(u8, 3), (3, 3)).astype(np.float32) * np.float32(top / 255.0)
     S = np.abs(blk[:, 4::2] - blk[:, :-4:2]).mean(axis=1)
     Ps, Ss = _smooth1(P), _smooth1(S)
     nb = max(4, Ps.size // 20)

@@ -204,6 +204,10 @@ def calibration(geom: TubeGeometry, mm_per_px: float | None, tube_outer_mm: floa
 
 #: Smoothing (px) applied before the horizontal gradient when tracking the walls.
 TRACK_SMOOTH_PX = 1.2
+_TRACK_KERNEL = np.exp(-0.5 * (np.arange(-4, 5) / TRACK_SMOOTH_PX) ** 2).astype(np.float32)
+_TRACK_KERNEL /= _TRACK_KERNEL.sum()
+_X1 = np.arange(-2.0, 3.0)
+_X2 = _X1 ** 2 - 2.0
 
 
 def _edge_peak(q: np.ndarray, lo: int, hi: int) -> tuple[float, float]:
@@ -218,8 +222,10 @@ def _edge_peak(q: np.ndarray, lo: int, hi: int) -> tuple[float, float]:
     if not (v[2] > v[1] and v[2] >= v[3]):
         return float("nan"), float("nan")
     if np.all(v > 0):
-        x = np.arange(-2.0, 3.0)
-        c2, c1, _ = np.polyfit(x, np.log(v), 2)
+        lv = np.log(v)
+        # least squares on x = -2..2 with the orthogonal polynomials x and x^2 - 2
+        c1 = float(lv @ _X1) / 10.0
+        c2 = float(lv @ _X2) / 14.0
         if c2 < 0:
             return i + float(np.clip(-c1 / (2 * c2), -0.5, 0.5)), math.sqrt(-1.0 / (2 * c2))
     return _subpix_peak(q, i), float("nan")
@@ -271,12 +277,14 @@ def track_tube(img: np.ndarray, ref: TubeGeometry, *, n_bands: int = 8,
         b = min(int(math.ceil(xr.max() + search_px)) + 5, W)
         if b - a < 8:
             return ref, dict(tube_tracked=False, tube_shift_px=0.0, tube_tilt_deg=ref.tilt_deg, blur_px=NAN_T)
-        strip = cv2.GaussianBlur(np.ascontiguousarray(img[:, a:b], dtype=np.float32), (0, 0), TRACK_SMOOTH_PX)
+        # every 2nd row, smoothed along the row only (the band's row-median does the vertical averaging)
+        strip = np.ascontiguousarray(img[::2, a:b], dtype=np.float32)
+        strip = cv2.sepFilter2D(strip, -1, _TRACK_KERNEL, np.ones(1, np.float32), borderType=cv2.BORDER_REPLICATE)
         gx = np.zeros_like(strip)
         gx[:, 1:] = (strip[:, 1:] - strip[:, :-1]) * sign  # at x - 1/2: one-pixel box, the least non-Gaussian
         xs = np.full(n_bands, np.nan)
         for k in range(n_bands):
-            q = np.median(gx[edges[k]:edges[k + 1]:2], axis=0)
+            q = np.median(gx[edges[k] // 2:(edges[k + 1] + 1) // 2], axis=0)
             c = xr[k] - a
             x, s = _edge_peak(q, int(math.floor(c - search_px)), int(math.ceil(c + search_px)) + 1)
             xs[k] = x + a - 0.5
