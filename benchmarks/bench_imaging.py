@@ -3,6 +3,7 @@
     nice -n 10 .venv/bin/python benchmarks/bench_imaging.py [--frames 24] [--repeats 3] [--styles-only]
     nice -n 10 .venv/bin/python benchmarks/bench_imaging.py --speed-only       # process CPU time, frames/s
     nice -n 10 .venv/bin/python benchmarks/bench_imaging.py --degradations     # hard-frame accuracy table
+    nice -n 10 .venv/bin/python benchmarks/bench_imaging.py --offsets          # bed-top offset: beads x defocus
 
 Prints markdown tables (copied into docs/imaging.md):
 1. frames/s for 1280x1024 8- and 16-bit PNG frames: decode only, detection
@@ -16,7 +17,8 @@ Prints markdown tables (copied into docs/imaging.md):
    tilt, JPEG): signed worst absolute error and displacement RMS against
    truth, and the flags raised, at 1280x1024 -- how much the accuracy
    depends on what the scene looks like.
-Times are medians over repeats; run on an otherwise idle machine.
+Times are medians over repeats of the CPU time of this process and its
+children (so the 2-process column is total CPU per frame, not wall time).
 """
 from __future__ import annotations
 
@@ -29,12 +31,20 @@ from pathlib import Path
 import numpy as np
 
 
+def _cpu():
+    """CPU seconds of this process and its finished children (the machine is shared: wall time is not ours)."""
+    import resource
+
+    c = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + c.ru_utime + c.ru_stime
+
+
 def _median_time(fn, repeats):
     ts = []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = _cpu()
         fn()
-        ts.append(time.perf_counter() - t)
+        ts.append(_cpu() - t)
     return statistics.median(ts)
 
 
@@ -45,7 +55,11 @@ def main():
     ap.add_argument("--styles-only", action="store_true")
     ap.add_argument("--speed-only", action="store_true")
     ap.add_argument("--degradations", action="store_true")
+    ap.add_argument("--offsets", action="store_true")
     a = ap.parse_args()
+    if a.offsets:
+        offsets()
+        return
     if a.styles_only:
         styles()
         return
@@ -254,6 +268,33 @@ def degradations(n=16, seed=4, options=None):
             e, s, ok = np.array(e), np.array(s), np.array(ok)
             cells += [f"{e.std():.3f}", f"{e.mean():+.3f}", f"{int((~ok).sum())}/{n}", f"{((e - e.mean()) / s).std():.2f}"]
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+
+
+def offsets(n=6, seed=4):
+    """Bed-top offset from the renderer's mean top-surface row, beads 8-30 px x defocus 0.5-1.5 px."""
+    from ftlab.imaging import synth
+    from ftlab.imaging.interfaces import measure_interfaces
+    from ftlab.imaging.io import decode
+    from ftlab.imaging.tube import detect_tube
+
+    blurs = (0.5, 1.0, 1.5)
+    print("\n| beads (px across) | " + " | ".join(f"defocus {b} px" for b in blurs) + " |")
+    print("|---" * (len(blurs) + 1) + "|")
+    for bead_px in (8, 14, 30):
+        cells = []
+        for blur in blurs:
+            cfg = synth.SceneConfig(image_size=(1280, 1024), mm_per_px=0.037, bead_mm=bead_px * 0.037,
+                                    noise=0.015, blur_px=blur)
+            scene = synth.make_scene(cfg, seed=seed, max_rise_px=8)
+            rng, walk = np.random.default_rng(seed + 1), np.random.default_rng(seed + 2)
+            geo, err = None, []
+            for _ in range(n):
+                img, tr = synth.render_frame(scene, walk.uniform(0, 6), walk.uniform(0, 4), rng=rng)
+                g = decode(img)[0]
+                geo = geo or detect_tube(g)
+                err.append(measure_interfaces(g, geo)["grain_row_px"] - tr["grain_row_px"])
+            cells.append(f"{np.mean(err):+.2f}")
+        print(f"| {bead_px} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":

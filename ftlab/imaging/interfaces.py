@@ -414,7 +414,7 @@ def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Mar
         # not back to the water's level (a dark band in front of the bed: debris, a crack, a bubble row)
         rb = int(round(out["grain_row_px"])) - ytop
         below = P[min(rb + 4, P.size - 1):min(rb + 12, P.size)]
-        if below.size and float(np.median(below)) - b_lvl > 0.6 * (w_lvl - b_lvl):
+        if below.size and float(np.median(below)) - b_lvl > 0.75 * (w_lvl - b_lvl):
             g.flags.append("occluded")
     if frac < opts.min_cols_frac and "no_bed_interface" not in g.flags:
         g.flags.append("few_columns")
