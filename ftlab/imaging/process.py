@@ -118,14 +118,7 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     """
     import pandas as pd
 
-    opts = options or DetectOptions()
-    if detect_kw:
-        from dataclasses import replace
-
-        bad = [k for k in detect_kw if k not in DetectOptions.__dataclass_fields__]
-        if bad:
-            raise InputError(f"process_frames: unknown option {bad[0]!r}")
-        opts = replace(opts, **detect_kw)
+    opts = _options(options, detect_kw)
     if not vertical_scale > 0:
         raise InputError(f"vertical_scale={vertical_scale}: expected a positive ratio")
     for flag, v in (("--h-grain0-mm", h_grain0_mm), ("--h-water0-mm", h_water0_mm)):
@@ -136,10 +129,42 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     log = None
     if temperature is not None:
         log = temperature if isinstance(temperature, pd.DataFrame) else read_temperature(temperature)
-    n = len(src)
-    # --- reference: the series' size is its frames' majority; its first readable frames give the tube ----
+    geom, shape = _reference(src, inner_cols, axis_col)
+    mpp, how = calibration(geom, mm_per_px, tube_outer_mm)
+    jobs = ((raw, reason, geom, opts, shape, track and inner_cols is None) for raw, reason in src.iter_raw())
+    df = _table(src, t, _measure_all(jobs, len(src), workers, progress))
+    _series_checks(df)
+    scale_v = mpp * vertical_scale / math.cos(math.atan(geom.slope))  # mm per image row along the tube axis
+    ref_frame = _heights(df, scale_v, h_grain0_mm, h_water0_mm)
+    if log is not None:
+        for c, v in temperature_at(log, df["time_s"].to_numpy()).items():
+            df[c] = v
+    df = df[COLUMNS + [c for c in df.columns if c not in COLUMNS]]
+    df.attrs.update(tube=geom.as_dict(), tilt_deg=geom.tilt_deg, mm_per_px=mpp, calibration=how,
+                    vertical_scale=vertical_scale, reference_frame=ref_frame,
+                    h_grain0_mm=h_grain0_mm, h_water0_mm=h_water0_mm,
+                    options={k: getattr(opts, k) for k in DetectOptions.__dataclass_fields__})
+    if segment:
+        _segment(df)
+    return df
+
+
+def _options(options, detect_kw) -> DetectOptions:
+    opts = options or DetectOptions()
+    if detect_kw:
+        from dataclasses import replace
+
+        bad = [k for k in detect_kw if k not in DetectOptions.__dataclass_fields__]
+        if bad:
+            raise InputError(f"process_frames: unknown option {bad[0]!r}")
+        opts = replace(opts, **detect_kw)
+    return opts
+
+
+def _reference(src, inner_cols, axis_col):
+    """The series' frame size (its frames' majority) and the tube found on the
+    median of its first three readable frames of that size (or set by hand)."""
     shape = src.majority_shape()
-    geom = None
     first_reason = ""
     ref_imgs = []
     for raw, reason in src.iter_raw():
@@ -155,15 +180,14 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
             break
     if not ref_imgs:
         raise InputError(f"{src.names[0]}: no frame of the series could be read ({first_reason})")
-    ref = np.median(np.stack(ref_imgs), axis=0) if len(ref_imgs) > 1 else ref_imgs[0]
     if inner_cols is not None:
-        geom = manual_tube(shape[1], shape[0], inner_cols, axis_col)
-    else:
-        geom = detect_tube(ref, name=src.names[0])
-    mpp, how = calibration(geom, mm_per_px, tube_outer_mm)
-    # --- every frame ----------------------------------------------------------------
-    track = track and inner_cols is None
-    jobs = ((raw, reason, geom, opts, shape, track) for raw, reason in src.iter_raw())
+        return manual_tube(shape[1], shape[0], inner_cols, axis_col), shape
+    ref = np.median(np.stack(ref_imgs), axis=0) if len(ref_imgs) > 1 else ref_imgs[0]
+    return detect_tube(ref, name=src.names[0]), shape
+
+
+def _measure_all(jobs, n, workers, progress):
+    """(result, reason) per frame, in order; in a process pool when workers > 1."""
     bar = _progress(n, progress)
     results = []
     if workers > 1:
@@ -182,6 +206,13 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
             results.append(_worker(j))
             bar.update(1)
     bar.close()
+    return results
+
+
+def _table(src, t, results):
+    """One row per frame; unreadable frames flagged with their reason."""
+    import pandas as pd
+
     rows = []
     for i, (res, why) in enumerate(results):
         row = dict(frame=i, file=src.names[i], time_s=float(t[i]))
@@ -198,10 +229,11 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     for c in ("grain_note", "water_note"):
         df[c] = df[c].fillna("").astype(str)
     df["tube_tracked"] = df["tube_tracked"].fillna(False).astype(bool)
-    _series_checks(df)
-    # --- heights --------------------------------------------------------------------
-    cos = math.cos(math.atan(geom.slope))
-    scale_v = mpp * vertical_scale / cos  # mm per image row along the tube axis
+    return df
+
+
+def _heights(df, scale_v, h_grain0_mm, h_water0_mm) -> dict:
+    """h_*_mm relative to the first good frame (or absolute), *_err_mm; the reference frames."""
     ref_frame = {}
     for name in ("grain", "water"):
         df[f"{name}_err_mm"] = df[f"{name}_err_px"] * scale_v
@@ -213,27 +245,21 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
             ref_frame[name] = k
             df[f"h_{name}_mm"] = (r0 - df[f"{name}_row_px"]) * scale_v + (h0 or 0.0)
         else:
-            warnings.warn(f"no frame has a good {name} interface; h_{name}_mm left empty", stacklevel=2)
+            warnings.warn(f"no frame has a good {name} interface; h_{name}_mm left empty", stacklevel=3)
             df[f"h_{name}_mm"] = np.nan
-    if log is not None:
-        for c, v in temperature_at(log, df["time_s"].to_numpy()).items():
-            df[c] = v
-    df = df[COLUMNS + [c for c in df.columns if c not in COLUMNS]]
-    df.attrs.update(tube=geom.as_dict(), tilt_deg=geom.tilt_deg, mm_per_px=mpp, calibration=how,
-                    vertical_scale=vertical_scale, reference_frame=ref_frame,
-                    h_grain0_mm=h_grain0_mm, h_water0_mm=h_water0_mm,
-                    options={k: getattr(opts, k) for k in DetectOptions.__dataclass_fields__})
-    if segment:
-        from ftlab.imaging.cycles import segment_cycles
+    return ref_frame
 
-        try:
-            cyc, phase, how_seg = segment_cycles(df)
-            df["cycle"] = cyc
-            df["phase"] = phase
-            df.attrs["segmentation"] = how_seg
-        except InputError as exc:
-            df.attrs["segmentation"] = f"none ({exc})"
-    return df
+
+def _segment(df):
+    from ftlab.imaging.cycles import segment_cycles
+
+    try:
+        cyc, phase, how_seg = segment_cycles(df)
+        df["cycle"] = cyc
+        df["phase"] = phase
+        df.attrs["segmentation"] = how_seg
+    except InputError as exc:
+        df.attrs["segmentation"] = f"none ({exc})"
 
 
 def _flag(df, mask, name, reason):
