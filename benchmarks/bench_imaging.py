@@ -209,9 +209,26 @@ def speed(n=12, repeats=5):
             t = time.process_time()
             process_frames(d, mm_per_px=0.025, fps=1, segment=False)
             ts.append((time.process_time() - t) / n)
-    m = statistics.median(ts)
-    print(f"decode + track + detect, 1 process, 1280x1024 8-bit: {1 / m:.1f} frames/s "
-          f"({m * 1e3:.1f} ms/frame process CPU, median of {repeats}; {platform.processor() or platform.machine()})")
+        nt = []
+        for _ in range(repeats):
+            t = time.process_time()
+            process_frames(d, mm_per_px=0.025, fps=1, segment=False, track=False)
+            nt.append((time.process_time() - t) / n)
+        from ftlab.imaging.interfaces import measure_interfaces
+        from ftlab.imaging.io import decode
+        from ftlab.imaging.tube import detect_tube, track_tube
+
+        raws = [q.read_bytes() for q in sorted(d.glob("*.png"))]
+        g = decode(raws[0])[0]
+        ref = detect_tube(g)
+        parts = {"decode": lambda: [decode(r) for r in raws], "track_tube": lambda: [track_tube(g, ref) for _ in raws],
+                 "measure_interfaces": lambda: [measure_interfaces(g, ref) for _ in raws]}
+        part_ms = {k: _median_time(f, repeats) / n * 1e3 for k, f in parts.items()}
+    m, mn = statistics.median(ts), statistics.median(nt)
+    cpu = platform.processor() or platform.machine()
+    print(f"decode + track + detect, 1 process, 1280x1024 8-bit: {1 / m:.1f} frames/s ({m * 1e3:.1f} ms/frame "
+          f"process CPU, median of {repeats}); with track=False: {1 / mn:.1f} frames/s ({mn * 1e3:.1f} ms); "
+          + ", ".join(f"{k} {v:.1f} ms" for k, v in part_ms.items()) + f"; {cpu}")
 
 
 #: Degradations of the hard-frame table (1280x1024, 0.037 mm/px: beads 13.5 px, as in the issue's frames).
