@@ -74,6 +74,16 @@ def test_hard_clear_frames_are_accepted_and_errors_calibrated():
         assert 0.6 < np.std(v) < 1.5, (key, np.std(v))
 
 
+def test_jpeg_blocks_and_hot_pixels_are_not_texture():
+    # JPEG q72 blocks, 3 % noise and 1e-3 hot pixels in clear water: nothing there is texture or an edge,
+    # so no frame may carry a texture note (let alone a flag), and the rows stay on the truth
+    frames, truth = _hard_series(6, 51, drift=0.0, noise=0.03, blur_px=1.0, jpeg_quality=72, hot_pixels=1e-3)
+    df = process_frames(frames, mm_per_px=MPP, fps=1.0, segment=False)
+    assert df.grain_ok.all() and df.water_ok.all()
+    assert not df.grain_note.str.contains("textured_water").any()
+    assert (df.grain_row_px - truth.grain_row_px).abs().max() < 0.3
+
+
 def test_tracking_follows_drift_and_roll():
     # the camera moves by shifts the test applies; the axis must follow within 0.05 px and the
     # tube's angle in the image is -roll (x = x0 - tan(roll) (y - yc) for a rolled camera)
