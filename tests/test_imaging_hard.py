@@ -215,6 +215,16 @@ def test_synth_refuses_bad_settings(tmp_path, capsys, args, what):
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
 
 
+def test_synth_out_that_is_a_file(tmp_path, capsys):
+    from ftlab.cli import main
+
+    f = tmp_path / "f"
+    f.write_text("x")
+    rc = main(["images", "synth", str(f), "--quiet", "--law", "loose", "--cycles", "1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "is a file" in err[0] and f.read_text() == "x"
+
+
 def test_cycles_options_agree_with_the_advice(tmp_path, capsys):
     from ftlab.cli import main
 

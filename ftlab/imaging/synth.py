@@ -695,7 +695,12 @@ def render_series(out_dir, eta_per_cycle: Sequence[float], *, frames_per_cycle: 
     max_rise = max(float(dh.max()) / mpp, 0.0) + 2.0
     scene = make_scene(cfg, seed=seed, max_rise_px=max_rise)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: is a file; give a folder for the frames")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{out}: cannot create the output folder ({exc.strerror or exc}); choose another") from None
     calib_path = out / "calibration.json"
     calib = {
         "mm_per_px": mpp,
@@ -714,7 +719,10 @@ def render_series(out_dir, eta_per_cycle: Sequence[float], *, frames_per_cycle: 
         "versions": versions(),
     }
     if calib_path.exists() and not overwrite:
-        old = json.loads(calib_path.read_text())
+        try:
+            old = json.loads(calib_path.read_text())
+        except (ValueError, OSError):
+            raise InputError(f"{calib_path}: unreadable; remove it or pass --force to render a new series") from None
         same = {k: old.get(k) for k in ("seed", "eta_per_cycle", "scene", "frames_per_cycle")} == \
                {k: calib[k] for k in ("seed", "eta_per_cycle", "scene", "frames_per_cycle")}
         if not same:
