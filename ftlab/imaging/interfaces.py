@@ -23,11 +23,22 @@ mean intensity (the meniscus is a dark band) and the mean absolute
 horizontal difference (the bead bed is the only textured region). Every
 threshold is relative to contrasts and noise measured in the same frame.
 Rows count from the top edge, pixel centres at integers.
+
+Flags (``*_flag``, ``*_ok`` False) say the value is wrong: occluded,
+ambiguous, cloudy ice, too few columns, low contrast, clipped. Notes
+(``*_note``) say the frame was hard (texture in the water, a missing cue,
+noise) while the value stands; the per-frame errors ``*_err_px``, propagated
+from the noise and its correlation measured in the frame, carry it.
+
+Stages (one function each, in data-flow order): :func:`_profiles` (coarse
+row profiles), :func:`_bed_coarse`, :func:`_meniscus_coarse`,
+:func:`_bed_fine`, :func:`_meniscus_fine`, :func:`_contact_lines`,
+:func:`_clarity`, :func:`_saturation`.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -178,11 +189,8 @@ class _Marks:
     """Reasons collected for one interface: flags (the value is wrong) and notes
     (the frame is hard; the error bar carries it)."""
 
-    flags: list = None
-    notes: list = None
-
-    def __post_init__(self):
-        self.flags, self.notes = [], []
+    flags: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
 
 
 @dataclass
