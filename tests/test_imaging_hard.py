@@ -244,21 +244,25 @@ def test_cycles_options_agree_with_the_advice(tmp_path, capsys):
 
 
 def test_every_images_option_has_help_and_default(capsys):
+    # every option of `images process|cycles|synth` has a help text, and the help shows the default of
+    # every option that has one (argparse's formatter fills '%(default)s' in from the parser itself)
     import argparse
 
     from ftlab.cli import main
+    from ftlab.imaging.cli import register
 
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    images = parser._subparsers._group_actions[0].choices["images"]
     for action in ("process", "cycles", "synth"):
+        sub = images._subparsers._group_actions[0].choices[action]
+        fmt = sub._get_formatter()
+        for a in sub._actions:
+            if not a.option_strings or a.dest == "help":
+                continue
+            assert a.help, (action, a.option_strings)
+            if a.default not in (None, False):
+                assert "%(default)" in fmt._get_help_string(a), (action, a.option_strings)
         with pytest.raises(SystemExit):
             main(["images", action, "--help"])
-        text = capsys.readouterr().out
-        parser = argparse.ArgumentParser()
-        from ftlab.imaging.cli import register
-
-        register(parser.add_subparsers())
-        sub = parser._subparsers._group_actions[0].choices["images"]._subparsers._group_actions[0].choices[action]
-        for a in sub._actions:
-            if a.option_strings and a.dest != "help":
-                assert a.help, (action, a.option_strings)
-                if a.default not in (None, False, argparse.SUPPRESS):
-                    assert "default" in text
+        assert "(default: " in capsys.readouterr().out

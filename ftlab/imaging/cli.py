@@ -4,11 +4,20 @@ from __future__ import annotations
 import argparse
 
 
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default, except where there is none (None, off)."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False or action.default is argparse.SUPPRESS:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("images", help="frames of the back-lit tube -> heights -> eta(n)")
     sub = p.add_subparsers(dest="images_command", metavar="ACTION")
 
-    fmt = argparse.ArgumentDefaultsHelpFormatter
+    fmt = _Help
     q = sub.add_parser("process", help="measure the bed top and meniscus in every frame -> heights.csv",
                        formatter_class=fmt)
     q.add_argument("frames", help="folder of PNG/TIFF frames (sorted by name; a multi-page TIFF gives one frame "
