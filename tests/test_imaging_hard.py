@@ -146,6 +146,21 @@ def test_something_in_front_of_the_bed_is_flagged():
     assert not m["grain_ok"]
 
 
+def test_frost_over_the_bed_is_flagged():
+    # frost specks on the outer glass (10 % of the silhouette) sit on the bed's top as often as in the water
+    # above it; the renders show they pull the bed top up by ~1 px, so the value is wrong and must be flagged
+    cfg = synth.SceneConfig(image_size=SIZE, mm_per_px=MPP, noise=0.015, blur_px=1.0, frost=0.1)
+    scene = synth.make_scene(cfg, seed=6, max_rise_px=2)
+    rng = np.random.default_rng(0)
+    geo = None
+    for k in range(3):
+        img, _ = synth.render_frame(scene, 0.5 * k, 0.0, rng=rng, frozen=True)
+        g = decode(img)[0]
+        geo = geo or detect_tube(g)
+        m = measure_interfaces(g, geo)
+        assert not m["grain_ok"] and ("cluttered" in m["grain_flag"] or "ambiguous_bed" in m["grain_flag"])
+
+
 # ---------------------------------------------------------------- TIFF stacks, odd sizes
 @pytest.mark.parametrize("bits", [8, 12, 16])
 def test_tiff_stack_gives_one_frame_per_page(tmp_path, bits):

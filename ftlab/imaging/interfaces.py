@@ -62,6 +62,7 @@ class DetectOptions:
     err_scale: float = 1.0  #: factor on the propagated standard errors (calibrated on renders, docs/imaging.md)
     grain_floor_col_px: float = 0.03  #: per-column error of the sub-pixel estimator on a noiseless edge (renders)
     water_floor_px: float = 0.008  #: apex error floor: near the axis every column has the same sub-pixel phase
+    max_clutter_frac: float = 0.05  #: flag 'cluttered' when more columns than this have an edge in the water just above the bed
     occluded_frac: float = 0.25  #: flag 'occluded' when more columns than this find an edge far above the bed
     min_cols_frac: float = 0.6  #: flag when fewer columns than this found the edge
     min_contrast: float = 0.12  #: flag when contrast / water level is below this
@@ -390,10 +391,25 @@ def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Mar
     sd, rho_v2, tau_h = _noise_stats(resp[:napr]) if napr > 1 else (1e-12, 0.0, 1.0)
     tau = max(opts.edge_frac * (w_lvl - b_lvl), opts.noise_k * sd)
     rows, curv, width, peak = _run(resp, napr, resp.shape[0], 1, tau, method=SUBPIXEL[opts.subpixel])
+    # clutter in the clear water just above the window (specks, frost, droplets): the share of columns with
+    # an edge there says how often such an edge also sits on the bed's top, where no test can tell it apart
+    out["grain_clutter_frac"] = float((resp[:napr] > tau).any(axis=0).mean()) if napr > 1 else NAN
+    if out["grain_clutter_frac"] > opts.max_clutter_frac:
+        g.flags.append("cluttered")
     ok = _robust(rows, floor=2.0, upper_only=True)
+    early_cols = np.isfinite(rows) & ~ok
+    early = float(early_cols.mean()) if ok.size else 0.0
+    if early_cols.any() and ok.sum() >= 3:
+        # a speck, droplet or bubble above the bed hid the bed's edge in these columns: look again below it,
+        # from the lowest row the robust test rejects, so the mean keeps the whole width
+        lim = float(np.min(rows[ok]))
+        sub = np.flatnonzero(early_cols)
+        r2, c2, w2, p2 = _run(resp[:, sub], int(max(napr, math.floor(lim))), resp.shape[0], 1, tau,
+                              method=SUBPIXEL[opts.subpixel])
+        rows[sub], curv[sub], width[sub] = r2, c2, w2
+        ok = _robust(rows, floor=2.0, upper_only=True)
     frac = float(ok.mean()) if ok.size else 0.0
     out["grain_cols_frac"] = frac
-    early = float((np.isfinite(rows) & ~ok).mean()) if ok.size else 0.0
     if early > opts.occluded_frac:
         # edges well above the bed in many columns: something in front of the bed (debris, a crack, a bubble)
         g.flags.append("occluded")
@@ -528,6 +544,14 @@ def _contact_lines(img, geom, opts, pr: _Profiles, men: _Men, tau, out):
 
 # ---------------- ice / clarity checks ---------------------------------------------
 def _clarity(pr: _Profiles, bed: _Bed, men: _Men, opts, g: _Marks):
+    """See below; also: texture in the water *and* disagreeing cues leave no
+    trustworthy bed top (dense frost or debris): ``ambiguous_bed``."""
+    _clarity_levels(pr, bed, men, opts, g)
+    if "cues_disagree" in g.notes and "textured_water" in g.notes:
+        g.flags.append("ambiguous_bed")
+
+
+def _clarity_levels(pr: _Profiles, bed: _Bed, men: _Men, opts, g: _Marks):
     """Between the meniscus and the bed: dim water is cloudy ice (its
     scattering moves the edge: a flag); texture there (bubbles, cracks,
     droplets) is a note, as the bed search judges its own columns."""
