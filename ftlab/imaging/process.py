@@ -8,13 +8,16 @@ when ``h_grain0_mm`` / ``h_water0_mm`` are given), the quality columns
 diagnostics (``grain_roughness_px``, ``grain_err_px``, ``grain_cols_frac``,
 ``grain_contrast``, ``water_err_px``, ``water_curvature``,
 ``water_contact_left_px``, ``water_contact_right_px``, ``water_contrast``,
-``axis_col_px``); with a temperature log also ``T_pile_C`` (``T_air_C``),
-and ``cycle``, ``phase`` when cycles can be segmented. The table's
-``attrs`` hold the tube geometry and calibration (also written to
-``heights.json`` by the CLI).
+``axis_col_px``), the notes ``grain_note, water_note`` (what made a frame
+hard without making its value wrong) and the tube tracked in each frame
+(``tube_tracked, tube_shift_px, tube_tilt_deg, blur_px``); with a
+temperature log also ``T_pile_C`` (``T_air_C``), and ``cycle``, ``phase``
+when cycles can be segmented. The table's ``attrs`` hold the reference tube
+geometry and calibration (also written to ``heights.json`` by the CLI).
 
-A frame that cannot be read, or whose size differs from the first, is a
-flagged row; the series goes on.
+A frame that cannot be read, or whose size differs from the series' (the
+size most of its frames have), is a flagged row naming why; the series goes
+on.
 """
 from __future__ import annotations
 
@@ -26,24 +29,30 @@ import numpy as np
 from ftlab.errors import InputError
 from ftlab.imaging.interfaces import DetectOptions, measure_interfaces
 from ftlab.imaging.io import decode, frame_times, open_frames, read_temperature, temperature_at
-from ftlab.imaging.tube import TubeGeometry, calibration, detect_tube, manual_tube
+from ftlab.imaging.tube import calibration, detect_tube, manual_tube, track_tube
 
 COLUMNS = ["frame", "file", "time_s", "grain_row_px", "water_row_px", "h_grain_mm", "h_water_mm",
            "frame_ok", "frame_flag", "grain_ok", "grain_flag", "water_ok", "water_flag",
            "grain_roughness_px", "grain_err_px", "grain_cols_frac", "grain_contrast",
            "water_err_px", "water_curvature", "water_contact_left_px", "water_contact_right_px",
-           "water_contrast", "axis_col_px"]
+           "water_contrast", "axis_col_px", "grain_note", "water_note",
+           "tube_tracked", "tube_shift_px", "tube_tilt_deg", "blur_px", "grain_err_mm", "water_err_mm", "grain_clutter_frac"]
 
 
 def _worker(args):
-    raw, reason, geom, opts, shape = args
+    raw, reason, geom, opts, shape, track = args
     img, why = (None, reason) if reason else decode(raw)
     if img is None:
         return None, why
     if shape is not None and img.shape != shape:
-        return None, f"size {img.shape[1]}x{img.shape[0]} differs from the series' {shape[1]}x{shape[0]}"
+        return None, (f"size {img.shape[1]}x{img.shape[0]} differs from the series' {shape[1]}x{shape[0]} "
+                      "(the size most of its frames have)")
     try:
-        return measure_interfaces(img, geom, opts), ""
+        if track:
+            geom, info = track_tube(img, geom)
+        else:
+            info = dict(tube_tracked=False, tube_shift_px=0.0, tube_tilt_deg=geom.tilt_deg, blur_px=float("nan"))
+        return {**measure_interfaces(img, geom, opts), **info}, ""
     except (ValueError, IndexError, ArithmeticError, np.linalg.LinAlgError) as exc:
         # one odd frame must not stop the series: it becomes a flagged row
         return None, f"detector error: {type(exc).__name__}: {exc}"
@@ -63,7 +72,8 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
                    inner_cols: tuple[float, float] | None = None, axis_col: float | None = None,
                    vertical_scale: float = 1.0, h_grain0_mm: float | None = None,
                    h_water0_mm: float | None = None, options: DetectOptions | None = None,
-                   segment: bool = True, workers: int = 1, progress: bool = False, **detect_kw):
+                   segment: bool = True, workers: int = 1, progress: bool = False, track: bool = True,
+                   **detect_kw):
     """Measure both interfaces in every frame of a series.
 
     Parameters
@@ -96,6 +106,9 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
         Processes decoding and measuring frames in parallel.
     progress : bool
         tqdm bar on stderr.
+    track : bool
+        Re-locate the tube's outer walls in every frame (camera drift and
+        roll; :func:`ftlab.imaging.tube.track_tube`); off with a hand-set tube.
 
     Returns
     -------
@@ -105,14 +118,7 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     """
     import pandas as pd
 
-    opts = options or DetectOptions()
-    if detect_kw:
-        from dataclasses import replace
-
-        bad = [k for k in detect_kw if k not in DetectOptions.__dataclass_fields__]
-        if bad:
-            raise InputError(f"process_frames: unknown option {bad[0]!r}")
-        opts = replace(opts, **detect_kw)
+    opts = _options(options, detect_kw)
     if not vertical_scale > 0:
         raise InputError(f"vertical_scale={vertical_scale}: expected a positive ratio")
     for flag, v in (("--h-grain0-mm", h_grain0_mm), ("--h-water0-mm", h_water0_mm)):
@@ -123,10 +129,42 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     log = None
     if temperature is not None:
         log = temperature if isinstance(temperature, pd.DataFrame) else read_temperature(temperature)
-    n = len(src)
-    # --- reference: the first readable frame(s) give the tube -----------------
-    geom = None
-    shape = None
+    geom, shape = _reference(src, inner_cols, axis_col)
+    mpp, how = calibration(geom, mm_per_px, tube_outer_mm)
+    jobs = ((raw, reason, geom, opts, shape, track and inner_cols is None) for raw, reason in src.iter_raw())
+    df = _table(src, t, _measure_all(jobs, len(src), workers, progress))
+    _series_checks(df)
+    scale_v = mpp * vertical_scale / math.cos(math.atan(geom.slope))  # mm per image row along the tube axis
+    ref_frame = _heights(df, scale_v, h_grain0_mm, h_water0_mm)
+    if log is not None:
+        for c, v in temperature_at(log, df["time_s"].to_numpy()).items():
+            df[c] = v
+    df = df[COLUMNS + [c for c in df.columns if c not in COLUMNS]]
+    df.attrs.update(tube=geom.as_dict(), tilt_deg=geom.tilt_deg, mm_per_px=mpp, calibration=how,
+                    vertical_scale=vertical_scale, reference_frame=ref_frame,
+                    h_grain0_mm=h_grain0_mm, h_water0_mm=h_water0_mm,
+                    options={k: getattr(opts, k) for k in DetectOptions.__dataclass_fields__})
+    if segment:
+        _segment(df)
+    return df
+
+
+def _options(options, detect_kw) -> DetectOptions:
+    opts = options or DetectOptions()
+    if detect_kw:
+        from dataclasses import replace
+
+        bad = [k for k in detect_kw if k not in DetectOptions.__dataclass_fields__]
+        if bad:
+            raise InputError(f"process_frames: unknown option {bad[0]!r}")
+        opts = replace(opts, **detect_kw)
+    return opts
+
+
+def _reference(src, inner_cols, axis_col):
+    """The series' frame size (its frames' majority) and the tube found on the
+    median of its first three readable frames of that size (or set by hand)."""
+    shape = src.majority_shape()
     first_reason = ""
     ref_imgs = []
     for raw, reason in src.iter_raw():
@@ -142,14 +180,14 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
             break
     if not ref_imgs:
         raise InputError(f"{src.names[0]}: no frame of the series could be read ({first_reason})")
-    ref = np.median(np.stack(ref_imgs), axis=0) if len(ref_imgs) > 1 else ref_imgs[0]
     if inner_cols is not None:
-        geom = manual_tube(shape[1], shape[0], inner_cols, axis_col)
-    else:
-        geom = detect_tube(ref, name=src.names[0])
-    mpp, how = calibration(geom, mm_per_px, tube_outer_mm)
-    # --- every frame ----------------------------------------------------------------
-    jobs = ((raw, reason, geom, opts, shape) for raw, reason in src.iter_raw())
+        return manual_tube(shape[1], shape[0], inner_cols, axis_col), shape
+    ref = np.median(np.stack(ref_imgs), axis=0) if len(ref_imgs) > 1 else ref_imgs[0]
+    return detect_tube(ref, name=src.names[0]), shape
+
+
+def _measure_all(jobs, n, workers, progress):
+    """(result, reason) per frame, in order; in a process pool when workers > 1."""
     bar = _progress(n, progress)
     results = []
     if workers > 1:
@@ -168,6 +206,13 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
             results.append(_worker(j))
             bar.update(1)
     bar.close()
+    return results
+
+
+def _table(src, t, results):
+    """One row per frame; unreadable frames flagged with their reason."""
+    import pandas as pd
+
     rows = []
     for i, (res, why) in enumerate(results):
         row = dict(frame=i, file=src.names[i], time_s=float(t[i]))
@@ -181,11 +226,17 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     for c in COLUMNS:
         if c not in df:
             df[c] = np.nan
-    _series_checks(df)
-    # --- heights --------------------------------------------------------------------
-    cos = math.cos(math.atan(geom.slope))
-    scale_v = mpp * vertical_scale / cos  # mm per image row along the tube axis
+    for c in ("grain_note", "water_note"):
+        df[c] = df[c].fillna("").astype(str)
+    df["tube_tracked"] = df["tube_tracked"].fillna(False).astype(bool)
+    return df
+
+
+def _heights(df, scale_v, h_grain0_mm, h_water0_mm) -> dict:
+    """h_*_mm relative to the first good frame (or absolute), *_err_mm; the reference frames."""
     ref_frame = {}
+    for name in ("grain", "water"):
+        df[f"{name}_err_mm"] = df[f"{name}_err_px"] * scale_v
     for name, h0 in (("grain", h_grain0_mm), ("water", h_water0_mm)):
         good = df[f"{name}_ok"].astype(bool) & df[f"{name}_row_px"].notna()
         if good.any():
@@ -194,27 +245,21 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
             ref_frame[name] = k
             df[f"h_{name}_mm"] = (r0 - df[f"{name}_row_px"]) * scale_v + (h0 or 0.0)
         else:
-            warnings.warn(f"no frame has a good {name} interface; h_{name}_mm left empty", stacklevel=2)
+            warnings.warn(f"no frame has a good {name} interface; h_{name}_mm left empty", stacklevel=3)
             df[f"h_{name}_mm"] = np.nan
-    if log is not None:
-        for c, v in temperature_at(log, df["time_s"].to_numpy()).items():
-            df[c] = v
-    df = df[COLUMNS + [c for c in df.columns if c not in COLUMNS]]
-    df.attrs.update(tube=geom.as_dict(), tilt_deg=geom.tilt_deg, mm_per_px=mpp, calibration=how,
-                    vertical_scale=vertical_scale, reference_frame=ref_frame,
-                    h_grain0_mm=h_grain0_mm, h_water0_mm=h_water0_mm,
-                    options={k: getattr(opts, k) for k in DetectOptions.__dataclass_fields__})
-    if segment:
-        from ftlab.imaging.cycles import segment_cycles
+    return ref_frame
 
-        try:
-            cyc, phase, how_seg = segment_cycles(df)
-            df["cycle"] = cyc
-            df["phase"] = phase
-            df.attrs["segmentation"] = how_seg
-        except InputError as exc:
-            df.attrs["segmentation"] = f"none ({exc})"
-    return df
+
+def _segment(df):
+    from ftlab.imaging.cycles import segment_cycles
+
+    try:
+        cyc, phase, how_seg = segment_cycles(df)
+        df["cycle"] = cyc
+        df["phase"] = phase
+        df.attrs["segmentation"] = how_seg
+    except InputError as exc:
+        df.attrs["segmentation"] = f"none ({exc})"
 
 
 def _flag(df, mask, name, reason):

@@ -200,3 +200,124 @@ def calibration(geom: TubeGeometry, mm_per_px: float | None, tube_outer_mm: floa
             raise InputError(f"--tube-outer-mm {tube_outer_mm}: expected a positive diameter")
         return float(tube_outer_mm) / geom.outer_width_px, f"tube outer diameter {tube_outer_mm:g} mm"
     raise InputError("calibration missing: give --mm-per-px V or --tube-outer-mm D (the tube's outer diameter)")
+
+
+#: Smoothing (px) applied before the horizontal gradient when tracking the walls.
+TRACK_SMOOTH_PX = 1.2
+_TRACK_KERNEL = np.exp(-0.5 * (np.arange(-4, 5) / TRACK_SMOOTH_PX) ** 2).astype(np.float32)
+_TRACK_KERNEL /= _TRACK_KERNEL.sum()
+_X1 = np.arange(-2.0, 3.0)
+_X2 = _X1 ** 2 - 2.0
+
+
+def _edge_peak(q: np.ndarray, lo: int, hi: int) -> tuple[float, float]:
+    """Sub-pixel position and Gaussian sigma of the largest peak of q[lo:hi]:
+    a least-squares parabola through the logarithms of the five samples
+    around it (NaN sigma when they are not all positive)."""
+    lo, hi = max(lo, 2), min(hi, q.size - 2)
+    if hi - lo < 3:
+        return float("nan"), float("nan")
+    i = lo + int(np.argmax(q[lo:hi]))
+    v = q[i - 2:i + 3].astype(np.float64)
+    if not (v[2] > v[1] and v[2] >= v[3]):
+        return float("nan"), float("nan")
+    if np.all(v > 0):
+        lv = np.log(v)
+        # least squares on x = -2..2 with the orthogonal polynomials x and x^2 - 2
+        c1 = float(lv @ _X1) / 10.0
+        c2 = float(lv @ _X2) / 14.0
+        if c2 < 0:
+            return i + float(np.clip(-c1 / (2 * c2), -0.5, 0.5)), math.sqrt(-1.0 / (2 * c2))
+    return _subpix_peak(q, i), float("nan")
+
+
+def track_tube(img: np.ndarray, ref: TubeGeometry, *, n_bands: int = 8,
+               search_px: float = 6.0) -> tuple[TubeGeometry, dict]:
+    """Re-locate the tube in one frame near a reference geometry (camera drift, roll).
+
+    The two outer wall edges (the silhouette, undistorted by refraction) are
+    found in ``n_bands`` bands of rows as the peak of the row-median
+    horizontal gradient within ``search_px`` of the reference lines, and
+    fitted with two lines of one common slope. The inner edges move with
+    their wall. The edge's Gaussian width gives the frame's blur: a blurred
+    step seen through the tracking filter has sigma^2 = blur^2 + 1.2^2 (the
+    smoothing) + 1/12 (the one-pixel difference) + 1/12 (the pixel's area).
+
+    Parameters
+    ----------
+    img : ndarray (H, W)
+        Grey frame.
+    ref : TubeGeometry
+        The series' geometry (from :func:`detect_tube`).
+    n_bands, search_px : int, float
+        Bands of rows; how far (px) an edge may have moved from ``ref``.
+
+    Returns
+    -------
+    geom : TubeGeometry
+        This frame's geometry; ``ref`` itself when fewer than 3 bands found
+        both edges consistently.
+    info : dict
+        ``tube_tracked`` (bool), ``tube_shift_px`` (axis shift from ``ref`` at
+        the middle row, px, + right), ``tube_tilt_deg`` (the tube's angle in
+        this frame), ``blur_px`` (Gaussian sigma of the optics, px; NaN if the
+        edge is too sharp or too noisy to tell).
+    """
+    import cv2
+
+    H, W = img.shape
+    yc = ref.yc
+    edges = np.linspace(0, H, n_bands + 1).astype(int)
+    yb = 0.5 * (edges[:-1] + edges[1:] - 1)
+    pos = {}
+    sig = []
+    for side, sign in (("outer_left", -1.0), ("outer_right", 1.0)):
+        xr = ref.col(side, yb)
+        a = max(int(math.floor(xr.min() - search_px)) - 4, 0)
+        b = min(int(math.ceil(xr.max() + search_px)) + 5, W)
+        if b - a < 8:
+            return ref, dict(tube_tracked=False, tube_shift_px=0.0, tube_tilt_deg=ref.tilt_deg, blur_px=NAN_T)
+        # every 2nd row, smoothed along the row only (the band's row-median does the vertical averaging)
+        strip = np.ascontiguousarray(img[::2, a:b], dtype=np.float32)
+        strip = cv2.sepFilter2D(strip, -1, _TRACK_KERNEL, np.ones(1, np.float32), borderType=cv2.BORDER_REPLICATE)
+        gx = np.zeros_like(strip)
+        gx[:, 1:] = (strip[:, 1:] - strip[:, :-1]) * sign  # at x - 1/2: one-pixel box, the least non-Gaussian
+        xs = np.full(n_bands, np.nan)
+        for k in range(n_bands):
+            q = np.median(gx[edges[k] // 2:(edges[k + 1] + 1) // 2], axis=0)
+            c = xr[k] - a
+            x, s = _edge_peak(q, int(math.floor(c - search_px)), int(math.ceil(c + search_px)) + 1)
+            xs[k] = x + a - 0.5
+            sig.append(s)
+        pos[side] = xs
+    ok = np.isfinite(pos["outer_left"]) & np.isfinite(pos["outer_right"])
+    if ok.sum() < 3:
+        return ref, dict(tube_tracked=False, tube_shift_px=0.0, tube_tilt_deg=ref.tilt_deg, blur_px=NAN_T)
+    ys = yb - yc
+    keep = ok.copy()
+    for _ in range(2):
+        L, R, y = pos["outer_left"][keep], pos["outer_right"][keep], ys[keep]
+        dy = y - y.mean()
+        slope = float((dy @ (L - L.mean()) + dy @ (R - R.mean())) / (2 * (dy @ dy) + 1e-12))
+        res = np.maximum(np.abs(pos["outer_left"] - L.mean() - slope * (ys - y.mean())),
+                         np.abs(pos["outer_right"] - R.mean() - slope * (ys - y.mean())))
+        new = ok & (res < max(1.0, 3 * 1.4826 * float(np.median(res[keep]))))
+        if new.sum() < 3 or np.array_equal(new, keep):
+            break
+        keep = new
+    l0 = float(np.mean(pos["outer_left"][keep] - slope * ys[keep]))
+    r0 = float(np.mean(pos["outer_right"][keep] - slope * ys[keep]))
+    if abs(math.degrees(math.atan(slope)) - ref.tilt_deg) > 0.5 or abs(0.5 * (l0 + r0) - 0.5 * (ref.outer_left + ref.outer_right)) > search_px:
+        return ref, dict(tube_tracked=False, tube_shift_px=0.0, tube_tilt_deg=ref.tilt_deg, blur_px=NAN_T)
+    dl, dr = l0 - ref.outer_left, r0 - ref.outer_right
+    geom = TubeGeometry(l0, r0, ref.inner_left + dl, ref.inner_right + dr, slope, yc, ref.edge_strength)
+    s = np.asarray(sig, float)
+    s = s[np.isfinite(s)]
+    blur = NAN_T
+    if s.size >= 3:
+        b2 = float(np.median(s)) ** 2 - TRACK_SMOOTH_PX ** 2 - 1.0 / 6.0
+        blur = math.sqrt(b2) if b2 > 0 else 0.0
+    return geom, dict(tube_tracked=True, tube_shift_px=0.5 * (dl + dr), tube_tilt_deg=geom.tilt_deg, blur_px=blur)
+
+
+NAN_T = float("nan")
