@@ -39,8 +39,8 @@ from ftlab.errors import FtlabError, InputError
 from ftlab.provenance import atomic_write_text, sha256, versions, write_json
 from ftlab.reference import MEHTA_FITS
 from ftlab.report.inputs import need
+from ftlab.resources import scene_path
 
-REPO = Path(__file__).resolve().parents[2]
 SEED = 20130601  # the recorded seed of the sample frame series
 
 #: The two sample series: name -> Mehta parameters rendered (paper, experiment).
@@ -58,7 +58,7 @@ class DemoConfig:
     frames_per_cycle : frames rendered per cycle.
     seed : seed of the rendering (series i uses seed + i).
     render : extra keyword arguments of ``render_series`` (e.g. frame size).
-    scenes : simulation scenes, start -> path (relative to the repository).
+    scenes : simulation scenes, start -> shipped scene (``scenes/NAME.toml``, package data).
     scene_overrides : TOML keys set on each scene before it runs
         (``{"table.key": value}``), e.g. fewer cycles in ``--quick``.
     """
@@ -371,10 +371,7 @@ def run_demo(out, *, quick: bool = False, quiet: bool = False, reduced: bool = F
             _tiny_scene(scene, f"tiny_{start}", int(cfg.scenes[start][len(TINY):]))
             text = scene.read_text()
         else:
-            src = REPO / cfg.scenes[start]
-            if not src.is_file():
-                raise InputError(f"{src}: the demo's {start} scene is not there; the quick scenes ship in the "
-                                 "repository's scenes/ folder (a checkout installed with `pip install -e .`)")
+            src = scene_path(cfg.scenes[start])  # package data: a checkout or an installed wheel
             text = _scene_with(src, cfg.scene_overrides)
         run = out / "simulation" / start
 
