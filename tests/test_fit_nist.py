@@ -2,7 +2,7 @@
 
 References: the certified values, certified standard deviations and
 certified residual sums of squares in the headers of
-shared/data/nist_strd/*.dat (NIST/ITL StRD; parsed here, not hard-coded).
+tests/data/nist_strd/*.dat (NIST/ITL StRD; parsed here, not hard-coded).
 NIST's standard deviations use the residual SD sqrt(RSS / (n - p)), which
 is what lmfit's covariance scaling by the reduced chi-square gives.
 """
@@ -74,11 +74,8 @@ def lre(found, cert):
 
 
 @pytest.fixture(scope="module")
-def nist_dir(shared_dir):
-    d = shared_dir / "data" / "nist_strd"
-    if not d.is_dir():
-        pytest.skip(f"{d} not found")
-    return d
+def nist_dir(data_dir):
+    return data_dir / "nist_strd"  # copies of the NIST files, tests/data/README.md
 
 
 # --- the saturating exponential = Mehta with delta_eta tied to eta_inf --------

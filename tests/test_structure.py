@@ -280,9 +280,9 @@ def test_dump_any_column_order(tmp_path, pile):
     np.testing.assert_array_equal(a.positions, P[::-1])
 
 
-def test_shared_lammps_dump(shared_dir):
+def test_shared_lammps_dump(data_dir):
     # the LAMMPS peer's settled pile: 1850 grains of d = 1 mm in a 10 mm tube
-    pk = read_packing(shared_dir / "bench/freeze_thaw_lammps/dense_pour/settled_mu0_N1850.dump",
+    pk = read_packing(data_dir / "lammps/settled_mu0_N1850.dump",
                       cylinder_radius=0.005, z_bottom=0.0)
     assert pk.positions.shape == (1850, 3) and (pk.radii == 0.0005).all()
     assert (pk.ids == np.arange(1, 1851)).all()
