@@ -316,7 +316,6 @@ def _slab(Ps, nc, never, center, lo, hi, geo):
     clipped cell, the balls centred on its vertices through its point (the only
     places a grain cutting the cell can be) lie within lo <= z <= hi. Returns vol, faces, flags, built, certain.
     """
-    from ftlab.structure import _clip as K
     from ftlab.structure._delaunay import circumcenters, delaunay_volumes
 
     engine = geo["engine"]
@@ -381,10 +380,9 @@ def _voro_box(P, box, periodic=False):
 
     ``periodic``: a bool or one per axis; non-periodic faces are walls (voro++'s
     wall ids -1..-6 = x lo, x hi, y lo, y hi, z lo, z hi)."""
-    try:
-        import pyvoro2
-    except ImportError:
-        raise InputError("engine='voro++' needs the optional pyvoro2 package (pip install pyvoro2)") from None
+    from ftlab._optional import require
+
+    pyvoro2 = require("pyvoro2", "engine='voro++' (--engine voro++)")
     bounds = ((box[0], box[1]), (box[2], box[3]), (box[4], box[5]))
     per = (periodic,) * 3 if isinstance(periodic, bool) else tuple(periodic)
     dom = pyvoro2.OrthorhombicCell(bounds, per) if any(per) else pyvoro2.Box(bounds)

@@ -298,14 +298,15 @@ def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int | None = 
     """
     from tqdm.auto import tqdm
 
+    from ftlab._optional import require
+
     out = Path(out)
     runs = prepare(spec, out)
     _validate_scenes(runs, spec.runner)
     todo = [(p, d) for p, d in runs if _read_status(d).get("state") != "done"]
     own_client = None
     if scheduler is not None and client is None:
-        from distributed import Client
-
+        Client = require("distributed", f"--scheduler {scheduler}").Client
         try:
             client = own_client = Client(scheduler, timeout="20s")
         except OSError as exc:
@@ -319,7 +320,7 @@ def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int | None = 
                disable=quiet, file=None)
     try:
         if todo and client is not None:
-            from distributed import as_completed
+            as_completed = require("distributed", "a sweep on a dask client").as_completed
 
             futs = {client.submit(_execute, str(d), spec.runner, threads, pure=False): (p, d) for p, d in todo}
             for fut in as_completed(futs):
