@@ -254,6 +254,6 @@ def _series_checks(df, min_rel_contrast: dict | None = None):
 def _progress(n, on):
     import sys
 
-    from tqdm import tqdm
+    from tqdm.auto import tqdm
 
     return tqdm(total=n, desc="frames", file=sys.stderr, disable=not on)

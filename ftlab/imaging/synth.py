@@ -608,7 +608,7 @@ def render_series(out_dir, eta_per_cycle: Sequence[float], *, frames_per_cycle: 
     truth_rows, paths = [], []
     it = range(len(frames))
     if progress:
-        from tqdm import tqdm
+        from tqdm.auto import tqdm
         it = tqdm(it, desc="render", file=__import__("sys").stderr)
     for i in it:
         fr = frames.iloc[i]

@@ -865,7 +865,7 @@ class Engine:
             self._check(0, initial=True)
         bar = None
         if progress:
-            from tqdm import tqdm
+            from tqdm.auto import tqdm
 
             bar = tqdm(total=nsteps, desc=desc, unit="step", unit_scale=True, leave=False,
                        mininterval=1.0)

@@ -126,7 +126,7 @@ def settle(engine, scene: Scene, *, max_time: float, chunk: int, threshold: floa
     ke = ke_per_grain(engine, scene)
     bar = None
     if not quiet:
-        from tqdm import tqdm
+        from tqdm.auto import tqdm
 
         bar = tqdm(total=int(math.ceil(max_time / engine.params.dt)), desc=desc, unit="step",
                    unit_scale=True, file=sys.stderr, mininterval=1.0)
