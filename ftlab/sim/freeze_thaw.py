@@ -67,7 +67,7 @@ class FreezeThawConfig:
     """
 
     cycles: int = 20                    # freeze–thaw cycles after the initial pile (cycle 0)
-    pile: str = ""                      # start from this snapshot (.npz), relative to the scene file; "" = prepare one
+    pile: str = ""                      # start from this pile (ftlab .npz, LAMMPS/LIGGGHTS dump, .gz, extended XYZ), relative to the scene file; "" = prepare one
     dilation: float = 1.10              # linear growth factor of void radii at full freeze (1.03 = +9.3 % volume; see docs/reproduction.md for why 1.10)
     void_radius_fraction: float = 1.0   # void radius / largest radius that fits in its pore
     void_min_radius: float = 0.05       # d; smaller voids are dropped
@@ -91,6 +91,7 @@ class FreezeThawConfig:
     settle_max_steps: int = 100000      # give up settling after this many steps (flagged in cycles.csv)
     bulk_margin: float = 2.0            # d; bulk Voronoi cells are this far from wall, bottom and top
     write_cells: bool = True            # write RUN/voronoi/cells_NNN.csv every cycle
+    write_frozen: bool = False          # write RUN/snapshots/frozen_NNN.npz (grains + voids at full dilation) every cycle
     threads: int = 0                    # numba threads (0 = numba's default); results depend on it
 
     @classmethod
@@ -302,6 +303,7 @@ def run_cycle(state, scene, cfg, *, threads=None):
         if cfg.hold_steps:
             eng.run(cfg.hold_steps)
         H_hold = top_height(eng.state, R)
+        frozen = eng.state.copy() if cfg.write_frozen else None
         ov_hold = eng.max_overlap(kind=GRAIN)
         t_freeze = _time.perf_counter() - t1
         t2 = _time.perf_counter()
@@ -341,6 +343,7 @@ def run_cycle(state, scene, cfg, *, threads=None):
         "t_thaw_s": t_thaw, "t_settle_s": t_settle, "steps_void": int(steps_void),
         "list_builds_void": int(eng.stats["list_builds"]),
         "list_builds_settle": int(eng2.stats["list_builds"]),
+        "frozen_state": frozen,  # popped by the caller: not a cycles.csv column
     }
     return out, info
 
@@ -446,7 +449,7 @@ def run_protocol(scene_path, out_dir, resume: bool = False, quiet: bool = False)
 
 
 def _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads):
-    from ftlab.sim.io import load_snapshot, save_snapshot
+    from ftlab.sim.io import load_snapshot, read_pile, save_snapshot
 
     out = Path(out_dir)
     toml = resolved_toml(scene, cfg)
@@ -495,8 +498,7 @@ def _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads):
             p = Path(cfg.pile)
             if not p.is_absolute():
                 p = Path(scene_path).parent / p
-            st, _ = load_snapshot(p)
-            st = st.select(st.kind == 0)
+            st = read_pile(p, scene)
             pile_steps = 0
         else:
             from ftlab.sim.pile import make_pile
@@ -522,7 +524,7 @@ def _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads):
     done = int(rows[-1]["cycle"])
     bar = None
     if not quiet and done < cfg.cycles:
-        from tqdm import tqdm
+        from tqdm.auto import tqdm
 
         bar = tqdm(total=cfg.cycles, initial=done, desc=f"freeze-thaw {scene.name}", unit="cycle",
                    file=sys.stderr)
@@ -534,6 +536,10 @@ def _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads):
             cc = _time.process_time()
             st, _ = load_snapshot(out / "snapshots" / f"cycle_{n - 1:03d}.npz")
             st2, info = run_cycle(st, scene, cfg, threads=threads)
+            if info.get("frozen_state") is not None:
+                save_snapshot(out / "snapshots" / f"frozen_{n:03d}.npz", info["frozen_state"],
+                              extra={"cycle": n, "phase": "frozen"})
+            info.pop("frozen_state", None)
             t1 = _time.perf_counter()
             row, cells = measure(st2, scene, cfg)
             info["t_measure_s"] = _time.perf_counter() - t1

@@ -84,32 +84,112 @@ def load_snapshot(path: str | os.PathLike) -> tuple[State, dict]:
     return State(**kw), extra
 
 
+#: extended XYZ species of each particle kind (0 grain, 1 void)
+SPECIES = ("G", "V")
+
+
+def _species(kind):
+    return [SPECIES[k] if 0 <= k < len(SPECIES) else f"K{k}" for k in kind]
+
+
 def write_xyz(path: str | os.PathLike, state: State, *, fmt: str = "lammps") -> None:
-    """Text export of positions, radii, kinds, velocities.
+    """Text export of positions, radii, kinds, velocities (lengths in m).
 
     ``fmt="lammps"``: a LAMMPS text dump (``ITEM: ATOMS id type x y z radius
     vx vy vz``; type = kind + 1), read by OVITO, ParaView and `ftlab voronoi`.
-    ``fmt="xyz"``: extended XYZ with ``Properties=species:S:1:pos:R:3:radius:R:1:velo:R:3``.
-    Lengths in m.
+    ``fmt="xyz"``: extended XYZ with
+    ``Properties=species:S:1:pos:R:3:radius:R:1:velo:R:3:id:I:1:kind:I:1``
+    (species G = grain, V = void), read back by :func:`read_state`.
     """
+    from ftlab.dump import dump_text, xyz_text
+
     s = state
-    lo = s.pos.min(axis=0) - s.radius.max() if s.n else np.zeros(3)
-    hi = s.pos.max(axis=0) + s.radius.max() if s.n else np.ones(3)
-    cols = np.column_stack([s.pos, s.radius, s.vel])
     if fmt == "lammps":
-        out = [f"ITEM: TIMESTEP\n{s.step}\nITEM: NUMBER OF ATOMS\n{s.n}\nITEM: BOX BOUNDS ff ff ff\n"]
-        out += [f"{lo[c]:.10g} {hi[c]:.10g}\n" for c in range(3)]
-        out.append("ITEM: ATOMS id type x y z radius vx vy vz\n")
-        out += [f"{i} {k + 1} " + " ".join(f"{v:.10g}" for v in row) + "\n"
-                for i, k, row in zip(s.id, s.kind, cols)]
+        text = dump_text(s.id, s.kind + 1, s.pos, s.radius, vel=s.vel, timestep=s.step)
     elif fmt == "xyz":
-        L = hi - lo
-        out = [f"{s.n}\n", f'Lattice="{L[0]:.10g} 0 0 0 {L[1]:.10g} 0 0 0 {L[2]:.10g}" '
-               f'Origin="{lo[0]:.10g} {lo[1]:.10g} {lo[2]:.10g}" '
-               f"Properties=species:S:1:pos:R:3:radius:R:1:velo:R:3 Time={s.time:.10g}\n"]
-        names = ("G", "V", "K2", "K3")
-        out += [f"{names[k] if k < 4 else 'K' + str(k)} " + " ".join(f"{v:.10g}" for v in row) + "\n"
-                for k, row in zip(s.kind, cols)]
+        text = xyz_text(_species(s.kind), s.pos, s.radius, ids=s.id, kinds=s.kind, vel=s.vel,
+                        comment={"Time": float(s.time), "Step": int(s.step)})
     else:
         raise InputError(f"write_xyz: fmt {fmt!r}, expected 'lammps' or 'xyz'")
-    atomic_write_text(path, "".join(out))
+    atomic_write_text(path, text)
+
+
+def read_state(path: str | os.PathLike, *, density: float = 2500.0, frame: int | None = None) -> State:
+    """A State from any particle file ftlab reads: an ftlab snapshot
+    (``.npz``), a LAMMPS/LIGGGHTS text dump (plain or gzipped, one frame or
+    several) or an extended XYZ file (ftlab's export).
+
+    Parameters
+    ----------
+    path : str or Path
+        Lengths in m (SI), velocities in m/s, angular velocities in rad/s.
+    density : float
+        Grain density (kg/m^3) for files without a ``mass`` column.
+    frame : int, optional
+        Frame of a multi-frame file (0-based, negative from the end);
+        default the last, with a warning when there are several.
+
+    Returns
+    -------
+    State
+        Particles in id order; kind from a ``kind`` column or the XYZ
+        species (V = void), else 0 (grains); velocities and angular
+        velocities where the file has ``vx vy vz`` / ``omegax omegay
+        omegaz``, else zero; contact histories empty (a dump has none);
+        ``step`` 0.
+
+    Raises
+    ------
+    InputError
+        An unreadable file, missing columns, duplicate ids, a frame out of range.
+    """
+    from ftlab.dump import read_frame
+
+    p = Path(path)
+    if p.suffix.lower() == ".npz":
+        return load_snapshot(p)[0]
+    fr = read_frame(p, frame)
+    if fr.n == 0:
+        raise InputError(f"{p}: frame {fr.index} holds no atoms")
+    order = np.argsort(fr.ids(), kind="stable")
+    pos, rad = fr.positions()[order], fr.radii()[order]
+    if not (rad > 0).all():
+        raise InputError(f"{p}: every radius must be > 0 (m); found {rad.min():g}")
+    if fr.has("kind"):
+        kind = fr.col("kind").astype(np.int64)[order]
+    elif fr.species is not None:
+        kind = (fr.species == SPECIES[1]).astype(np.int64)[order]
+    else:
+        kind = 0
+    vel, om = fr.vectors(("vx", "vy", "vz")), fr.vectors(("omegax", "omegay", "omegaz"))
+    st = State.spheres(pos, rad, density, kind=kind, vel=None if vel is None else vel[order],
+                       omega=None if om is None else om[order])
+    if fr.has("mass"):
+        st.mass[:] = fr.col("mass")[order]
+        st.inertia[:] = 0.4 * st.mass * rad**2
+    st.id[:] = fr.ids()[order]
+    return st  # step 0: a dump's timestep counts another program's steps
+
+
+def read_pile(path: str | os.PathLike, scene) -> State:
+    """The grains of a starting pile (``freeze_thaw.pile``): an ftlab snapshot,
+    a LAMMPS/LIGGGHTS dump or an extended XYZ file (:func:`read_state`),
+    grains only (kind 0), masses from the scene's grain density where the
+    file has none.
+
+    Raises
+    ------
+    InputError
+        The file's grain radii are not the scene's (``grains.diameter`` / 2,
+        within 5 %): a dump in other length units, or the wrong pile.
+    """
+    st = read_state(path, density=scene.grains.density)
+    st = st.select(st.kind == 0)
+    if st.n == 0:
+        raise InputError(f"{path}: no grains (kind 0) in the pile")
+    r = float(np.median(st.radius))
+    want = 0.5 * scene.grains.diameter
+    if abs(r / want - 1.0) > 0.05:
+        raise InputError(f"{path}: the pile's median grain radius is {r:.6g} m, the scene's is {want:.6g} m "
+                         "(grains.diameter / 2); convert the file to metres or set grains.diameter")
+    return st

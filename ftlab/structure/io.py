@@ -47,7 +47,8 @@ def _crop(ids, pos, rad, z_range, path):
 
 
 def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_bottom: float | None = None,
-                 z_top: float | None = None, center=None, periodic: bool = False, types=None) -> Packing:
+                 z_top: float | None = None, center=None, periodic: bool = False, types=None,
+                 frame: int | None = None) -> Packing:
     """Read a packing and build its container.
 
     Parameters
@@ -61,9 +62,10 @@ def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_
         ``ftlab sim run`` lays out RUN/scene.toml and RUN/snapshots/) or a plain npz with ``pos`` or
         ``positions`` and ``radius``/``radii``/``diameter``.
         ``.csv``: columns x, y, z and radius (or diameter), optional id.
-        Anything else: a LAMMPS/LIGGGHTS text dump (``ITEM: ATOMS ...`` with
-        x y z (or xu yu zu) and radius or diameter in any column order; the
-        last frame is read).
+        ``.xyz``/``.extxyz``: extended XYZ (ftlab's export: voids, kind 1,
+        dropped). Anything else: a LAMMPS/LIGGGHTS text dump, plain or
+        gzipped (``ITEM: ATOMS ...`` with x y z (or xu yu zu, xs ys zs) and
+        radius or diameter in any column order), one frame or several.
     cylinder_radius : float, optional
         Tube radius; overrides what the file says. Needed for a dump or CSV
         (a dump's box is not a tube) unless ``periodic``.
@@ -73,6 +75,9 @@ def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_
     z_bottom, z_top : float, optional
         Floor and lid heights; default: the file's (snapshot), else the lowest
         grain bottom min(z - r) and an open top.
+    frame : int, optional
+        Frame of a multi-frame dump or XYZ file (0-based, negative from the
+        end); default the last, with a warning when there are several.
     center : (x, y), optional
         Tube axis; default: the snapshot's, the middle of a dump's x-y box, or (0, 0).
     periodic : bool
@@ -95,7 +100,7 @@ def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_
         ids, pos, rad, typ = _read_csv(path)
         ids, pos, rad = _keep_types(ids, pos, rad, typ, types, path)
     else:
-        ids, pos, rad, box, pbc, typ = _read_dump(path)
+        ids, pos, rad, box, pbc, typ = _read_dump(path, frame)
         ids, pos, rad = _keep_types(ids, pos, rad, typ, types, path)
         if cylinder_radius is None and any(pbc):
             periodic = True
@@ -258,69 +263,16 @@ def _read_csv(path):
     return ids, np.ascontiguousarray(pos), rad, typ
 
 
-def _read_dump(path):
-    """Last frame of a LAMMPS/LIGGGHTS text dump."""
-    with open(path, "r", errors="replace") as f:
-        lines = f.read().splitlines()
-    starts = [i for i, ln in enumerate(lines) if ln.startswith("ITEM: TIMESTEP")]
-    if not starts:
-        raise InputError(f"{path}: not a LAMMPS/LIGGGHTS text dump (no 'ITEM: TIMESTEP' line)")
-    frame = lines[starts[-1]:]
-    box = None
-    pbc = (False, False, False)
-    n = None
-    header = None
-    body_at = None
-    for i, ln in enumerate(frame):
-        if ln.startswith("ITEM: NUMBER OF ATOMS"):
-            try:
-                n = int(frame[i + 1].split()[0])
-            except (IndexError, ValueError):
-                raise InputError(f"{path}: bad 'ITEM: NUMBER OF ATOMS' line") from None
-        elif ln.startswith("ITEM: BOX BOUNDS"):
-            flags = ln.split()[3:]
-            try:
-                box = tuple(tuple(float(v) for v in frame[i + 1 + c].split()[:2]) for c in range(3))
-            except (IndexError, ValueError):
-                raise InputError(f"{path}: bad box bounds under 'ITEM: BOX BOUNDS'") from None
-            if len(flags) >= 3:
-                pbc = tuple(fl == "pp" for fl in flags[-3:])
-        elif ln.startswith("ITEM: ATOMS"):
-            header = ln.split()[2:]
-            body_at = i + 1
-            break
-    if header is None or n is None:
-        raise InputError(f"{path}: dump frame lacks 'ITEM: NUMBER OF ATOMS' or 'ITEM: ATOMS' lines")
-    col = {h: k for k, h in enumerate(header)}
-    xyz = None
-    for names in (("x", "y", "z"), ("xu", "yu", "zu"), ("xs", "ys", "zs")):
-        if all(c in col for c in names):
-            xyz = names
-            break
-    if xyz is None:
-        raise InputError(f"{path}: ITEM: ATOMS has no x y z columns; columns found: {' '.join(header)}")
-    if "radius" in col:
-        rcol, rfac = col["radius"], 1.0
-    elif "diameter" in col:
-        rcol, rfac = col["diameter"], 0.5
-    else:
-        raise InputError(f"{path}: ITEM: ATOMS has no 'radius' or 'diameter' column; columns found: {' '.join(header)}")
-    try:
-        data = np.loadtxt(frame[body_at:body_at + n], ndmin=2)
-    except ValueError as exc:
-        raise InputError(f"{path}: unreadable atom line in the last frame ({exc})") from None
-    if data.shape[0] != n or data.shape[1] < len(header):
-        raise InputError(f"{path}: expected {n} atom lines of {len(header)} columns, got {data.shape}")
-    pos = data[:, [col[c] for c in xyz]]
-    if xyz[0] == "xs":
-        if box is None:
-            raise InputError(f"{path}: scaled coordinates (xs ys zs) need the box bounds")
-        lo = np.array([b[0] for b in box])
-        hi = np.array([b[1] for b in box])
-        pos = lo + pos * (hi - lo)
-    rad = rfac * data[:, rcol]
-    ids = data[:, col["id"]].astype(np.int64) if "id" in col else np.arange(n)
-    typ = data[:, col["type"]].astype(np.int64) if "type" in col else None
+def _read_dump(path, frame=None):
+    """One frame of a LAMMPS/LIGGGHTS dump or an extended XYZ file, rows sorted by id."""
+    from ftlab.dump import read_frame
+
+    fr = read_frame(path, frame)
+    ids, pos, rad = fr.ids(), fr.positions(), fr.radii()
+    typ = fr.col("type").astype(np.int64) if fr.has("type") else None
+    if fr.has("kind") and typ is None:  # ftlab's extended XYZ: kind 0 = grain
+        keep = fr.col("kind") == 0
+        ids, pos, rad = ids[keep], pos[keep], rad[keep]
     order = np.argsort(ids, kind="stable")
-    return (ids[order], np.ascontiguousarray(pos[order]), rad[order], box, pbc,
+    return (ids[order], np.ascontiguousarray(pos[order]), rad[order], fr.box, fr.pbc,
             None if typ is None else typ[order])
