@@ -73,6 +73,7 @@ class ParamReport:
 
     @property
     def tied(self) -> bool:
+        """Whether the parameter is tied to an expression of the others."""
         return self.expr is not None
 
     def __getitem__(self, key):  # report.params["tau"]["value"] works too
@@ -122,6 +123,10 @@ class FitReport:
     free_fit : FitReport | None
         For an unidentifiable fit: the law's own (meaningless) optimum, kept
         for inspection only.
+    result : lmfit.model.ModelResult | None
+        lmfit's own result of the fit (``result.params``, ``result.covar``,
+        ``result.fit_report()``, ``result.plot()``, ``result.conf_interval()``);
+        for the constant model, the result of the law's free fit.
     """
 
     law: str
@@ -148,9 +153,19 @@ class FitReport:
     free_fit: "FitReport | None" = None
     label: str | None = None
     _func: object = None  # callable(n, **values) giving the reported model
+    result: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def _result(self):  # the name the fitting core sets
+        return self.result
+
+    @_result.setter
+    def _result(self, value):
+        self.result = value
 
     @property
     def values(self) -> dict:
+        """Parameter name -> value (None where not estimated)."""
         return {k: p.value for k, p in self.params.items()}
 
     def eval(self, x):

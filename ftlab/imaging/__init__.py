@@ -15,18 +15,26 @@ Data flow (one module per step):
 """
 from __future__ import annotations
 
-__all__ = ["process_frames", "cycles_from_heights"]
+from importlib import import_module
+
+#: public name -> module; loaded on first use (PEP 562), the real functions
+#: with their own signatures and docstrings
+_WHERE = {
+    "process_frames": "ftlab.imaging.process",
+    "cycles_from_heights": "ftlab.imaging.cycles",
+    "render_series": "ftlab.imaging.synth",
+}
+
+__all__ = list(_WHERE)
 
 
-def process_frames(frames, **kw):
-    """See :func:`ftlab.imaging.process.process_frames`."""
-    from ftlab.imaging.process import process_frames as f
+def __getattr__(name):
+    if name in _WHERE:
+        value = getattr(import_module(_WHERE[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'ftlab.imaging' has no attribute {name!r}")
 
-    return f(frames, **kw)
 
-
-def cycles_from_heights(heights_df, **kw):
-    """See :func:`ftlab.imaging.cycles.cycles_from_heights`."""
-    from ftlab.imaging.cycles import cycles_from_heights as f
-
-    return f(heights_df, **kw)
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
