@@ -2,7 +2,6 @@
 argparse at import time; the fitting stack is imported by the handler)."""
 from __future__ import annotations
 
-import argparse
 
 LAW_CHOICES = ("mehta", "kww", "nowak", "all")
 
@@ -12,9 +11,18 @@ laws:
   kww    eta_inf - delta_eta*exp(-(n/tau)**beta)        (stretched exponential)
   nowak  eta_inf - delta_eta/(1 + B*ln(1 + n/tau))      (Nowak et al. 1998)
 
+tables: any CSV; the chain's own need no flags:
+  eta.csv (ftlab images cycles)     y = eta, sigma = eta_err
+  RUN/cycles.csv or RUN             y = eta_height (the bed-height packing
+                                    fraction, the observable the camera has)
+  ENSEMBLE/ensemble.csv or ENSEMBLE y = eta_height_mean, sigma = eta_height_sem,
+                                    one fit per scene
+  ENSEMBLE/realisations.csv         y = eta_height, all realisations pooled per scene
+
 columns: x is --x-col (default 'n' if present, else 'cycle'); y is --y-col
-(default 'eta'); sigma (weights 1/sigma) is --sigma-col, and 'eta_err' is used
-automatically when y is 'eta' and that column exists (--sigma-col none: unweighted).
+(default: the first of eta, eta_height_mean, eta_height, eta_bulk_mean, eta_bulk
+present); sigma (weights 1/sigma) is --sigma-col, used automatically: eta_err
+for y = eta, <col>_sem for y = <col>_mean (--sigma-col none: unweighted).
 
 identifiability: when an F-test does not reject a constant (p >= 0.05) the
 law's tau means nothing: 'identifiable: false', a warning naming tau, and the
@@ -23,28 +31,36 @@ constant model (eta_inf = weighted mean) is reported.
 examples:
   ftlab fit sample_data/eta_loose.csv --law all --plot fit_loose.png
   ftlab fit sample_data/eta_dense.csv --json --conf
+  ftlab fit RUN                       # RUN/cycles.csv, eta_height
+  ftlab fit RUN --y-col eta_bulk      # the bulk Voronoi packing fraction instead
   ftlab fit data.csv --x-col x --y-col y --tie delta_eta=eta_inf   # y = b1*(1-exp(-x/tau))
   ftlab fit sample_data/eta_loose.csv sample_data/eta_dense.csv --share eta_inf --plot both.png
 """
 
 
 def register(subparsers) -> None:
+    """Add ``ftlab fit`` to the ``ftlab`` command."""
+    from ftlab.clihelp import HelpFormatter
+
     p = subparsers.add_parser(
         "fit",
         help="fit compaction laws (Mehta, KWW, Nowak) to eta(n) tables",
         description="Fit compaction laws to one or more eta(n) tables (CSV with a header row).\n"
         "Several tables with --share P: one global fit sharing P, tested against separate fits.",
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
-    p.add_argument("tables", nargs="+", metavar="TABLE.csv", help="eta(n) table(s)")
+    p.add_argument("tables", nargs="+", metavar="TABLE.csv",
+                   help="eta(n) table(s): CSV files, run folders, ensemble folders")
     p.add_argument("--x-col", default=None, help="x column (default: n if present, else cycle)")
-    p.add_argument("--y-col", default="eta", help="y column (default: eta)")
+    p.add_argument("--y-col", default=None,
+                   help="y column (default: the first of eta, eta_height_mean, eta_height, eta_bulk_mean, "
+                   "eta_bulk present)")
     p.add_argument(
         "--sigma-col",
         default=None,
-        help="one-sigma error column, weights 1/sigma (default: eta_err when y is eta and it "
-        "exists; 'none' for unweighted)",
+        help="one-sigma error column, weights 1/sigma (default: eta_err for y eta, <col>_sem for "
+        "y <col>_mean, when present; 'none' for unweighted)",
     )
     p.add_argument("--law", default="mehta", choices=LAW_CHOICES,
                    help="law to fit; 'all' fits every law and ranks them by AIC/BIC (default: mehta)")
@@ -116,30 +132,33 @@ def _save(fig, path):
 
 def run(args) -> int:
     import json
-    import os
     import sys
 
     from ftlab.errors import InputError
-    from ftlab.fit import compare_laws, fit_global, fit_law, read_series
+    from ftlab.fit import compare_laws, fit_global, fit_law
+    from ftlab.fit.io import read_tables
 
     fix = _pairs(args.fix, "fix", True)
     tie = _pairs(args.tie, "tie", False)
     init = _pairs(args.init, "init", True)
     if args.plot:
         _check_plot_path(args.plot)
-    data, labels = [], []
+    data, labels, tables, ycols = [], [], [], []
     for t in args.tables:
-        data.append(read_series(t, x_col=args.x_col, y_col=args.y_col, sigma_col=args.sigma_col))
-        labels.append(os.path.splitext(os.path.basename(t))[0])
+        for lab, series, ycol in read_tables(t, x_col=args.x_col, y_col=args.y_col, sigma_col=args.sigma_col):
+            data.append(series)
+            labels.append(lab)
+            tables.append(t)
+            ycols.append(ycol)
     if len(set(labels)) < len(labels):
-        labels = list(args.tables)
+        labels = [f"{t}:{lab}" if ":" in lab else str(t) for t, lab in zip(tables, labels)]
     xlabel = args.x_col or "cycle n"
-    ylabel = args.y_col if args.y_col != "eta" else r"packing fraction $\eta$"
+    ylabel = ycols[0] if args.y_col and args.y_col != "eta" else r"packing fraction $\eta$"
     out = sys.stdout
 
     if args.share:
-        if len(args.tables) < 2:
-            raise InputError("--share needs at least two tables (one global fit over several series)")
+        if len(data) < 2:
+            raise InputError("--share needs at least two tables (or an ensemble table of several scenes): one global fit over several series")
         if args.law == "all":
             raise InputError("--share with --law all is not supported; choose one law")
         if init:
@@ -149,7 +168,8 @@ def run(args) -> int:
         rep = fit_global(data, law=args.law, share=args.share, labels=labels, fix=fix, tie=tie,
                          absolute_sigma=args.absolute_sigma)
         d = rep.to_dict()
-        d["tables"] = list(args.tables)
+        d["tables"] = [str(t) for t in tables]
+        d["y_cols"] = ycols
         if args.json:
             print(json.dumps(d, indent=2), file=out)
         else:
@@ -163,7 +183,7 @@ def run(args) -> int:
         return 0
 
     results = []
-    for (x, y, s), lab, table in zip(data, labels, args.tables):
+    for (x, y, s), lab, table in zip(data, labels, tables):
         if args.law == "all":
             if init:
                 raise InputError("--init is not supported with --law all (parameters differ between laws)")
@@ -180,9 +200,11 @@ def run(args) -> int:
             results.append((table, [r]))
 
     objs = []
-    for table, reps in results:
+    for (table, reps), ycol, lab in zip(results, ycols, labels):
         d = reps[0].to_dict()
-        d["table"] = table
+        d["table"] = str(table)
+        d["series"] = lab
+        d["y_col"] = ycol
         if args.law == "all":
             d["ranking"] = _ranking(reps)
             d["fits"] = [r.to_dict() for r in reps]
@@ -191,8 +213,8 @@ def run(args) -> int:
         print(json.dumps(objs[0] if len(objs) == 1 else {"fits": objs}, indent=2), file=out)
     else:
         blocks = []
-        for table, reps in results:
-            text = []
+        for (table, reps), ycol, lab in zip(results, ycols, labels):
+            text = [f"{lab}: y = {ycol}"]
             if args.law == "all":
                 text.append(_ranking_table(table, reps))
             text += [r.table() for r in reps]

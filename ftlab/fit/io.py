@@ -1,7 +1,16 @@
-"""Reading one eta(n) series from a CSV table, with one-line errors."""
+"""Reading eta(n) series from the chain's tables, with one-line errors.
+
+Each table ftlab writes fits without flags: the imaging chain's ``eta.csv``
+(``eta`` with ``eta_err``), a simulation's ``cycles.csv`` or its run folder
+(``eta_height``, the packing fraction from the bed height, the observable
+the camera has too), an ensemble folder or its ``ensemble.csv``
+(``eta_height_mean`` with ``eta_height_sem``, one series per scene) and
+``realisations.csv`` (``eta_height`` of every realisation, pooled per scene).
+"""
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
 
@@ -9,27 +18,111 @@ from ftlab.errors import InputError
 
 #: x columns tried in order when none is named
 X_DEFAULTS = ("n", "cycle")
+#: y columns tried in order when none is named (see the module docstring)
+Y_DEFAULTS = ("eta", "eta_height_mean", "eta_height", "eta_bulk_mean", "eta_bulk")
 #: sigma column used automatically for y_col == "eta"
 SIGMA_DEFAULT = "eta_err"
 
 
-def read_series(path, x_col=None, y_col="eta", sigma_col=None):
+def resolve_table(path) -> Path:
+    """The table behind ``path``: itself for a file, ``ensemble.csv`` for an
+    ensemble folder (it holds ``ensemble.csv`` and ``realisations.csv``),
+    ``cycles.csv`` for a run folder.
+
+    Raises
+    ------
+    InputError
+        A missing path, or a folder that is neither.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"{p}: file not found")
+    if not p.is_dir():
+        return p
+    if (p / "ensemble.csv").is_file() and (p / "realisations.csv").is_file():
+        return p / "ensemble.csv"
+    if (p / "cycles.csv").is_file():
+        return p / "cycles.csv"
+    raise InputError(f"{p}: is a directory, expected a CSV table, a run folder (cycles.csv) or an ensemble "
+                     "folder (ensemble.csv and realisations.csv)")
+
+
+def auto_columns(columns, y_col=None, sigma_col=None):
+    """The (y, sigma) columns used for a table with ``columns``.
+
+    ``y_col`` None: the first of :data:`Y_DEFAULTS` present. ``sigma_col``
+    None: ``eta_err`` for y ``eta``, ``<base>_sem`` for y ``<base>_mean``
+    (the standard error of an ensemble mean), when present; ``"none"``: no
+    weights. Returns ``(y_col, sigma_col, sigma_is_automatic)``; y is None
+    when no default column is present.
+    """
+    cols = list(columns)
+    if y_col is None:
+        y_col = next((c for c in Y_DEFAULTS if c in cols), None)
+    auto = False
+    if sigma_col is None and y_col is not None:
+        cand = SIGMA_DEFAULT if y_col == "eta" else (y_col[:-5] + "_sem" if y_col.endswith("_mean") else None)
+        if cand in cols:
+            sigma_col, auto = cand, True
+    if sigma_col is not None and str(sigma_col).lower() == "none":
+        sigma_col = None
+    return y_col, sigma_col, auto
+
+
+def read_tables(path, x_col=None, y_col=None, sigma_col=None):
+    """Every series in a table: one per scene of an ensemble table, else one.
+
+    Parameters
+    ----------
+    path, x_col, y_col, sigma_col
+        As :func:`read_series`.
+
+    Returns
+    -------
+    list of (label, (x, y, sigma), y_col)
+        ``label`` is the table's name, with ``:scene`` for ensemble tables.
+    """
+    import pandas as pd
+
+    table = resolve_table(path)
+    label = table.parent.name if table.name in ("cycles.csv", "ensemble.csv") else table.stem
+    try:
+        head = pd.read_csv(table, dtype=str, keep_default_na=False)
+    except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError):
+        head = None  # read_series names the problem
+    scenes = []
+    if head is not None and "scene" in [c.strip() for c in head.columns]:
+        head.columns = [c.strip() for c in head.columns]
+        scenes = list(dict.fromkeys(s.strip() for s in head["scene"]))
+    y_used = auto_columns([] if head is None else [c.strip() for c in head.columns], y_col, sigma_col)[0]
+    if len(scenes) > 1:
+        return [(f"{label}:{sc}", read_series(table, x_col, y_col, sigma_col, scene=sc), y_used) for sc in scenes]
+    return [(label, read_series(table, x_col, y_col, sigma_col), y_used)]
+
+
+def read_series(path, x_col=None, y_col=None, sigma_col=None, scene=None):
     """Read (x, y, sigma) from a CSV table (header row, comma-separated).
 
     Parameters
     ----------
     path : str or os.PathLike
         CSV file, e.g. the output of ``ftlab images cycles`` (columns
-        ``cycle, time_s, h_grain_mm, eta, eta_err``) or a simulation's
-        ``cycles.csv`` (``cycle, eta_bulk, ...``).
+        ``cycle, time_s, h_grain_mm, eta, eta_err``), a simulation's
+        ``cycles.csv`` (``cycle, eta_bulk, eta_height, ...``) or its run
+        folder, an ensemble folder or its ``ensemble.csv`` /
+        ``realisations.csv``.
     x_col : str, optional
         Independent variable; default ``n`` if present, else ``cycle``.
-    y_col : str
-        Response column (default ``eta``).
+    y_col : str, optional
+        Response column; default the first present of ``eta``,
+        ``eta_height_mean``, ``eta_height``, ``eta_bulk_mean``, ``eta_bulk``.
     sigma_col : str, optional
-        One-sigma errors of y.  Default: ``eta_err`` when ``y_col`` is
-        ``eta`` and that column exists, else no weights.  Pass ``"none"`` to
-        switch the automatic choice off.
+        One-sigma errors of y.  Default: ``eta_err`` for y ``eta``,
+        ``<base>_sem`` for y ``<base>_mean``, when that column exists, else
+        no weights.  Pass ``"none"`` to switch the automatic choice off.
+    scene : str, optional
+        Rows of this scene only (tables with a ``scene`` column); needed
+        when the table holds several.
 
     Returns
     -------
@@ -46,11 +139,7 @@ def read_series(path, x_col=None, y_col="eta", sigma_col=None):
     """
     import pandas as pd
 
-    p = os.fspath(path)
-    if not os.path.exists(p):
-        raise InputError(f"{p}: file not found")
-    if os.path.isdir(p):
-        raise InputError(f"{p}: is a directory, expected a CSV table")
+    p = os.fspath(resolve_table(path))
     try:
         df = pd.read_csv(p, dtype=str, keep_default_na=False, skipinitialspace=True)
     except pd.errors.EmptyDataError:
@@ -68,11 +157,18 @@ def read_series(path, x_col=None, y_col="eta", sigma_col=None):
                 f"{p}: no x column: neither 'n' nor 'cycle' is present (choose one with "
                 f"--x-col); columns found: {found}"
             )
-    auto_sigma = False
-    if sigma_col is None and y_col == "eta" and SIGMA_DEFAULT in cols:
-        sigma_col, auto_sigma = SIGMA_DEFAULT, True
-    if sigma_col is not None and str(sigma_col).lower() == "none":
-        sigma_col = None
+    y_col, sigma_col, auto_sigma = auto_columns(cols, y_col, sigma_col)
+    if y_col is None:
+        raise InputError(f"{p}: column 'eta' is missing; columns found: {found}; the y column is the first of "
+                         f"{', '.join(Y_DEFAULTS)} present, or the one named with --y-col")
+    if "scene" in cols:
+        names = list(dict.fromkeys(v.strip() for v in df["scene"]))
+        if scene is None and len(names) > 1:
+            raise InputError(f"{p}: holds scenes {', '.join(names)}; choose one (scene=...)")
+        if scene is not None:
+            if scene not in names:
+                raise InputError(f"{p}: no rows of scene '{scene}'; scenes found: {', '.join(names)}")
+            df = df[df["scene"].str.strip() == scene]
     for c in (x_col, y_col, sigma_col):
         if c is not None and c not in cols:
             raise InputError(f"{p}: column '{c}' is missing; columns found: {found}")
