@@ -112,7 +112,8 @@ def read_series(path, x_col=None, y_col=None, sigma_col=None, scene=None):
         folder, an ensemble folder or its ``ensemble.csv`` /
         ``realisations.csv``.
     x_col : str, optional
-        Independent variable; default ``n`` if present, else ``cycle``.
+        Independent variable; default ``n`` if present, else ``cycle``
+        (``cycle`` in ensemble tables, whose ``n`` counts realisations).
     y_col : str, optional
         Response column; default the first present of ``eta``,
         ``eta_height_mean``, ``eta_height``, ``eta_bulk_mean``, ``eta_bulk``.
@@ -150,6 +151,8 @@ def read_series(path, x_col=None, y_col=None, sigma_col=None, scene=None):
     df.columns = [str(c).strip() for c in df.columns]
     cols = list(df.columns)
     found = ", ".join(cols) if cols else "(none)"
+    if x_col is None and "scene" in cols and "cycle" in cols:
+        x_col = "cycle"  # ensemble tables: their 'n' counts realisations
     if x_col is None:
         x_col = next((c for c in X_DEFAULTS if c in cols), None)
         if x_col is None:
