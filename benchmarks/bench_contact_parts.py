@@ -41,7 +41,7 @@ def main(argv=None):
     import ftlab.sim._contacts as KC
     from ftlab.sim.engine import Engine
     from ftlab.sim.scene import load_scene
-    from lammps_io import read_dump
+    from ftlab.sim.io import read_state
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dump")
@@ -52,7 +52,7 @@ def main(argv=None):
     if a.threads > numba.config.NUMBA_NUM_THREADS:
         raise SystemExit(f"bench_contact_parts: --threads {a.threads} needs NUMBA_NUM_THREADS >= {a.threads}")
 
-    st = read_dump(a.dump)
+    st = read_state(a.dump)
     sc = load_scene(REPO / "scenes" / "bench_pour.toml")
     e = Engine(st, sc.engine_params(), threads=a.threads, sort_every=1000, contact_list=True)
     e.run(200)   # sorted into cell order at the start, lists built

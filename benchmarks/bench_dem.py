@@ -41,7 +41,7 @@ REPO = HERE.parent
 LMP_DIR = REPO.parent / "shared" / "bench" / "lammps"
 sys.path.insert(0, str(HERE))
 
-from lammps_io import read_dump  # noqa: E402
+from ftlab.sim.io import read_state  # noqa: E402
 
 
 def cpu() -> str:
@@ -102,10 +102,10 @@ def ftlab_run_on(state_path: Path, nsteps: int, threads: int, base=None,
     code = f"""
 import sys, time
 sys.path.insert(0, {str(HERE)!r})
-from lammps_io import read_dump
+from ftlab.sim.io import read_state
 from ftlab.sim.scene import load_scene
 from ftlab.sim.engine import Engine
-st = read_dump({str(state_path)!r})
+st = read_state({str(state_path)!r})
 sc = load_scene({str(REPO / 'scenes' / 'bench_pour.toml')!r})
 e = Engine(st, sc.engine_params(), threads={threads}, sort_every=1000,  # as LAMMPS's atom sort
            contact_list={bool(contact_list)})
@@ -122,7 +122,7 @@ print(w / ({nsteps} * st.n))
 def make_scaled(dump: Path, n: int, out: Path) -> Path:
     """A pile of n grains in the same tube: the lowest n grains of the
     settled pile, or copies of it stacked (shifted up by its height)."""
-    st = read_dump(dump)
+    st = read_state(dump)
     z = st.pos[:, 2]
     H = float((z + st.radius).max())
     reps = int(np.ceil(n / st.n))

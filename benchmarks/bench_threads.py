@@ -26,10 +26,10 @@ REPO = HERE.parent
 CODE = """
 import sys, time
 sys.path.insert(0, {here!r})
-from lammps_io import read_dump
+from ftlab.sim.io import read_state
 from ftlab.sim.scene import load_scene
 from ftlab.sim.engine import Engine
-st = read_dump({dump!r})
+st = read_state({dump!r})
 e = Engine(st, load_scene({scene!r}).engine_params(), threads={t}, sort_every={sort})
 e.run(200)
 t0 = time.perf_counter(); e.run({n}); w = time.perf_counter() - t0

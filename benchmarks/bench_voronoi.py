@@ -128,10 +128,7 @@ def wall_study(repeat):
         v = df.volume.to_numpy()
         print(f"M = {M:5d}: max per-cell rel change vs M = 16384 {np.max(np.abs(v - ref) / ref):.1e}, "
               f"bound (pi^2/3M^2) R = {np.pi**2 / (3 * M * M) * cyl.radius:.1e} d, {t:.2f} s for 2000 grains")
-    dump = Path(__file__).resolve().parents[2] / "shared/bench/freeze_thaw_lammps/dense_pour/settled_mu0_N1850.dump"
-    if not dump.is_file():
-        print(f"{dump} not found: tangent-plane study skipped")
-        return
+    dump = Path(__file__).resolve().parents[1] / "tests/data/lammps/settled_mu0_N1850.dump"
     pk = read_packing(dump, cylinder_radius=0.005, z_bottom=0.0)
     sel = pk.positions[:, 2] <= 0.0195
     a = voronoi_cells(pk.positions[sel], pk.radii[sel], pk.container, top=0.0195)
