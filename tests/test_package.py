@@ -247,3 +247,25 @@ def test_example_script_runs(tmp_path, with_run):
     assert abs(p["eta_inf"]["value"] - 0.592) < 0.001 and abs(p["tau"]["value"] - 3.5) < 0.3
     if with_run:
         assert fits["simulation"]["params"]["tau"]["value"] == pytest.approx(9.7, rel=1e-4)
+
+
+def test_shipped_tomls_do_not_point_under_tmp():
+    # scenes and sweep files that ship name paths inside the checkout
+    # (benchmark piles: runs/, which .gitignore keeps out of the repository)
+    import tomllib
+
+    def values(d):
+        for v in d.values():
+            if isinstance(v, dict):
+                yield from values(v)
+            elif isinstance(v, list):
+                for x in v:
+                    yield from (values(x) if isinstance(x, dict) else [x])
+            else:
+                yield v
+
+    files = sorted(REPO.glob("scenes/*.toml")) + sorted(REPO.glob("benchmarks/**/*.toml"))
+    assert len(files) > 10
+    for p in files:
+        bad = [v for v in values(tomllib.loads(p.read_text())) if isinstance(v, str) and v.startswith("/tmp")]
+        assert not bad, f"{p}: {bad[0]}"
