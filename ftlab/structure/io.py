@@ -62,8 +62,8 @@ def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_
         ``ftlab sim run`` lays out RUN/scene.toml and RUN/snapshots/) or a plain npz with ``pos`` or
         ``positions`` and ``radius``/``radii``/``diameter``.
         ``.csv``: columns x, y, z and radius (or diameter), optional id.
-        ``.xyz``/``.extxyz``: extended XYZ (ftlab's export: voids, kind 1,
-        dropped). Anything else: a LAMMPS/LIGGGHTS text dump, plain or
+        ``.xyz``/``.extxyz``: extended XYZ. In ftlab's exports (dump or XYZ
+        with a ``kind`` column) voids, kind 1, are dropped. Anything else: a LAMMPS/LIGGGHTS text dump, plain or
         gzipped (``ITEM: ATOMS ...`` with x y z (or xu yu zu, xs ys zs) and
         radius or diameter in any column order), one frame or several.
     cylinder_radius : float, optional
@@ -270,9 +270,10 @@ def _read_dump(path, frame=None):
     fr = read_frame(path, frame)
     ids, pos, rad = fr.ids(), fr.positions(), fr.radii()
     typ = fr.col("type").astype(np.int64) if fr.has("type") else None
-    if fr.has("kind") and typ is None:  # ftlab's extended XYZ: kind 0 = grain
+    if fr.has("kind"):  # ftlab's exports: kind 0 = grain, 1 = void (dropped, as from a snapshot)
         keep = fr.col("kind") == 0
         ids, pos, rad = ids[keep], pos[keep], rad[keep]
+        typ = None if typ is None else typ[keep]
     order = np.argsort(ids, kind="stable")
     return (ids[order], np.ascontiguousarray(pos[order]), rad[order], fr.box, fr.pbc,
             None if typ is None else typ[order])
