@@ -254,3 +254,26 @@ def test_voronoi_of_an_export_keeps_grains_only(tmp_path):
         order = np.argsort(g.id)
         assert np.array_equal(pk.ids, g.id[order])
         np.testing.assert_allclose(pk.positions, g.pos[order], rtol=REL)
+
+
+def test_voronoi_frame_and_out_folder(tmp_path):
+    # --frame picks the frame (the cells of frame 0 and of the last differ,
+    # and frame -1 equals the default), --out creates its folder
+    import pandas as pd
+
+    path, P = _frames(tmp_path, k=2, n=40)
+    outs = {}
+    for tag, extra in (("f0", ["--frame", "0"]), ("last", ["--frame", "-1"]), ("default", [])):
+        out = tmp_path / "new" / tag / "cells.csv"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # the default's frame-count warning
+            assert main(["voronoi", str(path), "--cylinder-radius", "2.0", "--out", str(out), *extra]) == 0
+        outs[tag] = pd.read_csv(out)
+    assert np.array_equal(outs["last"].volume, outs["default"].volume)
+    assert not np.allclose(outs["f0"].volume, outs["last"].volume)
+    # the cells fill the tube up to the open top plane z = max(z) + r: a
+    # conservation check that the frame's own positions were used
+    for tag, k in (("f0", 0), ("last", 1)):
+        z1 = P[k][:, 2].max() + 0.05
+        z0 = P[k][:, 2].min() - 0.05
+        assert outs[tag].volume.sum() == pytest.approx(np.pi * 2.0**2 * (z1 - z0), rel=1e-9)
