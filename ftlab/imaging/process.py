@@ -26,7 +26,7 @@ import numpy as np
 from ftlab.errors import InputError
 from ftlab.imaging.interfaces import DetectOptions, measure_interfaces
 from ftlab.imaging.io import decode, frame_times, open_frames, read_temperature, temperature_at
-from ftlab.imaging.tube import TubeGeometry, calibration, detect_tube, manual_tube
+from ftlab.imaging.tube import calibration, detect_tube, manual_tube
 
 COLUMNS = ["frame", "file", "time_s", "grain_row_px", "water_row_px", "h_grain_mm", "h_water_mm",
            "frame_ok", "frame_flag", "grain_ok", "grain_flag", "water_ok", "water_flag",
