@@ -8,8 +8,11 @@ import argparse
 
 
 def register(subparsers) -> None:
+    """Add ``ftlab voronoi`` to the ``ftlab`` command."""
+    from ftlab.clihelp import HelpFormatter
+
     p = subparsers.add_parser(
-        "voronoi",
+        "voronoi", formatter_class=HelpFormatter,
         help="Voronoi cell volumes of a packing (ftlab snapshot, LAMMPS/LIGGGHTS dump, CSV, npz)",
         description="Voronoi cells of every grain, clipped by the tube (wall, bottom, top), the bulk "
                     "statistics mu_v, sigma_v, eta = V_grain/mu_v, the Aste-Di Matteo k and the KS distance "
@@ -17,13 +20,16 @@ def register(subparsers) -> None:
     p.add_argument("snapshot", metavar="SNAPSHOT", nargs="+",
                    help="packing file(s): .npz snapshot, LAMMPS/LIGGGHTS dump, .csv; several (e.g. the cycles "
                         "of a run) go into one table with a 'snapshot' column and onto one set of plots")
-    p.add_argument("--out", required=True, metavar="CELLS.csv", help="cells table to write (a .summary.json goes beside it)")
+    p.add_argument("--out", required=True, metavar="CELLS.csv", help="cells table to write, its folder created (a .summary.json goes beside it)")
     p.add_argument("--cylinder-radius", type=float, metavar="R", help="tube radius (needed unless the file gives it)")
     p.add_argument("--z-range", type=float, nargs=2, metavar=("Z0", "Z1"),
                    help="keep grains with centres in [Z0, Z1]; the tube is cut (closed) at both planes")
     p.add_argument("--z-bottom", type=float, metavar="Z", help="floor height (default: the file's, else min(z - r))")
     p.add_argument("--bulk-margin", type=float, default=2.0, metavar="M",
-                   help="bulk grains are M grain diameters from wall, bottom and top (default 2)")
+                   help="bulk grains are M grain diameters from wall, bottom and top")
+    p.add_argument("--frame", type=int, default=None, metavar="K",
+                   help="frame of a multi-frame dump or XYZ file, 0-based, negative from the end "
+                   "(default: the last, with a warning when there are several)")
     p.add_argument("--periodic", action="store_true", help="the file's box is periodic (dumps only)")
     p.add_argument("--types", type=int, nargs="+", metavar="T",
                    help="dumps: keep only atoms of these types (an ftlab export has voids as type 2)")
@@ -54,8 +60,8 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() != ".csv":
         raise InputError(f"--out {out}: expected a .csv file name")
-    if out.parent and not out.parent.is_dir():
-        raise InputError(f"--out {out}: folder {out.parent} does not exist")
+    if out.parent.exists() and not out.parent.is_dir():
+        raise InputError(f"--out {out}: {out.parent} is a file, not a folder")
     summary_path = out.with_suffix(".summary.json")
     v_min = args.v_min
     if v_min is not None and v_min not in ("dodecahedron", "fcc"):
@@ -66,7 +72,8 @@ def _run(args: argparse.Namespace) -> int:
     tables, entries = [], []
     for n, snap in enumerate(args.snapshot):
         pk = read_packing(snap, cylinder_radius=args.cylinder_radius, z_range=args.z_range,
-                          z_bottom=args.z_bottom, periodic=args.periodic, types=args.types)
+                          z_bottom=args.z_bottom, periodic=args.periodic, types=args.types,
+                          frame=args.frame)
         cells, summary = analyze(pk.positions, pk.radii, pk.container, ids=pk.ids, bulk_margin=args.bulk_margin,
                                  engine=args.engine, wall=args.wall, v_min=v_min,
                                  cells="bulk" if args.bulk_only else "all")
@@ -76,7 +83,8 @@ def _run(args: argparse.Namespace) -> int:
         entries.append({"path": str(Path(snap).resolve()), "sha256": sha256(snap), "summary": summary})
     options = {"cylinder_radius": args.cylinder_radius, "z_range": args.z_range, "z_bottom": args.z_bottom,
                "bulk_margin": args.bulk_margin, "engine": args.engine, "wall": args.wall, "v_min": args.v_min,
-               "periodic": args.periodic, "bulk_only": args.bulk_only, "types": args.types}
+               "periodic": args.periodic, "bulk_only": args.bulk_only, "types": args.types,
+               "frame": args.frame}
     single = len(entries) == 1
     record = {"summary": entries[0]["summary"] if single else [e["summary"] for e in entries],
               "input": ({"path": entries[0]["path"], "sha256": entries[0]["sha256"]} if single
