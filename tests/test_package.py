@@ -269,3 +269,39 @@ def test_shipped_tomls_do_not_point_under_tmp():
     for p in files:
         bad = [v for v in values(tomllib.loads(p.read_text())) if isinstance(v, str) and v.startswith("/tmp")]
         assert not bad, f"{p}: {bad[0]}"
+
+
+def _subparsers(parser, prefix=()):
+    import argparse
+
+    for act in parser._actions:
+        if isinstance(act, argparse._SubParsersAction):
+            for name, sp in act.choices.items():
+                yield prefix + (name,), sp
+                yield from _subparsers(sp, prefix + (name,))
+
+
+# commands whose help the imaging and report engineers own (see the report)
+HELP_NOT_CHECKED = {"images", "report", "demo"}
+
+
+def test_every_option_has_help_and_shows_its_default():
+    # outside `images`: each option has help text, and an option with a
+    # default (other than None: an automatic choice its help explains) shows it
+    from ftlab.cli import build_parser
+
+    seen = 0
+    for path, sp in _subparsers(build_parser()):
+        if path[0] in HELP_NOT_CHECKED:
+            continue
+        text = sp.format_help()
+        for act in sp._actions:
+            if not act.option_strings or act.dest == "help":
+                continue
+            seen += 1
+            assert act.help, f"ftlab {' '.join(path)} {act.option_strings[0]}: no help text"
+            if act.default is not None and not act.required:
+                assert "default" in sp._get_formatter()._expand_help(act) or "default" in act.help, \
+                    f"ftlab {' '.join(path)} {act.option_strings[0]}: default {act.default!r} not shown"
+        assert "usage:" in text
+    assert seen > 30
