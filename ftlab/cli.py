@@ -30,6 +30,7 @@ COMMAND_MODULES = (
     "ftlab.fit.cli",        # ftlab fit
     "ftlab.report.cli",     # ftlab report, ftlab demo
     "ftlab.sweep.cli",      # ftlab sweep
+    "ftlab.export",         # ftlab export
 )
 
 #: OSError numbers that mean "the user's file system refuses this output or

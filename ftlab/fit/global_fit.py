@@ -34,7 +34,7 @@ from ftlab.fit.core import (
     validate,
 )
 from ftlab.fit.laws import LAWS
-from ftlab.fit.report import FitReport, ParamReport, clean, finite_or_none, fmt
+from ftlab.fit.report import ParamReport, clean, finite_or_none, fmt
 
 
 @dataclass

@@ -66,7 +66,7 @@ class FreezeThawConfig:
     """
 
     cycles: int = 20                    # freeze–thaw cycles after the initial pile (cycle 0)
-    pile: str = ""                      # start from this snapshot (.npz), relative to the scene file; "" = prepare one
+    pile: str = ""                      # start from this pile (ftlab .npz, LAMMPS/LIGGGHTS dump, .gz, extended XYZ), relative to the scene file; "" = prepare one
     dilation: float = 1.10              # linear growth factor of void radii at full freeze (1.03 = +9.3 % volume; see docs/reproduction.md for why 1.10)
     void_radius_fraction: float = 1.0   # void radius / largest radius that fits in its pore
     void_min_radius: float = 0.05       # d; smaller voids are dropped
@@ -90,6 +90,7 @@ class FreezeThawConfig:
     settle_max_steps: int = 100000      # give up settling after this many steps (flagged in cycles.csv)
     bulk_margin: float = 2.0            # d; bulk Voronoi cells are this far from wall, bottom and top
     write_cells: bool = True            # write RUN/voronoi/cells_NNN.csv every cycle
+    write_frozen: bool = False          # write RUN/snapshots/frozen_NNN.npz (grains + voids at full dilation) every cycle
     threads: int = 0                    # numba threads (0 = numba's default); results depend on it
 
     @classmethod
@@ -301,6 +302,7 @@ def run_cycle(state, scene, cfg, *, threads=None):
         if cfg.hold_steps:
             eng.run(cfg.hold_steps)
         H_hold = top_height(eng.state, R)
+        frozen = eng.state.copy() if cfg.write_frozen else None
         ov_hold = eng.max_overlap(kind=GRAIN)
         t_freeze = _time.perf_counter() - t1
         t2 = _time.perf_counter()
@@ -340,6 +342,7 @@ def run_cycle(state, scene, cfg, *, threads=None):
         "t_thaw_s": t_thaw, "t_settle_s": t_settle, "steps_void": int(steps_void),
         "list_builds_void": int(eng.stats["list_builds"]),
         "list_builds_settle": int(eng2.stats["list_builds"]),
+        "frozen_state": frozen,  # popped by the caller: not a cycles.csv column
     }
     return out, info
 
@@ -457,7 +460,7 @@ def _run_protocol(scene, cfg, scene_path, out_dir, resume, quiet, threads):
 def _start_pile(scene, cfg, scene_path):
     """The initial pile named by ``freeze_thaw.pile`` (grains only), checked
     for overlaps; or None after checking that the scene can be poured."""
-    from ftlab.sim.io import load_snapshot
+    from ftlab.sim.io import read_pile
     from ftlab.sim.measure import pile_summary
     from ftlab.sim.scene import check_pourable
 
@@ -467,10 +470,7 @@ def _start_pile(scene, cfg, scene_path):
     p = Path(cfg.pile)
     if not p.is_absolute():
         p = Path(scene_path).parent / p
-    st, _ = load_snapshot(p)
-    st = st.select(st.kind == 0)
-    if st.n == 0:
-        raise InputError(f"{p}: the pile (freeze_thaw.pile) holds no grains (kind 0)")
+    st = read_pile(p, scene)  # an ftlab snapshot, a LAMMPS/LIGGGHTS dump or extended XYZ; grains only
     ov = pile_summary(st, scene.tube_radius, d=scene.grains.diameter)
     worst = max(ov.get("overlap_max_over_d", 0.0), ov["overlap_wall_max_over_d"])
     if worst > scene.stability.max_overlap:
@@ -549,7 +549,7 @@ def _run_cycles(scene, cfg, scene_path, out, toml, resume, pile, quiet, threads)
     done = int(rows[-1]["cycle"])
     bar = None
     if not quiet and done < cfg.cycles:
-        from tqdm import tqdm
+        from tqdm.auto import tqdm
 
         bar = tqdm(total=cfg.cycles, initial=done, desc=f"freeze-thaw {scene.name}", unit="cycle",
                    file=sys.stderr)
@@ -561,6 +561,10 @@ def _run_cycles(scene, cfg, scene_path, out, toml, resume, pile, quiet, threads)
             cc = _time.process_time()
             st, _ = load_snapshot(out / "snapshots" / f"cycle_{n - 1:03d}.npz")
             st2, info = run_cycle(st, scene, cfg, threads=threads)
+            if info.get("frozen_state") is not None:
+                save_snapshot(out / "snapshots" / f"frozen_{n:03d}.npz", info["frozen_state"],
+                              extra={"cycle": n, "phase": "frozen"})
+            info.pop("frozen_state", None)
             t1 = _time.perf_counter()
             row, cells = measure(st2, scene, cfg)
             info["t_measure_s"] = _time.perf_counter() - t1
