@@ -241,3 +241,152 @@ def test_workers_die_with_a_killed_sweep(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
+
+
+# ---------------------------------------------------------------- issue 22, defects 3-5
+
+def test_refused_sweep_writes_nothing_and_does_not_pollute_the_next(tmp_path):
+    # defect 3: a typo in the second point used to exit 2 *after* writing run folders,
+    # which a later valid sweep into the same --out listed in results.csv
+    from ftlab.sweep.sweep import gather, prepare
+
+    out = tmp_path / "out"
+    p = _write(tmp_path, 'base = "tiny.toml"\nrunner = "protocol"\nseeds = [1]\n'
+                         '[[points]]\n"contact.kn" = 1500.0\n'
+                         '[[points]]\n"freeze_thaw.dilatoin" = 1.05\n')
+    with pytest.raises(InputError, match="dilatoin"):
+        run_sweep(load_sweep(p), out, workers=1, quiet=True)
+    assert not out.exists()                       # validated before anything was written
+    p.write_text('base = "tiny.toml"\nrunner = "pile"\nseeds = [1, 2]\n')
+    spec = load_sweep(p)
+    runs = prepare(spec, out)
+    table = gather(out, names=[pt.name for pt, _ in runs])
+    assert len(table) == 2 and set(table["seed"]) == {1, 2}
+    assert not any("dilatoin" in c for c in table.columns)
+
+
+def test_gather_reports_only_this_sweeps_points(tmp_path):
+    # a folder shared with another sweep (constructed run folder): not in this sweep's table
+    from ftlab.sweep.sweep import gather, prepare
+
+    out = tmp_path / "out"
+    other = out / "runs" / "p0000000000"
+    other.mkdir(parents=True)
+    (other / "overrides.json").write_text('{"freeze_thaw.dilatoin": 1.05}')
+    p = _write(tmp_path, 'base = "tiny.toml"\nrunner = "pile"\nseeds = [4]\n')
+    runs = prepare(load_sweep(p), out)
+    table = gather(out, names=[pt.name for pt, _ in runs])
+    assert list(table["run"]) == [runs[0][0].name]
+
+
+def test_size_guard_counts_before_expanding(tmp_path, capsys):
+    # defect 5: a 1000 x 1000 grid = 10^6 points; counted from the list lengths, refused
+    # above the limit with the number and the flag that allows it, nothing written
+    from ftlab.cli import main
+    from ftlab.sweep.sweep import DEFAULT_MAX_POINTS, count_points
+
+    vals = ", ".join(str(1000.0 + i) for i in range(1000))
+    fr = ", ".join(str(0.1 + i * 1e-4) for i in range(1000))
+    p = _write(tmp_path, f'base = "tiny.toml"\nrunner = "pile"\n[grid]\n"contact.kn" = [{vals}]\n'
+                         f'"contact.friction" = [{fr}]\n')
+    spec = load_sweep(p)
+    assert count_points(spec) == 1000 * 1000
+    out = tmp_path / "out"
+    with pytest.raises(InputError, match="1000000 points.*--max-points 1000000"):
+        run_sweep(spec, out, workers=1, quiet=True)
+    assert not out.exists()
+    assert main(["sweep", str(p), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--max-points" in err and "Traceback" not in err
+    # the dry run summarises: one line of counts, no expansion of the grid
+    assert main(["sweep", str(p), "--dry-run"]) == 0
+    text = capsys.readouterr().out
+    assert "1000000 points (1000 contact.kn x 1000 contact.friction x 1 seed)" in text
+    assert f"limit of {DEFAULT_MAX_POINTS}" in text and len(text.splitlines()) == 1
+
+
+def test_dry_run_lists_a_small_sweep_and_elides_the_rest(tmp_path, capsys):
+    from ftlab.cli import main
+    from ftlab.sweep.cli import DRY_RUN_SHOWN
+
+    seeds = ", ".join(str(i) for i in range(30))
+    p = _write(tmp_path, f'base = "tiny.toml"\nrunner = "pile"\nseeds = [{seeds}]\n')
+    assert main(["sweep", str(p), "--dry-run"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    # a summary line, DRY_RUN_SHOWN points, then "... and 10 more" (30 seeds)
+    assert lines[0].startswith(f"{p}: 30 points") and len(lines) == DRY_RUN_SHOWN + 2
+    assert lines[-1] == f"... and {30 - DRY_RUN_SHOWN} more"
+    assert main(["sweep", str(p), "--dry-run", "--max-points", "10"]) == 0
+    assert "ABOVE" in capsys.readouterr().out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_dying_worker_costs_only_its_own_run(tmp_path):
+    # defect 4: SIGKILL one of two local workers while it runs a point. Only that run is
+    # retried (attempt 2, resumed from its checkpoint); the other worker's runs finish
+    # undisturbed (attempt 1) and the sweep ends with every run done.
+    # Each point pours for 1.5 s of simulated time (its static test cannot pass), long
+    # enough to be caught running.
+    p = _write(tmp_path, 'base = "tiny.toml"\nrunner = "pile"\nseeds = [1, 2, 3]\n'
+                         '[[points]]\n"prep.ke_threshold" = 1e-30\n"prep.max_time" = 1.5\n')
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "ftlab", "sweep", str(p), "--out", str(out), "--workers", "2", "--quiet"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        victim = None
+        deadline = time.time() + 300
+        while victim is None and time.time() < deadline and proc.poll() is None:
+            for d in sorted((out / "runs").glob("p*")):
+                try:
+                    st = json.loads((d / "status.json").read_text())
+                except (FileNotFoundError, json.JSONDecodeError):
+                    continue
+                if st.get("state") == "running" and _alive(st["pid"]):
+                    victim = (d.name, st["pid"])
+                    break
+            time.sleep(0.1)
+        assert victim is not None, "no run was seen running"
+        os.kill(victim[1], signal.SIGKILL)
+        stdout, stderr = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 0, stderr.decode()[-2000:]
+    attempts = {d.name: json.loads((d / "status.json").read_text()) for d in (out / "runs").glob("p*")}
+    assert all(s["state"] == "done" for s in attempts.values())
+    assert attempts[victim[0]]["attempt"] == 2 and attempts[victim[0]]["resumed"] is True
+    assert sorted(s["attempt"] for s in attempts.values()) == [1, 1, 2]
+    assert b"worker lost" not in stdout          # quiet: the notice goes through the bar only
+    table = pd.read_csv(out / "results.csv")
+    assert (table["status"] == "done").all() and len(table) == 3
+
+
+def crash_on_seed_1(run_dir, runner, threads, attempt=1):
+    """A worker target that dies (no Python exception, no status) for seed 1's run
+    and runs the others normally: the constructed crash of the next test."""
+    import tomllib
+
+    from ftlab.sweep.sweep import execute
+
+    if tomllib.loads((Path(run_dir) / "scene.toml").read_text())["seed"] == 1:
+        os._exit(9)
+    return execute(run_dir, runner, threads, attempt=attempt)
+
+
+def test_a_run_that_keeps_killing_its_worker_fails_alone(tmp_path):
+    # a run whose worker dies at every attempt fails after 1 + retries attempts, with the
+    # count and the exit code in its error; the other run is done
+    from ftlab.sweep import pool
+    from ftlab.sweep.sweep import prepare, read_status
+
+    p = _write(tmp_path, 'base = "tiny.toml"\nrunner = "pile"\nseeds = [1, 2]\n')
+    runs = {pt.overrides["seed"]: str(d) for pt, d in prepare(load_sweep(p), tmp_path / "out")}
+    results, retried = {}, []
+    pool.run_local([pool.Task(runs[1], "pile"), pool.Task(runs[2], "pile")], workers=2, retries=1,
+                   target=crash_on_seed_1, on_result=lambda t, s: results.__setitem__(t.run_dir, s),
+                   on_retry=lambda t, code: retried.append((t.run_dir, code)))
+    assert retried == [(runs[1], 9)]                       # one retry, exit code of os._exit(9)
+    assert results[runs[1]]["state"] == "failed"
+    assert "worker lost 2 times (last exit code 9)" in results[runs[1]]["error"]
+    assert read_status(Path(runs[1]))["state"] == "failed"
+    assert results[runs[2]]["state"] == "done" and read_status(Path(runs[2]))["attempt"] == 1

@@ -28,13 +28,10 @@ import copy
 import hashlib
 import itertools
 import json
+import math
 import os
-import signal
-import sys
 import time
 import tomllib
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures import as_completed as cf_as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,6 +39,11 @@ import pandas as pd
 
 from ftlab.errors import InputError
 from ftlab.provenance import atomic_write_text, write_json
+from ftlab.sweep.pool import DEFAULT_RETRIES
+
+# a sweep of more points than this is refused unless --max-points says otherwise
+# (each point is a DEM run folder: a typo'd 1000 x 1000 grid would write 10^6 of them)
+DEFAULT_MAX_POINTS = 1000
 
 RUNNERS = ("protocol", "pile")
 _SPEC_KEYS = {"base", "runner", "seeds", "seed_key", "grid", "points", "threads_per_run"}
@@ -110,9 +112,36 @@ def load_sweep(path: str | os.PathLike) -> SweepSpec:
     spec = SweepSpec(path=path, base=base, base_scene=base_scene, runner=runner, seeds=tuple(seeds),
                      seed_key=raw.get("seed_key", "seed"), grid=dict(grid),
                      points=tuple(dict(p) for p in points), threads_per_run=tpr)
-    for point in expand(spec):  # check every override lands on a table, not on a value
-        apply_overrides(base_scene, point.overrides, where=str(path))
+    # every override lands on a table, not on a value: the keys are the same for
+    # every grid combination, so one combination per explicit point checks them all
+    first = {k: v[0] for k, v in spec.grid.items()}
+    for b in spec.points or ({},):
+        seed = {spec.seed_key: 0} if any(x is not None for x in spec.seeds) else {}
+        apply_overrides(base_scene, {**b, **first, **seed}, where=str(path))
     return spec
+
+
+def count_points(spec: SweepSpec) -> int:
+    """The number of runs `spec` asks for (an upper bound: duplicates are run once),
+    counted without expanding the grid."""
+    return max(1, len(spec.points)) * math.prod(len(v) for v in spec.grid.values()) * len(spec.seeds)
+
+
+def check_size(spec: SweepSpec, max_points: int | None = DEFAULT_MAX_POINTS) -> int:
+    """Refuse a sweep of more than `max_points` runs before anything is expanded or written."""
+    n = count_points(spec)
+    if max_points is not None and n > max_points:
+        raise InputError(f"{spec.path}: the sweep has {n} points ({describe_size(spec)}), above the "
+                         f"limit of {max_points}; check the grid, or pass --max-points {n} to run it")
+    return n
+
+
+def describe_size(spec: SweepSpec) -> str:
+    """'3 points x 4 contact.kn x 2 seeds' (the factors of :func:`count_points`)."""
+    parts = [f"{len(spec.points)} points"] if spec.points else []
+    parts += [f"{len(v)} {k}" for k, v in spec.grid.items()]
+    parts.append(f"{len(spec.seeds)} seed{'s' if len(spec.seeds) != 1 else ''}")
+    return " x ".join(parts)
 
 
 def expand(spec: SweepSpec) -> list[SweepPoint]:
@@ -160,41 +189,11 @@ def apply_overrides(scene: dict, overrides: dict, where: str = "sweep") -> dict:
 
 # ---------------------------------------------------------------- running
 
-def _worker_init(parent_pid: int) -> None:
-    """A local worker dies with the sweep that started it.
-
-    Killing the sweep alone (``kill PID``, a batch system's time limit) would
-    otherwise leave its workers running their points, orphaned, and a resumed
-    sweep would start a second writer on the same run folders. Linux: the
-    kernel sends SIGTERM when the parent dies (PR_SET_PDEATHSIG); elsewhere a
-    thread looks for a new parent every 2 s. The run's checkpoints keep what
-    it had finished.
-    """
-    import threading
-
-    armed = False
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        try:
-            armed = ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0) == 0
-        except (OSError, AttributeError):
-            armed = False
-    if os.getppid() != parent_pid:  # the sweep died before this worker got here
-        os._exit(1)
-    if not armed:
-        def watch():
-            while os.getppid() == parent_pid:
-                time.sleep(2.0)
-            os._exit(1)
-
-        threading.Thread(target=watch, daemon=True, name="ftlab-parent-watch").start()
-
-
-def _execute(run_dir: str, runner: str, threads: int | None) -> dict:
+def execute(run_dir: str, runner: str, threads: int | None, attempt: int = 1) -> dict:
     """Run one point in `run_dir` (top-level so that it pickles to any worker).
 
     Never raises: the outcome goes to ``status.json`` and is returned.
+    ``attempt`` counts the tries (a retry after a lost worker is attempt 2, ...).
     """
     import socket
     import traceback
@@ -205,7 +204,7 @@ def _execute(run_dir: str, runner: str, threads: int | None) -> dict:
     t0 = time.time()
     resume = out_dir.exists()
     write_json(status_path, {"state": "running", "started": t0, "host": socket.gethostname(),
-                             "pid": os.getpid(), "resumed": resume})
+                             "pid": os.getpid(), "resumed": resume, "attempt": attempt})
     try:
         if threads:
             import numba
@@ -220,69 +219,97 @@ def _execute(run_dir: str, runner: str, threads: int | None) -> dict:
             from ftlab.sim.scene import load_scene
 
             make_pile(load_scene(run_dir / "scene.toml"), out_dir=out_dir, resume=resume, quiet=True)
-        status = {"state": "done", "wall_s": time.time() - t0, "resumed": resume}
+        status = {"state": "done", "wall_s": time.time() - t0, "resumed": resume, "attempt": attempt}
     except Exception as exc:  # recorded, and the sweep goes on
-        status = {"state": "failed", "wall_s": time.time() - t0, "resumed": resume,
+        status = {"state": "failed", "wall_s": time.time() - t0, "resumed": resume, "attempt": attempt,
                   "error": f"{type(exc).__name__}: {exc}".splitlines()[0],
                   "traceback": traceback.format_exc()}
     write_json(status_path, status)
     return status
 
 
-def _read_status(run_dir: Path) -> dict:
+def read_status(run_dir: Path) -> dict:
+    """The run's ``status.json`` ({"state": "new"} when there is none yet)."""
     try:
-        return json.loads((run_dir / "status.json").read_text())
+        return json.loads((Path(run_dir) / "status.json").read_text())
     except (FileNotFoundError, json.JSONDecodeError):
         return {"state": "new"}
 
 
+def _point_scene(spec: SweepSpec, point: SweepPoint) -> dict:
+    scene = apply_overrides(spec.base_scene, point.overrides)
+    ft = scene.get("freeze_thaw")
+    if isinstance(ft, dict) and isinstance(ft.get("pile"), str) and ft["pile"] \
+            and not Path(ft["pile"]).is_absolute():
+        # relative to the base scene's folder, as in the base scene itself
+        # (the run's scene.toml lives in OUT/runs/<name>/)
+        ft["pile"] = str((spec.base.parent / ft["pile"]).resolve())
+    return scene
+
+
+def validate_scene(scene: dict, runner: str, where: str) -> None:
+    """Load a scene dict with the simulation's own loaders (InputError naming the key)."""
+    from ftlab.sim.scene import scene_from_dict
+
+    sc = scene_from_dict(scene, where)
+    if runner == "protocol":
+        from ftlab.sim.freeze_thaw import FreezeThawConfig
+
+        FreezeThawConfig.from_table(sc.freeze_thaw, where)
+
+
 def prepare(spec: SweepSpec, out: str | os.PathLike) -> list[tuple[SweepPoint, Path]]:
-    """Write every run's scene (checking it against one already there)."""
+    """Validate every run's scene, then write them (checking each against one
+    already there).
+
+    Nothing is written until every point has passed the simulation's own
+    scene loaders and every existing run folder agrees with its point, so a
+    refused sweep leaves the output folder as it found it.
+    """
     import tomli_w
 
     out = Path(out)
-    runs = []
+    planned = []
     for point in expand(spec):
         run_dir = out / "runs" / point.name
-        scene = apply_overrides(spec.base_scene, point.overrides)
-        ft = scene.get("freeze_thaw")
-        if isinstance(ft, dict) and isinstance(ft.get("pile"), str) and ft["pile"] \
-                and not Path(ft["pile"]).is_absolute():
-            # relative to the base scene's folder, as in the base scene itself
-            # (the run's scene.toml lives in OUT/runs/<name>/)
-            ft["pile"] = str((spec.base.parent / ft["pile"]).resolve())
+        scene = _point_scene(spec, point)
+        validate_scene(scene, spec.runner, f"{spec.path} (point {point.name}, overrides {point.overrides})")
         text = tomli_w.dumps(scene)
         scene_path = run_dir / "scene.toml"
-        if scene_path.exists():
-            if scene_path.read_text() != text:
-                raise InputError(
-                    f"{scene_path}: holds a different scene than this sweep asks for "
-                    f"(the base scene changed?); use a new --out folder")
-        else:
-            atomic_write_text(scene_path, text)
+        if scene_path.exists() and scene_path.read_text() != text:
+            raise InputError(
+                f"{scene_path}: holds a different scene than this sweep asks for "
+                f"(the base scene changed?); use a new --out folder")
+        planned.append((point, run_dir, text))
+    runs = []
+    for point, run_dir, text in planned:
+        if not (run_dir / "scene.toml").exists():
+            atomic_write_text(run_dir / "scene.toml", text)
         atomic_write_text(run_dir / "overrides.json", json.dumps(point.overrides, sort_keys=True) + "\n")
         runs.append((point, run_dir))
     return runs
 
 
-def _validate_scenes(runs, runner: str) -> None:
-    """Load each run's scene with the simulation's own loader: a typo in an
-    override key fails the whole sweep before anything runs."""
-    from ftlab.sim.scene import load_scene
+def connect(scheduler: str):
+    """A ``distributed.Client`` on `scheduler` (InputError when it cannot connect)."""
+    from distributed import Client
 
-    for _, run_dir in runs:
-        scene = load_scene(run_dir / "scene.toml")
-        if runner == "protocol":
-            # (this called a FreezeThawConfig.from_scene that does not exist,
-            # so [freeze_thaw] typos only failed each run, one by one)
-            from ftlab.sim.freeze_thaw import FreezeThawConfig
+    try:
+        return Client(scheduler, timeout="20s")
+    except OSError as exc:
+        raise InputError(f"--scheduler {scheduler}: cannot connect ({exc}); start one with "
+                         "'dask scheduler' or run locally with --workers") from None
 
-            FreezeThawConfig.from_table(scene.freeze_thaw, str(run_dir / "scene.toml"))
+
+def threads_per_run(n_parallel: int, requested: int | None = None) -> int:
+    """numba threads for each of `n_parallel` runs sharing this machine's cores."""
+    return requested or max(1, (os.cpu_count() or 1) // max(1, n_parallel))
 
 
 def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int | None = None,
               scheduler: str | None = None, client=None, quiet: bool = False,
-              parquet: bool = False) -> pd.DataFrame:
+              parquet: bool = False, retries: int = DEFAULT_RETRIES,
+              max_points: int | None = DEFAULT_MAX_POINTS) -> pd.DataFrame:
     """Run every unfinished point of `spec` and gather the results.
 
     Parameters
@@ -291,63 +318,55 @@ def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int | None = 
     scheduler : address of a dask.distributed scheduler; or pass an existing
         ``client`` (a ``distributed.Client``). The run folders must be on a file
         system the workers share.
+    retries : how often a run whose local worker died is tried again (it
+        resumes from its checkpoints); on Dask the scheduler's
+        ``allowed-failures`` setting decides.
+    max_points : refuse a sweep of more points than this (None: no limit).
 
     Returns
     -------
-    The results table (also written to ``OUT/results.csv``).
+    The results table (also written to ``OUT/results.csv``): this sweep's
+    points only, whatever else the folder holds.
     """
     from tqdm.auto import tqdm
 
+    from ftlab.sweep.pool import Task, run_dask, run_local
+
+    check_size(spec, max_points)
     out = Path(out)
     runs = prepare(spec, out)
-    _validate_scenes(runs, spec.runner)
-    todo = [(p, d) for p, d in runs if _read_status(d).get("state") != "done"]
+    todo = [(p, d) for p, d in runs if read_status(d).get("state") != "done"]
     own_client = None
     if scheduler is not None and client is None:
-        from distributed import Client
-
-        try:
-            client = own_client = Client(scheduler, timeout="20s")
-        except OSError as exc:
-            raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        client = own_client = connect(scheduler)
     if client is not None:
         n_parallel = max(1, sum(client.nthreads().values()))
     else:
         n_parallel = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
-    threads = spec.threads_per_run or max(1, (os.cpu_count() or 1) // n_parallel)
+    threads = threads_per_run(n_parallel, spec.threads_per_run)
     bar = tqdm(total=len(runs), initial=len(runs) - len(todo), desc="sweep", unit="run",
                disable=quiet, file=None)
+
+    def on_result(task, status):
+        bar.update(1)
+        if status.get("state") == "failed":
+            bar.write(f"{Path(task.run_dir).name}: failed: {status.get('error')}")
+
+    def on_retry(task, exitcode):
+        bar.write(f"{Path(task.run_dir).name}: worker lost (exit code {exitcode}); "
+                  f"retrying (attempt {task.attempt} of {retries + 1})")
+
+    tasks = [Task(str(d), spec.runner, threads) for _, d in todo]
     try:
-        if todo and client is not None:
-            from distributed import as_completed
-
-            futs = {client.submit(_execute, str(d), spec.runner, threads, pure=False): (p, d) for p, d in todo}
-            for fut in as_completed(futs):
-                _collect(fut, futs[fut][1], bar)
-        elif todo:
-            import multiprocessing as mp
-
-            with ProcessPoolExecutor(max_workers=n_parallel, mp_context=mp.get_context("spawn"),
-                                     initializer=_worker_init, initargs=(os.getpid(),)) as ex:
-                futs = {ex.submit(_execute, str(d), spec.runner, threads): (p, d) for p, d in todo}
-                for fut in cf_as_completed(futs):
-                    _collect(fut, futs[fut][1], bar)
+        if tasks and client is not None:
+            run_dask(tasks, client, on_result=on_result)
+        elif tasks:
+            run_local(tasks, workers=n_parallel, retries=retries, on_result=on_result, on_retry=on_retry)
     finally:
         bar.close()
         if own_client is not None:
             own_client.close()
-    return gather(out, parquet=parquet)
-
-
-def _collect(fut, run_dir: Path, bar) -> None:
-    try:
-        status = fut.result()
-    except Exception as exc:  # the worker itself died (killed, out of memory)
-        status = {"state": "failed", "error": f"worker lost: {type(exc).__name__}: {exc}".splitlines()[0]}
-        write_json(run_dir / "status.json", status)
-    bar.update(1)
-    if status.get("state") == "failed":
-        bar.write(f"{run_dir.name}: failed: {status.get('error')}")
+    return gather(out, parquet=parquet, names=[p.name for p, _ in runs])
 
 
 # ---------------------------------------------------------------- gathering
@@ -370,16 +389,21 @@ def _fit_columns(cycles: pd.DataFrame) -> dict:
     return row
 
 
-def gather(out: str | os.PathLike, *, parquet: bool = False) -> pd.DataFrame:
-    """Collect every run under ``OUT/runs`` into ``results.csv`` and ``cycles.csv``."""
+def gather(out: str | os.PathLike, *, parquet: bool = False, names=None) -> pd.DataFrame:
+    """Collect runs under ``OUT/runs`` into ``results.csv`` and ``cycles.csv``.
+
+    ``names``: the run names of one sweep (default: every run folder there),
+    so that a folder shared by several sweeps reports only the one asked for.
+    """
     out = Path(out)
     rows, cyc = [], []
-    for run_dir in sorted((out / "runs").glob("p*")):
+    dirs = sorted((out / "runs").glob("p*")) if names is None else [out / "runs" / n for n in sorted(names)]
+    for run_dir in dirs:
         try:
             overrides = json.loads((run_dir / "overrides.json").read_text())
         except FileNotFoundError:
             continue
-        st = _read_status(run_dir)
+        st = read_status(run_dir)
         row = {"run": run_dir.name, **overrides, "status": st.get("state"),
                "wall_s": st.get("wall_s"), "error": st.get("error")}
         cpath = run_dir / "out" / "cycles.csv"
