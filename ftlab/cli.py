@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "ftlab.fit.cli",        # ftlab fit
     "ftlab.report.cli",     # ftlab report, ftlab demo
     "ftlab.sweep.cli",      # ftlab sweep
+    "ftlab.ensemble.cli",   # ftlab ensemble
 )
 
 

@@ -37,7 +37,7 @@ import math
 import numpy as np
 from scipy import stats as _st
 
-from ftlab.errors import InputError, NumericalError
+from ftlab.errors import FtlabError, InputError, NumericalError
 
 LEVEL = 0.95
 
@@ -155,7 +155,7 @@ def map_fixed_point(eta) -> dict:
     if not math.isfinite(fp):
         raise NumericalError(f"one-cycle map: slope b = {slope:.4g} >= {MAX_SLOPE}: the map is not "
                              "contracting, so its fixed point is not identified; run more cycles")
-    tau = -1.0 / math.log(slope) if 0 < slope < 1 else float("inf")
+    tau = -1.0 / math.log(slope) if 0 < slope < 1 else None  # no Mehta time for b <= 0
     return {"value": fp, "a": icpt, "b": slope, "tau_map": tau, "pairs": int(a.shape[0] * (a.shape[1] - 1))}
 
 
@@ -239,7 +239,7 @@ def estimate_scene(eta, *, n_boot: int = 400, seed: int = 0, level: float = LEVE
     Parameters
     ----------
     eta : array_like, shape (R, K)
-        η_bulk of R >= 2 realisations at cycles 0 .. K−1 (K >= 4).
+        η_bulk of R >= 2 realisations at cycles 0 .. K−1 (K >= 3; the Mehta fit needs K >= 4).
     n_boot : int
         Bootstrap replicates (resampled realisations).
     seed : int
@@ -252,7 +252,7 @@ def estimate_scene(eta, *, n_boot: int = 400, seed: int = 0, level: float = LEVE
         cycles): each {"value", "lo", "hi", "se", ...}, or {"error": message}
         when that estimator is not identified; ``map`` (a, b, tau_map).
     """
-    a = _check(eta, min_k=4)
+    a = _check(eta, min_k=3)
     r = a.shape[0]
     idx = resample_indices(r, n_boot, seed)
     out = {}
@@ -268,7 +268,7 @@ def estimate_scene(eta, *, n_boot: int = 400, seed: int = 0, level: float = LEVE
         out["eta_inf_mehta"] = interval_from_replicates(fit["eta_inf"], reps[:, 0], r, level)
         out["tau"] = interval_from_replicates(fit["tau"], reps[:, 1], r, level)
         out["delta_eta"] = fit["delta_eta"]
-    except NumericalError as exc:
+    except FtlabError as exc:  # not identifiable, or too few cycles for three parameters
         out["eta_inf_mehta"] = out["tau"] = {"error": str(exc)}
     try:
         mp = map_fixed_point(a)

@@ -1,0 +1,115 @@
+"""Figures of an ensemble folder.
+
+- :func:`plot_bands`: per scene, the ensemble mean of a column against the
+  cycle with its 95 % interval as a band, and every realisation as a thin line.
+- :func:`plot_map`: per scene, the pairs (η_n, η_{n+1}), the fitted linear map
+  F(η) against the diagonal, and its fixed point η* with its interval.
+
+Both take the tables of the folder (``realisations.csv``, ``ensemble.csv``,
+``summary.json``) and return the Axes; :func:`write_figures` writes them
+to ``DIR/figures/`` as PNG and PDF.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ftlab.provenance import atomic_write_bytes
+
+
+def _axes(ax):
+    if ax is None:
+        import matplotlib.pyplot as plt
+
+        _, ax = plt.subplots(figsize=(6.0, 4.0))
+    return ax
+
+
+def plot_bands(real: pd.DataFrame, ens: pd.DataFrame, col: str = "eta_bulk", ax=None):
+    """Mean ± 95 % band per scene and thin per-realisation lines. Returns the Axes."""
+    ax = _axes(ax)
+    for k, (scene, e) in enumerate(ens.groupby("scene", sort=False)):
+        colour = f"C{k % 10}"
+        for _, r in real[real["scene"] == scene].groupby("realisation"):
+            ax.plot(r["cycle"], r[col], color=colour, lw=0.5, alpha=0.35)
+        ax.fill_between(e["cycle"], e[f"{col}_lo"], e[f"{col}_hi"], color=colour, alpha=0.25, lw=0)
+        n = int(e["n"].iloc[0]) if len(e) else 0
+        ax.plot(e["cycle"], e[f"{col}_mean"], color=colour, lw=2, label=f"{scene} (mean of {n}, 95 % band)")
+    ax.set_xlabel("cycle n")
+    ax.set_ylabel(col.replace("_", " "))
+    ax.legend(fontsize="small")
+    return ax
+
+
+def plot_map(real: pd.DataFrame, summary: dict, col: str = "eta_bulk", ax=None):
+    """η_{n+1} against η_n per scene, the fitted linear map and its fixed point. Returns the Axes."""
+    ax = _axes(ax)
+    lo, hi = np.inf, -np.inf
+    for k, (scene, t) in enumerate(real.groupby("scene", sort=False)):
+        colour = f"C{k % 10}"
+        x, y = [], []
+        for _, r in t.sort_values("cycle").groupby("realisation"):
+            v = r[col].to_numpy(float)
+            x.append(v[:-1])
+            y.append(v[1:])
+        x, y = np.concatenate(x), np.concatenate(y)
+        ax.plot(x, y, "o", ms=2.5, color=colour, alpha=0.5)
+        lo, hi = min(lo, x.min(), y.min()), max(hi, x.max(), y.max())
+        s = summary.get("scenes", {}).get(scene, {})
+        m, fp = s.get("map"), s.get("eta_inf_map", {})
+        if m and "value" in fp:
+            xs = np.linspace(min(x.min(), fp["value"]), max(x.max(), fp["value"]), 50)
+            ax.plot(xs, m["a"] + m["b"] * xs, color=colour, lw=1.5,
+                    label=f"{scene}: F(η) = {m['a']:.4f} + {m['b']:.3f} η")
+            ax.errorbar([fp["value"]], [fp["value"]], xerr=[[fp["value"] - fp["lo"]], [fp["hi"] - fp["value"]]],
+                        fmt="s", color=colour, ms=6, capsize=3,
+                        label=f"η* = {fp['value']:.4f} [{fp['lo']:.4f}, {fp['hi']:.4f}]")
+            lo, hi = min(lo, fp["lo"]), max(hi, fp["hi"])
+    pad = 0.05 * (hi - lo if hi > lo else 1e-3)
+    ax.plot([lo - pad, hi + pad], [lo - pad, hi + pad], "k--", lw=0.8, label="diagonal")
+    ax.set_xlabel(f"{col.replace('_', ' ')} at cycle n")
+    ax.set_ylabel(f"{col.replace('_', ' ')} at cycle n + 1")
+    ax.legend(fontsize="x-small")
+    return ax
+
+
+def _save(fig, path: Path):
+    import io
+
+    for ext in ("png", "pdf"):
+        buf = io.BytesIO()
+        fig.savefig(buf, format=ext, dpi=150, bbox_inches="tight")
+        atomic_write_bytes(path.with_suffix("." + ext), buf.getvalue())
+
+
+def write_figures(out) -> list[Path]:
+    """Write DIR/figures/eta_bulk.{png,pdf}, sigma_v.{png,pdf} and map.{png,pdf}."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    real = pd.read_csv(out / "realisations.csv")
+    ens = pd.read_csv(out / "ensemble.csv")
+    summary = json.loads((out / "summary.json").read_text())
+    written = []
+    if not len(real):
+        return written
+    for col in ("eta_bulk", "sigma_v"):
+        if f"{col}_mean" in ens and ens[f"{col}_mean"].notna().any():
+            fig, ax = plt.subplots(figsize=(6.0, 4.0))
+            plot_bands(real, ens, col, ax=ax)
+            _save(fig, out / "figures" / col)
+            plt.close(fig)
+            written.append(out / "figures" / f"{col}.png")
+    if real["cycle"].nunique() >= 2:
+        fig, ax = plt.subplots(figsize=(5.0, 5.0))
+        plot_map(real, summary, ax=ax)
+        _save(fig, out / "figures" / "map")
+        plt.close(fig)
+        written.append(out / "figures" / "map.png")
+    return written
