@@ -1,0 +1,285 @@
+"""`ftlab ensemble`: seeds, the folder contract, bad input, and small real
+ensembles through the CLI (a tiny freeze-thaw scene, 3 realisations, 2 cycles):
+end to end, resumed after SIGKILL and with a worker killed, each realisation
+checked bit for bit against the uninterrupted ensemble (the cycle resume of
+``ftlab sim run`` is bit-exact at one thread).
+"""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from ftlab.cli import main
+from ftlab.ensemble import realisation_seed
+from ftlab.ensemble.tables import STAT_COLUMNS, is_ensemble_folder, write_tables
+
+np.seterr(all="raise")
+
+# 100 grains of 1 mm in a 5 mm tube, short ramps: a pour and two cycles in a few
+# CPU seconds; bulk cells exist (margin 1 d) so eta_bulk is defined.
+TINY = """
+name = "{name}"
+seed = {seed}
+[container]
+kind = "cylinder"
+diameter = 0.005
+[grains]
+count = 100
+diameter = 0.001
+density = 2500.0
+[contact]
+kn = 5000.0
+restitution = 0.5
+friction = 0.5
+[time]
+dt_fraction = 0.04
+[prep]
+friction = {prep_friction}
+ke_threshold = 1e-4
+check_every = 2500
+max_time = 0.1
+settle_time_after = 0.0
+[freeze_thaw]
+cycles = 2
+freeze_steps = 1500
+hold_steps = 300
+thaw_steps = 1200
+ramp_chunk = 100
+settle_chunk = 2500
+settle_max_steps = 10000
+settle_ke = 1e-4
+bulk_margin = 1.0
+write_cells = false
+threads = 1
+"""
+R_SMALL, C_SHORT = 3, 2
+COMPARE = ("eta_bulk", "eta_height", "eta_core", "sigma_v", "steps", "settle_steps")
+
+
+def _scene(path: Path, name="tiny_loose", seed=5, prep_friction=1.0, extra=""):
+    path.write_text(TINY.format(name=name, seed=seed, prep_friction=prep_friction) + extra)
+    return path
+
+
+def test_seed_rule_is_the_seedsequence_spawn():
+    # reference: numpy's own spawn of the scene seed; the i-th child does not depend
+    # on how many were spawned, so extending an ensemble keeps its first realisations
+    kids = np.random.SeedSequence(11).spawn(5)
+    assert [realisation_seed(11, i) for i in range(5)] == [int(k.generate_state(1)[0]) for k in kids]
+    assert realisation_seed(11, 2) == int(np.random.SeedSequence(11).spawn(3)[2].generate_state(1)[0])
+    assert len({realisation_seed(11, i) for i in range(100)}) == 100
+
+
+def _one_line_exit_2(capsys, argv, match):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and match in err, err
+    return err
+
+
+def test_bad_input_one_line_exit_2(tmp_path, capsys):
+    sc = _scene(tmp_path / "a.toml")
+    out = tmp_path / "ens"
+    _one_line_exit_2(capsys, ["ensemble", str(sc), "--realisations", "1", "--out", str(out)], "at least 2")
+    # a scene with no freeze-thaw table
+    no_ft = tmp_path / "pour.toml"
+    no_ft.write_text(sc.read_text().split("[freeze_thaw]")[0])
+    _one_line_exit_2(capsys, ["ensemble", str(no_ft), "--realisations", "3", "--out", str(out)],
+                     "no [freeze_thaw] table")
+    # a scene that names its pile: the realisations would not pour their own
+    piled = _scene(tmp_path / "piled.toml", extra='pile = "p.npz"\n')
+    _one_line_exit_2(capsys, ["ensemble", str(piled), "--realisations", "3", "--out", str(out)], "pours its own")
+    # two scenes of the same name
+    _one_line_exit_2(capsys, ["ensemble", str(sc), str(sc), "--realisations", "3", "--out", str(out)],
+                     "share the name")
+    assert not out.exists()                      # nothing written by a refused call
+    # a folder of other files
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "notes.txt").write_text("mine")
+    _one_line_exit_2(capsys, ["ensemble", str(sc), "--realisations", "3", "--out", str(tmp_path / "busy")],
+                     "no ensemble.toml")
+
+
+def test_a_folder_holding_a_different_ensemble_is_refused(tmp_path, capsys):
+    # the plan written by a first call (prepare only: nothing is run), then the same
+    # scene name with another contact law, and then without --resume
+    from ftlab.ensemble import folder as F
+
+    out = tmp_path / "ens"
+    sc = _scene(tmp_path / "a.toml")
+    F.prepare(out, [F.load_scene_for_ensemble(sc)], 3, resume=False)
+    assert (out / "ensemble.toml").exists() and len(list((out / "runs" / "tiny_loose").glob("r*"))) == 3
+    _one_line_exit_2(capsys, ["ensemble", str(sc), "--realisations", "3", "--out", str(out)], "--resume")
+    other = _scene(tmp_path / "b.toml", prep_friction=0.1)
+    _one_line_exit_2(capsys, ["ensemble", str(other), "--realisations", "3", "--out", str(out), "--resume"],
+                     "different ensemble")
+
+
+def _fake_realisation(rd: Path, eta, seed):
+    """A finished realisation folder (constructed, no simulation)."""
+    (rd / "out").mkdir(parents=True)
+    rows = ["cycle,eta_bulk,eta_height,eta_core,sigma_v,static,cpu_s"]
+    for n, e in enumerate(eta):
+        rows.append(f"{n},{e!r},{e - 0.02!r},{e + 0.01!r},{0.1 - e / 10!r},1,{2.0 if n else 10.0}")
+    (rd / "out" / "cycles.csv").write_text("\n".join(rows) + "\n")
+    (rd / "status.json").write_text('{"state": "done"}')
+
+
+def test_tables_on_constructed_realisations(tmp_path):
+    # two scenes, 5 realisations of 8 cycles from a Mehta law plus noise; the tables'
+    # numbers against numpy on the same values
+    rng = np.random.default_rng(0)
+    n = np.arange(8)
+    reals, truth = [], {}
+    for name, d in (("loose", 0.02), ("dense", -0.01)):
+        eta = 0.595 - d * np.exp(-n / 3) + 0.001 * rng.normal(size=(5, 8))
+        truth[name] = eta
+        for i in range(5):
+            rd = tmp_path / "runs" / name / f"r{i:03d}"
+            _fake_realisation(rd, eta[i], realisation_seed(1, i))
+            reals.append((name, i, realisation_seed(1, i), rd, 7))
+    summary = write_tables(tmp_path, reals, n_boot=100)
+    assert is_ensemble_folder(tmp_path)
+    real = pd.read_csv(tmp_path / "realisations.csv")
+    assert list(real.columns[:4]) == ["scene", "realisation", "seed", "cycle"]
+    assert {"eta_bulk", "eta_height", "eta_core", "sigma_v", "static", "cpu_s"} <= set(real.columns)
+    assert len(real) == 2 * 5 * 8
+    ens = pd.read_csv(tmp_path / "ensemble.csv")
+    assert list(ens.columns) == ["scene", "cycle", "n"] + [f"{c}_{k}" for c in STAT_COLUMNS
+                                                           for k in ("mean", "sd", "sem", "lo", "hi")]
+    loose = ens[ens["scene"] == "loose"]
+    assert np.allclose(loose["eta_bulk_mean"], truth["loose"].mean(0), rtol=0, atol=1e-15)
+    assert np.allclose(loose["eta_bulk_sd"], truth["loose"].std(0, ddof=1), rtol=1e-12)
+    # t_{0.975, 4} = 2.7764451 (tables)
+    assert np.allclose(loose["eta_bulk_hi"] - loose["eta_bulk_mean"],
+                       2.7764451 * truth["loose"].std(0, ddof=1) / np.sqrt(5), rtol=1e-6)
+    assert (loose["n"] == 5).all()
+    s = summary["scenes"]["loose"]
+    assert s["n_realisations"] == 5 and s["cycles"] == 7
+    for key in ("eta_inf_mehta", "eta_inf_map"):
+        assert s[key]["lo"] < s[key]["value"] < s[key]["hi"]
+    assert set(summary["common_eta_inf"]) == {"eta_inf_mehta", "eta_inf_map"}
+    # CPU: every row's cpu_s: per realisation 10 s (cycle 0) + 7 x 2 s
+    assert summary["cpu_hours"] == pytest.approx(10 * 24 / 3600, rel=1e-12)
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk["scenes"]["dense"]["eta_inf_map"]["value"] == summary["scenes"]["dense"]["eta_inf_map"]["value"]
+
+
+# ---------------------------------------------------------------- real ensembles (DEM)
+
+def _ftlab(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "ftlab", *map(str, args)], capture_output=True, text=True,
+                          **kw)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """An uninterrupted ensemble: 3 realisations x 2 cycles of the tiny scene, 2 workers."""
+    d = tmp_path_factory.mktemp("ens")
+    sc = _scene(d / "tiny.toml")
+    out = d / "ref"
+    res = _ftlab("ensemble", sc, "--realisations", R_SMALL, "--out", out, "--workers", 2, "--quiet")
+    assert res.returncode == 0, res.stderr[-3000:]
+    return sc, out, res
+
+
+def test_end_to_end_small_ensemble(reference):
+    sc, out, res = reference
+    real = pd.read_csv(out / "realisations.csv")
+    assert len(real) == R_SMALL * (C_SHORT + 1)
+    # seeds recorded, by the rule; each realisation poured its own pile: different cycle-0 packings
+    seeds = real.groupby("realisation")["seed"].first()
+    assert list(seeds) == [realisation_seed(5, i) for i in range(R_SMALL)]
+    eta0 = real[real["cycle"] == 0]["eta_bulk"].to_numpy()
+    assert len(set(eta0)) == R_SMALL
+    # a poured and cycled pile: packing fractions between a gas and the densest packing
+    assert ((real["eta_bulk"] > 0.45) & (real["eta_bulk"] < 0.74)).all()
+    ens = pd.read_csv(out / "ensemble.csv")
+    for col in STAT_COLUMNS:
+        m = real.pivot(index="realisation", columns="cycle", values=col).to_numpy()
+        assert np.allclose(ens[f"{col}_mean"], m.mean(0), rtol=1e-12)
+    summary = json.loads((out / "summary.json").read_text())
+    s = summary["scenes"]["tiny_loose"]
+    assert s["n_realisations"] == R_SMALL and s["cycles"] == C_SHORT
+    # 3 points per realisation: the Mehta law (3 parameters) is refused by name, not NaN
+    assert "error" in s["eta_inf_mehta"] and "value" not in s["eta_inf_mehta"]
+    assert summary["cpu_hours"] == pytest.approx(real["cpu_s"].sum() / 3600, rel=1e-9)
+    assert summary["failures"] == []
+    for f in ("eta_bulk.png", "map.png"):
+        assert (out / "figures" / f).stat().st_size > 1000
+    plan = (out / "ensemble.toml").read_text()
+    assert "seed_rule" in plan and "realisations = 3" in plan
+    assert "tiny_loose: 3 realisations, 2 cycles" in res.stdout
+
+
+def test_resume_of_a_finished_ensemble_runs_nothing(reference):
+    sc, out, _ = reference
+    before = {p: p.read_text() for p in out.glob("runs/*/r*/status.json")}
+    res = _ftlab("ensemble", sc, "--realisations", R_SMALL, "--out", out, "--resume", "--quiet")
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert {p: p.read_text() for p in out.glob("runs/*/r*/status.json")} == before
+
+
+def _running_in_cycles(out):
+    """(run folder, worker pid) of a realisation that is past its pour and not finished."""
+    for rd in sorted(out.glob("runs/*/r*")):
+        try:
+            st = json.loads((rd / "status.json").read_text())
+            rows = (rd / "out" / "cycles.csv").read_text().splitlines()
+        except (FileNotFoundError, json.JSONDecodeError):
+            continue
+        if st.get("state") == "running" and 2 <= len(rows) <= C_SHORT:   # header + cycle 0, cycles left
+            return rd, st["pid"]
+    return None
+
+
+def _wait_for(pred, proc, timeout=600):
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        hit = pred()
+        if hit:
+            return hit
+        time.sleep(0.05)
+    return None
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_killed_worker_and_killed_ensemble_resume_to_the_same_numbers(reference, tmp_path):
+    # 1) SIGKILL the worker of the first realisation after its pour: only it is retried
+    #    (attempt 2, resumed), the ensemble goes on; 2) SIGKILL the whole ensemble while
+    #    a later realisation is in its cycles; 3) --resume. Every realisation then equals
+    #    the uninterrupted reference bit for bit (same seeds, one thread, resumed cycles).
+    sc, ref, _ = reference
+    out = tmp_path / "ens"
+    cmd = [sys.executable, "-m", "ftlab", "ensemble", str(sc), "--realisations", str(R_SMALL),
+           "--out", str(out), "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        hit = _wait_for(lambda: _running_in_cycles(out), proc)
+        assert hit is not None, "no realisation was caught in its cycles"
+        first, pid = hit
+        os.kill(pid, signal.SIGKILL)
+        hit = _wait_for(lambda: (h := _running_in_cycles(out)) and h[0] != first and h, proc)
+        assert hit is not None, "no second realisation was caught in its cycles"
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert json.loads((first / "status.json").read_text())["attempt"] == 2
+    assert not (out / "summary.json").exists()
+    res = _ftlab("ensemble", sc, "--realisations", R_SMALL, "--out", out, "--resume", "--quiet")
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert json.loads((hit[0] / "status.json").read_text())["resumed"] is True
+    a = pd.read_csv(out / "realisations.csv")
+    b = pd.read_csv(ref / "realisations.csv")
+    assert len(a) == len(b) == R_SMALL * (C_SHORT + 1)
+    for col in COMPARE:
+        assert np.array_equal(a[col].to_numpy(), b[col].to_numpy()), col
