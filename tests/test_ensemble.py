@@ -22,8 +22,9 @@ from ftlab.ensemble.tables import STAT_COLUMNS, is_ensemble_folder, write_tables
 
 np.seterr(all="raise")
 
-# 100 grains of 1 mm in a 5 mm tube, short ramps: a pour and two cycles in a few
-# CPU seconds; bulk cells exist (margin 1 d) so eta_bulk is defined.
+# 100 grains of 1 mm in a 5 mm tube, short ramps, a gentle freeze (1.05) and a
+# water-drag settle: a pour and two cycles in about 4 CPU seconds once numba's
+# cache is warm; bulk cells exist (margin 1 d) so eta_bulk is defined.
 TINY = """
 name = "{name}"
 seed = {seed}
@@ -48,13 +49,15 @@ max_time = 0.1
 settle_time_after = 0.0
 [freeze_thaw]
 cycles = 2
-freeze_steps = 1500
-hold_steps = 300
-thaw_steps = 1200
+dilation = 1.05
+freeze_steps = 3000
+hold_steps = 500
+thaw_steps = 3000
 ramp_chunk = 100
+settle_drag_time = 0.002
 settle_chunk = 2500
-settle_max_steps = 10000
-settle_ke = 1e-4
+settle_max_steps = 20000
+settle_ke = 1e-3
 bulk_margin = 1.0
 write_cells = false
 threads = 1
@@ -126,7 +129,7 @@ def _fake_realisation(rd: Path, eta, seed):
     """A finished realisation folder (constructed, no simulation)."""
     (rd / "out").mkdir(parents=True)
     rows = ["cycle,eta_bulk,eta_height,eta_core,sigma_v,static,cpu_s"]
-    for n, e in enumerate(eta):
+    for n, e in enumerate(map(float, eta)):
         rows.append(f"{n},{e!r},{e - 0.02!r},{e + 0.01!r},{0.1 - e / 10!r},1,{2.0 if n else 10.0}")
     (rd / "out" / "cycles.csv").write_text("\n".join(rows) + "\n")
     (rd / "status.json").write_text('{"state": "done"}')
@@ -282,4 +285,4 @@ def test_killed_worker_and_killed_ensemble_resume_to_the_same_numbers(reference,
     b = pd.read_csv(ref / "realisations.csv")
     assert len(a) == len(b) == R_SMALL * (C_SHORT + 1)
     for col in COMPARE:
-        assert np.array_equal(a[col].to_numpy(), b[col].to_numpy()), col
+        assert np.array_equal(a[col].to_numpy(), b[col].to_numpy(), equal_nan=True), col  # eta_core: empty in a pile this small
