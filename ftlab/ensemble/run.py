@@ -21,7 +21,9 @@ from ftlab.sweep.sweep import connect, read_status, threads_per_run
 
 class Progress:
     """One bar for the whole ensemble: cycles done (cycle 0, the pour, counts as
-    one), realisations done, CPU hours so far and an estimate of what is left.
+    one), realisations done, CPU hours of the finished cycles and an estimate of
+    what is left (CPU per finished cycle x cycles left; pours cost more than a cycle,
+    so early estimates run low).
 
     It reads the realisations' ``cycles.csv`` (their ``cpu_s``), so it works
     the same for local and remote workers on a shared file system.
@@ -63,9 +65,10 @@ class Progress:
         self.last = time.monotonic()
         cycles, cpu, done = self._scan()
         self.bar.n = cycles
-        left = (self.total - cycles) * cpu / cycles if cycles else float("nan")
-        self.bar.set_postfix_str(f"{done}/{len(self.runs)} realisations, {cpu / 3600:.2f} CPU h, "
-                                 f"~{left / 3600:.2f} CPU h left", refresh=True)
+        left = (f"~{(self.total - cycles) * cpu / cycles / 3600:.2f} CPU h left" if cycles
+                else "CPU h left: after the first cycle")
+        self.bar.set_postfix_str(f"{done}/{len(self.runs)} realisations, {cpu / 3600:.2f} CPU h, {left}",
+                                 refresh=True)
 
     def write(self, msg: str):
         self.bar.write(msg)
