@@ -286,3 +286,20 @@ def test_killed_worker_and_killed_ensemble_resume_to_the_same_numbers(reference,
     assert len(a) == len(b) == R_SMALL * (C_SHORT + 1)
     for col in COMPARE:
         assert np.array_equal(a[col].to_numpy(), b[col].to_numpy(), equal_nan=True), col  # eta_core: empty in a pile this small
+
+
+def test_on_a_dask_cluster_the_same_numbers(reference, tmp_path):
+    # the same ensemble on a dask.distributed LocalCluster (two worker processes):
+    # each realisation equals the local pool's bit for bit (same seeds, one thread)
+    distributed = pytest.importorskip("distributed")
+    from ftlab.ensemble import run_ensemble
+
+    sc, ref, _ = reference
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        summary = run_ensemble([sc], tmp_path / "ens", R_SMALL, client=client, quiet=True)
+    assert summary["failures"] == [] and summary["workers"].startswith("dask")
+    a = pd.read_csv(tmp_path / "ens" / "realisations.csv")
+    b = pd.read_csv(ref / "realisations.csv")
+    for col in COMPARE:
+        assert np.array_equal(a[col].to_numpy(), b[col].to_numpy(), equal_nan=True), col

@@ -356,7 +356,8 @@ def test_a_dying_worker_costs_only_its_own_run(tmp_path):
     assert all(s["state"] == "done" for s in attempts.values())
     assert attempts[victim[0]]["attempt"] == 2      # (resumed from a checkpoint when one had been written)
     assert sorted(s["attempt"] for s in attempts.values()) == [1, 1, 2]
-    assert b"worker lost" not in stdout          # quiet: the notice goes through the bar only
+    # the retry is announced, with the run, the signal and the attempt (default 2 retries)
+    assert f"{victim[0]}: worker lost (exit code -9); retrying (attempt 2 of 3)".encode() in stdout
     table = pd.read_csv(out / "results.csv")
     assert (table["status"] == "done").all() and len(table) == 3
 

@@ -156,7 +156,7 @@ def run_ensemble(scene_paths, out, realisations: int, *, cycles: int | None = No
             failures.append({"scene": s.name, "realisation": i, "seed": seed, "state": st.get("state"),
                              "error": st.get("error", "did not finish")})
     where = "dask " + str(scheduler or "client") if client is not None else f"{n_parallel} local worker(s)"
-    extra = {"workers": where, "threads_per_run": threads, "retries": retries,
+    extra = {"workers": where, "threads_per_run_unless_scene_sets": threads, "retries": retries,
              "this_call": {"wall_s": time.time() - t0, "driver_cpu_s": time.process_time() - c0,
                            "realisations_run": len(tasks)}}
     summary = write_tables(out, complete, n_boot=n_boot, failures=failures, extra=extra)
