@@ -10,13 +10,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="eta(n) and eta_inf as statistics over independent piles (local workers or Dask)",
         description="Run N realisations of each freeze-thaw scene (each pours its own pile with its own "
         "seed, then runs the protocol), then write DIR/realisations.csv, DIR/ensemble.csv (per cycle "
-        "mean, sd, sem, 95 %% interval), DIR/summary.json (eta_inf from the Mehta fit of the mean and "
+        "mean, sd, sem, 95 % interval), DIR/summary.json (eta_inf from the Mehta fit of the mean and "
         "from the fixed point of the one-cycle map, intervals from the scatter between realisations, "
         "and a test of one common eta_inf across the scenes) and DIR/figures/. docs/ensembles.md.",
     )
     p.add_argument("scenes", nargs="+", metavar="SCENE", help="freeze-thaw scene TOML files (distinct names)")
     p.add_argument("--realisations", type=int, required=True, metavar="N", help="realisations per scene (>= 2)")
-    p.add_argument("--out", required=True, help="ensemble folder")
+    p.add_argument("--out", required=True, metavar="DIR", help="ensemble folder")
     p.add_argument("--cycles", type=int, default=None, metavar="C",
                    help="freeze-thaw cycles per realisation (default: each scene's own)")
     g = p.add_mutually_exclusive_group()
