@@ -49,7 +49,8 @@ def _check(eta, what="eta", min_r=2, min_k=1) -> np.ndarray:
     if a.shape[0] < min_r:
         raise InputError(f"{what}: {a.shape[0]} realisation(s); ensemble statistics need at least {min_r}")
     if a.shape[1] < min_k:
-        raise InputError(f"{what}: {a.shape[1]} cycle(s); need at least {min_k}")
+        raise InputError(f"{what}: {a.shape[1]} value(s) per realisation (cycles 0 to {a.shape[1] - 1}); "
+                         f"need cycles 0 to {min_k - 1} at least (--cycles {min_k - 1})")
     if not np.isfinite(a).all():
         r, k = np.argwhere(~np.isfinite(a))[0]
         raise InputError(f"{what}: value {a[r, k]} at realisation {r}, cycle {k}; every value must be finite")
