@@ -38,6 +38,9 @@ def plot_bands(real: pd.DataFrame, ens: pd.DataFrame, col: str = "eta_bulk", ax=
         ax.fill_between(e["cycle"], e[f"{col}_lo"], e[f"{col}_hi"], color=colour, alpha=0.25, lw=0)
         n = int(e["n"].iloc[0]) if len(e) else 0
         ax.plot(e["cycle"], e[f"{col}_mean"], color=colour, lw=2, label=f"{scene} (mean of {n}, 95 % band)")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("cycle n")
     ax.set_ylabel(col.replace("_", " "))
     ax.legend(fontsize="small")
