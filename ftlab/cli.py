@@ -31,6 +31,7 @@ COMMAND_MODULES = (
     "ftlab.report.cli",     # ftlab report, ftlab demo
     "ftlab.sweep.cli",      # ftlab sweep
     "ftlab.export",         # ftlab export
+    "ftlab.ensemble.cli",   # ftlab ensemble
 )
 
 #: OSError numbers that mean "the user's file system refuses this output or
