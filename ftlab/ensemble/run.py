@@ -116,7 +116,9 @@ def run_ensemble(scene_paths, out, realisations: int, *, cycles: int | None = No
         raise InputError(f"--bootstrap {n_boot}: use at least 50 replicates (the default is 400)")
     scenes = [F.load_scene_for_ensemble(p, cycles) for p in scene_paths]
     runs = F.prepare(out, scenes, realisations, resume)
-    todo = [r for r in runs if not F.is_complete(r[3], r[0].cycles)]
+    # realisation-major: with fewer workers than runs, every scene gains
+    # realisations at the same rate, so a stopped ensemble stays balanced
+    todo = sorted((r for r in runs if not F.is_complete(r[3], r[0].cycles)), key=lambda r: r[1])
     own = None
     if scheduler is not None and client is None:
         client = own = connect(scheduler)
