@@ -3,7 +3,6 @@ the pile's own geometry, and through the lab's imaging chain."""
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pytest
@@ -13,36 +12,21 @@ D = 1e-3  # m: grain diameter
 SQUEEZE = 0.97  # cycle 1: the same grains with every height times 0.97 (a constructed, known change)
 
 
-def random_pile(n=420, seed=4):
-    """Grains of diameter D dropped at random (x, y) in the tube, each coming to
-    rest on the floor or on the highest grain it meets on the way down (no
-    rolling): a random, rough-topped pile, touching the wall, built in
-    milliseconds (the geometry the camera needs, without a DEM run)."""
-    rng = np.random.default_rng(seed)
-    r = D / 2
-    pos = []
-    while len(pos) < n:
-        rho = (R_TUBE - r) * math.sqrt(rng.uniform(0.0, 1.0)) if len(pos) % 4 else R_TUBE - r
-        phi = rng.uniform(0, 2 * math.pi)
-        x, y = rho * math.cos(phi), rho * math.sin(phi)
-        z = r
-        for px, py, pz in pos:
-            q = D * D - (x - px) ** 2 - (y - py) ** 2
-            if q > 0:
-                z = max(z, pz + math.sqrt(q))
-        pos.append((x, y, z))
-    return np.array(pos)
+def dem_pile(repo_dir):
+    """400 grains poured into the 8 mm tube and settled by the DEM (tests/data/README.md): a real bed top,
+    rough at the grain scale, with its wall layer and the gaps one sees through."""
+    return np.loadtxt(repo_dir / "tests" / "data" / "camera" / "pile_8mm_pos.csv", delimiter=",", skiprows=1)
 
 
 @pytest.fixture(scope="module")
-def camera_run(tmp_path_factory):
+def camera_run(tmp_path_factory, repo_dir):
     from ftlab.sim.io import save_snapshot
     from ftlab.sim.state import State
 
     run = tmp_path_factory.mktemp("camera") / "run"
     (run / "snapshots").mkdir(parents=True)
     (run / "scene.toml").write_text(f'name = "camera_test"\n[container]\nkind = "cylinder"\ndiameter = {2 * R_TUBE}\n')
-    st = State.spheres(random_pile(), D / 2, 2500.0)
+    st = State.spheres(dem_pile(repo_dir), D / 2, 2500.0)
     save_snapshot(run / "snapshots" / "cycle_000.npz", st)
     sq = st.copy()
     sq.pos[:, 2] *= SQUEEZE
@@ -83,13 +67,12 @@ def test_drawn_bed_top_is_the_packing_s_side_view(camera_run, frames):
         1e3 * top_height(states[0], R_TUBE, views=1), rel=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="the bed detector (ftlab.imaging.interfaces) flags the rough top of "
-                   "these narrow-tube 3-D beds (ambiguous_bed / textured_water) and reads it ~2 px high, so "
-                   "images cycles has no good frame; see the report of issue 19")
 def test_pixel_eta_is_the_packing_s_eta_height(camera_run, frames):
     # The full chain, frames -> heights -> eta (camera.json's two commands),
-    # against eta_height of each packing in the camera's view. Stated error:
-    # 0.3 px absolute per bed row (docs/imaging.md), so
+    # on a DEM-settled pile (rough top, wall layer, see-through gaps), against
+    # eta_height of each packing in the camera's view. Every frame must be
+    # accepted (the frames are clear: a flag would be a false reject). Stated
+    # error: 0.3 px absolute per bed row (docs/imaging.md), so
     # |delta eta| <= eta * (2 * 0.3 px * mm_per_px) / H for cycle 1 (its height
     # is h0 plus a difference of two rows); cycle 0 is the ruler's h0.
     from ftlab.imaging.render_run import measure_run_frames
@@ -97,7 +80,9 @@ def test_pixel_eta_is_the_packing_s_eta_height(camera_run, frames):
 
     _, states = camera_run
     out, res = frames
-    _, eta = measure_run_frames(out)
+    heights, eta = measure_run_frames(out)
+    assert heights["grain_ok"].all(), heights["grain_flag"].unique()
+    assert heights["water_ok"].all(), heights["water_flag"].unique()
     mpp = res["camera"]["mm_per_px"]
     for c, st in states.items():
         true = eta_height(st, R_TUBE, views=1)

@@ -86,6 +86,8 @@ def _first_peak(q: np.ndarray, lo: int, hi: int, step: int, frac: float = 0.5) -
     seg = q[lo:hi]
     thr = frac * float(seg.max())
     idx = np.flatnonzero(seg > thr)
+    if idx.size == 0:  # no edge of this sign at all (seg.max() <= 0): the least negative; the band fits judge it
+        return lo + int(np.argmax(seg))
     i = lo + int(idx[0] if step > 0 else idx[-1])
     while lo <= i + step < hi and q[i + step] >= q[i]:
         i += step
