@@ -281,3 +281,16 @@ def test_every_images_option_has_help_and_default(capsys):
         with pytest.raises(SystemExit):
             main(["images", action, "--help"])
         assert "(default: " in capsys.readouterr().out
+
+
+def test_first_peak_of_a_band_with_no_edge_of_that_sign():
+    # a wall band whose gradient never turns positive (a blurred, low-contrast
+    # wall) used to raise IndexError; the least negative sample is returned and
+    # the band fits judge it. A band with edges: the first local maximum above
+    # half the largest, scanning from the given end.
+    from ftlab.imaging.tube import _first_peak
+
+    assert _first_peak(np.array([-3.0, -1.0, -2.0, -5.0]), 0, 4, 1) == 1
+    q = np.array([0.0, 1.0, 3.0, 2.0, 5.0, 4.0])
+    assert _first_peak(q, 0, 6, 1) == 2
+    assert _first_peak(q, 0, 6, -1) == 4
