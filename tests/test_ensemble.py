@@ -20,7 +20,14 @@ from ftlab.cli import main
 from ftlab.ensemble import realisation_seed
 from ftlab.ensemble.tables import STAT_COLUMNS, is_ensemble_folder, write_tables
 
-np.seterr(all="raise")
+
+
+@pytest.fixture(autouse=True)
+def _fp_errors_raise():
+    """Floating-point trouble raises in this module's tests (restored after each)."""
+    old = np.seterr(all="raise")
+    yield
+    np.seterr(**old)
 
 # 100 grains of 1 mm in a 5 mm tube, short ramps, a gentle freeze (1.05) and a
 # water-drag settle: a pour and two cycles in about 4 CPU seconds once numba's

@@ -14,7 +14,14 @@ import pytest
 from ftlab.ensemble import stats as S
 from ftlab.errors import InputError, NumericalError
 
-np.seterr(all="raise")
+
+
+@pytest.fixture(autouse=True)
+def _fp_errors_raise():
+    """Floating-point trouble raises in this module's tests (restored after each)."""
+    old = np.seterr(all="raise")
+    yield
+    np.seterr(**old)
 
 ETA_INF, DELTA, TAU = 0.595, 0.02, 5.0
 
