@@ -34,7 +34,7 @@ from ftlab.fit.core import (
     validate,
 )
 from ftlab.fit.laws import LAWS
-from ftlab.fit.report import FitReport, ParamReport, clean, finite_or_none, fmt
+from ftlab.fit.report import ParamReport, clean, finite_or_none, fmt
 
 
 @dataclass
@@ -204,6 +204,57 @@ def fit_global(
         Series on which the law is not identifiable (no change beyond noise)
         enter with the constant model (delta_eta = 0), said in ``warnings``.
     """
+    model, share, labels, data = _checked_inputs(series, law, share, labels, fix, tie)
+    separate = [
+        fit_law(x, y, s, law=law, fix=fix, tie=tie, absolute_sigma=absolute_sigma, label=str(lab))
+        for (x, y, s), lab in zip(data, labels)
+    ]
+    warns = []
+    params = _joint_params(model, law, share, separate, fix, tie, warns)
+    res = _minimise(model, law, params, data, absolute_sigma, warns)
+
+    shared = {n: _pr(res.params[n], n) for n in share}
+    per = []
+    for i in range(len(data)):
+        d = {}
+        for n in model.param_names:
+            p = res.params[f"s{i}_{n}"]
+            d[n] = _pr(p, n)
+            if separate[i].model == "constant" and n in model.shape_params and n not in share:
+                d[n].value = None  # meaningless: this series has delta_eta = 0
+        per.append(d)
+    for n in share:
+        if shared[n].stderr is None and res.errorbars:
+            warns.append(f"shared {n}: stderr could not be estimated")
+    comparison = _shared_against_separate(res, separate, share)
+    correl = {}
+    for n in share:
+        c = res.params[n].correl or {}
+        row = {k: float(v) for k, v in c.items() if math.isfinite(v) and abs(v) >= 0.1}
+        if row:
+            correl[n] = row
+    return GlobalFitReport(
+        law=law,
+        share=share,
+        labels=[str(x) for x in labels],
+        shared=shared,
+        series=per,
+        separate=separate,
+        comparison=comparison,
+        chisqr=comparison["chisqr_shared"],
+        redchi=finite_or_none(res.redchi),
+        aic=comparison["aic_shared"],
+        bic=comparison["bic_shared"],
+        ndata=comparison["ndata"],
+        nvarys=comparison["nvarys_shared"],
+        success=bool(res.success),
+        warnings=warns,
+        correl=correl,
+    )
+
+
+def _checked_inputs(series, law, share, labels, fix, tie):
+    """(model, share, labels, [(x, y, sigma)]) after every argument check."""
     if law not in LAWS:
         raise InputError(f"unknown law '{law}'; choose one of {', '.join(LAWS)}")
     model = LAWS[law]
@@ -223,18 +274,13 @@ def fit_global(
     labels = list(labels) if labels is not None else [f"series {i}" for i in range(len(series))]
     if len(labels) != len(series):
         raise InputError(f"{len(labels)} labels for {len(series)} series")
-    data = []
-    for i, item in enumerate(series):
-        x, y, s = validate(*_coerce_series(item, i), source=str(labels[i]))
-        data.append((x, y, s))
+    data = [validate(*_coerce_series(item, i), source=str(labels[i])) for i, item in enumerate(series)]
+    return model, share, labels, data
 
-    separate = [
-        fit_law(x, y, s, law=law, fix=fix, tie=tie, absolute_sigma=absolute_sigma, label=str(lab))
-        for (x, y, s), lab in zip(data, labels)
-    ]
-    warns = []
 
-    # --- joint parameters: s{i}_<name>, shared ones tied to a global <name>
+def _joint_params(model, law, share, separate, fix, tie, warns):
+    """The joint parameters: s{i}_<name> per series, the shared ones tied to
+    a global <name> started at the stderr-weighted mean of the separate fits."""
     params = lmfit.Parameters()
     for name in share:
         vals, wts = [], []
@@ -276,7 +322,12 @@ def fit_global(
         for name, expr in (tie or {}).items():
             if not constant or name != "delta_eta":
                 params[pre + name].set(expr=_prefix_expr(expr, model.param_names, pre, share))
+    return params
 
+
+def _minimise(model, law, params, data, absolute_sigma, warns):
+    """Levenberg-Marquardt on the stacked residuals, then the polishing pass
+    of single fits (central differences) when it does not make chi^2 worse."""
     func = model.func
 
     def residual(p):
@@ -295,7 +346,6 @@ def fit_global(
     except ValueError as exc:
         raise FitError(f"global fit of law '{law}': the model produced NaN/inf ({exc})") from None
     if res.success:
-        # the same polishing pass as single fits (central differences)
         try:
             with np.errstate(all="ignore"), _warnings.catch_warnings():
                 _warnings.simplefilter("ignore", RuntimeWarning)
@@ -310,21 +360,12 @@ def fit_global(
         warns.append(f"the global fit did not converge: {res.message}")
     if not res.errorbars:
         warns.append("global fit: the covariance could not be estimated; stderr not reported")
+    return res
 
-    shared = {n: _pr(res.params[n], n) for n in share}
-    per = []
-    for i in range(len(data)):
-        d = {}
-        for n in model.param_names:
-            p = res.params[f"s{i}_{n}"]
-            d[n] = _pr(p, n)
-            if separate[i].model == "constant" and n in model.shape_params and n not in share:
-                d[n].value = None  # meaningless: this series has delta_eta = 0
-        per.append(d)
-    for n in share:
-        if shared[n].stderr is None and res.errorbars:
-            warns.append(f"shared {n}: stderr could not be estimated")
 
+def _shared_against_separate(res, separate, share):
+    """The F-test and AIC/BIC of the shared fit against the separate fits,
+    with a one-line verdict."""
     ndata = int(res.ndata)
     chi_s, k_s = float(res.chisqr), int(res.nvarys)
     chi_p = float(sum(r.chisqr for r in separate))
@@ -355,7 +396,7 @@ def fit_global(
                f"; dAIC = {daic:+.1f}" if daic is not None else "")
             + ")"
         )
-    comparison = {
+    return {
         "chisqr_shared": chi_s,
         "nvarys_shared": k_s,
         "chisqr_separate": chi_p,
@@ -372,30 +413,6 @@ def fit_global(
         "shared_rejected": rejected,
         "verdict": verdict,
     }
-    correl = {}
-    for n in share:
-        c = res.params[n].correl or {}
-        row = {k: float(v) for k, v in c.items() if math.isfinite(v) and abs(v) >= 0.1}
-        if row:
-            correl[n] = row
-    return GlobalFitReport(
-        law=law,
-        share=share,
-        labels=[str(x) for x in labels],
-        shared=shared,
-        series=per,
-        separate=separate,
-        comparison=comparison,
-        chisqr=chi_s,
-        redchi=finite_or_none(res.redchi),
-        aic=finite_or_none(aic_s),
-        bic=finite_or_none(bic_s),
-        ndata=ndata,
-        nvarys=k_s,
-        success=bool(res.success),
-        warnings=warns,
-        correl=correl,
-    )
 
 
 def _pr(p, name):
