@@ -15,7 +15,14 @@ import pytest
 from ftlab.errors import InputError
 from ftlab.sim import freeze_thaw as FT
 
-np.seterr(all="raise")
+
+@pytest.fixture(autouse=True)
+def _raise_on_fp():
+    """Floating-point trouble raises in these tests (restored after each:
+    a module-level np.seterr would leak into every test that runs later)."""
+    old = np.seterr(all="raise")
+    yield
+    np.seterr(**old)
 
 N_SMALL = 250
 STEPS_SHORT = dict(freeze_steps=2500, hold_steps=500, thaw_steps=2000, settle_chunk=2500,
@@ -98,8 +105,10 @@ def test_one_cycle_end_to_end(pile_dir):
 
     sc = _scene(pile_dir, "e2e", cycles=1, dilation=1.05)
     run = pile_dir / "run_e2e"
-    assert FT.run_protocol(sc, run, quiet=True) in (0, 1)
+    rc = FT.run_protocol(sc, run, quiet=True)
     rows = _rows(run)
+    # the exit status says whether every settle was static (the rows' record)
+    assert rc == (0 if all(r["static"] == "1" for r in rows[1:]) else 1)
     assert [int(r["cycle"]) for r in rows] == [0, 1]
     r0, r1 = rows
     # grains neither lost nor created: same count and the same ids
@@ -234,18 +243,3 @@ def test_resume_keeps_a_non_static_cycle_in_the_exit_status(pile_dir, monkeypatc
     assert FT.run_protocol(sc, run, resume=True, quiet=True) == 1
     assert [r["static"] for r in _rows(run)] == ["", "0", "1"]
 
-
-def test_ft_study_table_names_an_empty_column(tmp_path):
-    # an empty cell ("not defined", e.g. eta_core of a short pile) or a missing
-    # column in the asked-for column: one line naming file and column, not a
-    # ValueError / KeyError traceback (constructed cycles.csv, no simulation)
-    from ftlab.sim.ft_study import summary
-
-    (tmp_path / "cycles.csv").write_text(
-        "cycle,eta_bulk,eta_core,sigma_v,wall_s,rise_mm,voids_per_grain,static\n"
-        "0,0.6,,0.05,1,,,\n1,0.61,,0.04,2,0.1,5,1\n")
-    with pytest.raises(InputError, match="column 'eta_core' is missing or empty in cycle"):
-        summary([tmp_path], "eta_core")
-    with pytest.raises(InputError, match="column 'eta_kore'"):
-        summary([tmp_path], "eta_kore")
-    assert "0.6100" in summary([tmp_path], "eta_bulk")

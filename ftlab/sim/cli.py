@@ -21,6 +21,9 @@ def register(subparsers) -> None:
     run.add_argument("--out", required=True, metavar="RUN", help="output folder")
     run.add_argument("--resume", action="store_true", help="continue a killed run in RUN")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="sets",
+                     help="change one scene key (TABLE.KEY=VALUE, VALUE a TOML literal, e.g. "
+                          "--set freeze_thaw.dilation=1.10); repeatable, as the sweeps' overrides")
     run.set_defaults(func=_run)
 
 
@@ -39,7 +42,14 @@ def _pile(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ftlab.sim.freeze_thaw import run_protocol
+    from pathlib import Path
 
-    res = run_protocol(args.scene, args.out, resume=args.resume, quiet=args.quiet)
+    from ftlab.sim.freeze_thaw import run_protocol
+    from ftlab.sim.overrides import parse_sets
+
+    sets = parse_sets(args.sets)
+    pile = sets.get("freeze_thaw.pile")
+    if isinstance(pile, str) and pile and not Path(pile).is_absolute():
+        sets["freeze_thaw.pile"] = str(Path(pile).resolve())  # a path typed here: from the cwd
+    res = run_protocol(args.scene, args.out, resume=args.resume, quiet=args.quiet, overrides=sets)
     return int(res) if isinstance(res, int) else 0

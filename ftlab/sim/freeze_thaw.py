@@ -412,7 +412,8 @@ def resolved_toml(scene, cfg) -> str:
     return replace(scene, freeze_thaw=cfg.to_dict()).to_toml()
 
 
-def run_protocol(scene_path, out_dir, resume: bool = False, quiet: bool = False):
+def run_protocol(scene_path, out_dir, resume: bool = False, quiet: bool = False,
+                 overrides: dict | None = None):
     """Run a freeze–thaw scene: initial pile (cycle 0) then ``cycles`` cycles.
 
     Writes under ``out_dir``: ``cycles.csv`` (one row per cycle, columns
@@ -421,12 +422,13 @@ def run_protocol(scene_path, out_dir, resume: bool = False, quiet: bool = False)
     (the pile preparation, when the scene does not name a ``pile``).
 
     ``resume``: continue from the last complete cycle of a killed run.
+    ``overrides``: dotted scene keys set on the file's (``--set``; see
+    `ftlab.sim.scene.load_scene`); the run's ``scene.toml`` records them.
     Returns 0 (all settles static) or 1 (some cycle hit settle_max_steps).
     """
-    from ftlab.sim.io import load_snapshot, save_snapshot
     from ftlab.sim.scene import load_scene
 
-    scene = load_scene(scene_path)
+    scene = load_scene(scene_path, overrides)
     cfg = FreezeThawConfig.from_table(scene.freeze_thaw, str(scene_path))
     if scene.container.kind != "cylinder":
         raise InputError(f"{scene_path}: table [container]: freeze_thaw needs kind = 'cylinder'")

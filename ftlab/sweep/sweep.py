@@ -24,7 +24,6 @@ overridden keys as columns, then status, wall time and results) and
 """
 from __future__ import annotations
 
-import copy
 import hashlib
 import itertools
 import json
@@ -41,6 +40,7 @@ from pathlib import Path
 import pandas as pd
 
 from ftlab.errors import InputError
+from ftlab.sim.overrides import apply_overrides
 from ftlab.provenance import atomic_write_text, write_json
 
 RUNNERS = ("protocol", "pile")
@@ -140,21 +140,6 @@ def expand(spec: SweepSpec) -> list[SweepPoint]:
                     continue
                 seen.add(name)
                 out.append(SweepPoint(name=name, overrides=ov))
-    return out
-
-
-def apply_overrides(scene: dict, overrides: dict, where: str = "sweep") -> dict:
-    """A deep copy of `scene` with dotted keys (``"contact.kn"``) set."""
-    out = copy.deepcopy(scene)
-    for dotted, value in overrides.items():
-        parts = dotted.split(".")
-        node = out
-        for part in parts[:-1]:
-            nxt = node.setdefault(part, {})
-            if not isinstance(nxt, dict):
-                raise InputError(f"{where}: override {dotted!r}: {part!r} is a value, not a table")
-            node = nxt
-        node[parts[-1]] = value
     return out
 
 
