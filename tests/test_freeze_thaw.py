@@ -92,7 +92,7 @@ def test_config_validation():
     assert cfg.dilation == FT.FreezeThawConfig().dilation
     with pytest.raises(InputError, match="unknown key 'dilatation'"):
         FT.FreezeThawConfig.from_table({"dilatation": 1.1}, "s.toml")
-    with pytest.raises(InputError, match="'cycles' must be of type int"):
+    with pytest.raises(InputError, match="'cycles' must be an integer"):
         FT.FreezeThawConfig.from_table({"cycles": 2.5})
     with pytest.raises(InputError, match="link_rest"):
         FT.FreezeThawConfig.from_table({"link_rest": "elastic"})

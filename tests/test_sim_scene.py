@@ -37,15 +37,41 @@ def test_unknown_key_names_file_table_and_key(tmp_path):
         load_scene(p)
 
 
-def test_freeze_thaw_table_kept_raw_and_defaults_written(tmp_path):
+def test_freeze_thaw_table_validated_at_load_and_defaults_written(tmp_path):
+    # One validator for every table: [freeze_thaw] typos fail at load, naming
+    # the key; the table becomes a frozen FreezeThawConfig with every default.
+    from ftlab.sim.freeze_thaw import FreezeThawConfig
+
     p = tmp_path / "s.toml"
     p.write_text("seed = 7\n[freeze_thaw]\ncycles = 3\nanything = {a = 1}\n")
+    with pytest.raises(InputError, match=r"s\.toml: table \[freeze_thaw\]: unknown key 'anything'"):
+        load_scene(p)
+    p.write_text("seed = 7\n[freeze_thaw]\ncycles = 3\n")
     sc = load_scene(p)
-    assert sc.freeze_thaw == {"cycles": 3, "anything": {"a": 1}} and sc.seed == 7
+    assert sc.freeze_thaw == FreezeThawConfig(cycles=3) and sc.seed == 7
     d = tomllib.loads(sc.to_toml())
     assert d["contact"]["kn"] == 5000.0 and d["time"]["dt"] == "auto" and d["freeze_thaw"]["cycles"] == 3
+    assert d["freeze_thaw"]["dilation"] == FreezeThawConfig().dilation
     # auto dt = dt_fraction x t_c, t_c = pi / (w0 sqrt(1 - zeta^2)) of two mean grains
     assert sc.resolved_dt() == pytest.approx(0.02 * 3.681e-5, rel=1e-3)  # LAMMPS scene.in prints t_c = 3.681e-5 s
+
+
+def test_inherit_is_spelled_by_leaving_the_key_out(tmp_path):
+    # Reference: docs/scenes.md. A left-out wall key takes the grains' value;
+    # an old scene's -1.0 means the same; a given value is kept; the written
+    # scene leaves inheriting keys out, so it loads back to the same Scene.
+    p = tmp_path / "s.toml"
+    for text in ("[contact]\nkn = 8000.0\n", "[contact]\nkn = 8000.0\nwall_kn = -1.0\n"):
+        p.write_text(text)
+        sc = load_scene(p)
+        assert sc.contact.wall_kn is None
+        assert float(sc.engine_params().wall_kn[0]) == 8000.0
+        assert "wall_kn" not in tomllib.loads(sc.to_toml())["contact"]
+        assert scene_from_dict(tomllib.loads(sc.to_toml()), str(p)) == sc
+    p.write_text("[contact]\nkn = 8000.0\nwall_kn = 3000.0\n[prep]\nfriction = 1.0\n")
+    sc = load_scene(p)
+    assert float(sc.engine_params().wall_kn[0]) == 3000.0
+    assert sc.prep_friction() == (1.0, 1.0, 0.0)  # wall: prep.friction; rolling: contact's
 
 
 def test_snapshot_round_trip_and_refuses_nan(tmp_path):

@@ -41,13 +41,14 @@ import json
 import math
 import sys
 import time as _time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from ftlab.errors import InputError, NumericalError
 from ftlab.provenance import atomic_write_text, host, versions, write_json
+from ftlab.sim.config import read_table
 
 __all__ = ["FreezeThawConfig", "run_protocol", "run_cycle", "void_params", "CYCLE_COLUMNS"]
 
@@ -77,7 +78,7 @@ class FreezeThawConfig:
     void_weight: bool = True            # voids carry the water's total weight
     void_friction: float = 0.5          # sliding friction void–grain and void–wall
     void_rolling_friction: float = 0.0  # rolling friction void–grain and void–wall
-    link_stiffness: float = -1.0        # N/m; < 0: contact.kn
+    link_stiffness: float | None = None  # N/m; None: contact.kn
     link_rest: str = "fixed"            # "fixed": rest length = insertion distance; "grow": x current dilation
     freeze_steps: int = 10000           # time steps of the growth ramp
     hold_steps: int = 2000              # time steps held at full dilation
@@ -94,30 +95,15 @@ class FreezeThawConfig:
     threads: int = 0                    # numba threads (0 = numba's default); results depend on it
 
     @classmethod
-    def from_table(cls, table: dict | None, source: str = "<scene>") -> "FreezeThawConfig":
-        """Validate a raw ``[freeze_thaw]`` table (None: all defaults).
-        Unknown keys and wrong types raise InputError naming the key."""
-        table = dict(table or {})
-        known = {f.name: f for f in fields(cls)}
-        kw = {}
+    def from_table(cls, table, source: str = "<scene>") -> "FreezeThawConfig":
+        """Validate a raw ``[freeze_thaw]`` table (None: all defaults; a
+        FreezeThawConfig: itself) with the scene's validator
+        (`ftlab.sim.config.read_table`): unknown keys and wrong types raise
+        InputError naming the key."""
+        if isinstance(table, cls):
+            return table
         where = f"{source}: table [freeze_thaw]"
-        for key, value in table.items():
-            if key not in known:
-                raise InputError(f"{where}: unknown key '{key}'; known keys: " + ", ".join(sorted(known)))
-            default = known[key].default
-            if isinstance(default, bool):
-                ok = isinstance(value, bool)
-            elif isinstance(default, int):
-                ok = isinstance(value, int) and not isinstance(value, bool)
-            elif isinstance(default, float):
-                ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-                value = float(value) if ok else value
-            else:
-                ok = isinstance(value, str)
-            if not ok:
-                raise InputError(f"{where}: key '{key}' must be of type {type(default).__name__}, got {value!r}")
-            kw[key] = value
-        cfg = cls(**kw)
+        cfg = read_table(cls, table, where)
         cfg._validate(where)
         return cfg
 
@@ -142,7 +128,7 @@ class FreezeThawConfig:
         if self.link_rest not in ("fixed", "grow"):
             bad("link_rest", f"is {self.link_rest!r}; expected 'fixed' or 'grow'")
         if self.link_stiffness == 0:
-            bad("link_stiffness", "must be > 0 (N/m), or < 0 for contact.kn")
+            bad("link_stiffness", "must be > 0 (N/m), or left out for contact.kn")
         for key in ("freeze_steps", "thaw_steps", "ramp_chunk", "settle_chunk"):
             if getattr(self, key) < 1:
                 bad(key, "must be >= 1")
@@ -158,7 +144,7 @@ class FreezeThawConfig:
 
 # ----------------------------------------------------------------- engine set-up
 def _kn_link(scene, cfg):
-    return float(cfg.link_stiffness) if cfg.link_stiffness > 0 else float(scene.contact.kn)
+    return float(scene.contact.kn if cfg.link_stiffness is None else cfg.link_stiffness)
 
 
 VOID_PHASE_OVERLAP = 0.2   # d: grain-grain and grain-wall overlap allowed while voids exist
@@ -409,7 +395,7 @@ def _fmt(v):
 
 def resolved_toml(scene, cfg) -> str:
     """The scene with every [freeze_thaw] default written out."""
-    return replace(scene, freeze_thaw=cfg.to_dict()).to_toml()
+    return replace(scene, freeze_thaw=cfg).to_toml()
 
 
 def run_protocol(scene_path, out_dir, resume: bool = False, quiet: bool = False,

@@ -204,9 +204,7 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "scene.toml", toml)
     p = scene.prep
-    mu_prep = p.friction if p.friction >= 0 else scene.contact.friction
-    muw_prep = p.wall_friction if p.wall_friction >= 0 else mu_prep
-    mur_prep = p.rolling_friction if p.rolling_friction >= 0 else scene.contact.rolling_friction
+    mu_prep, muw_prep, mur_prep = scene.prep_friction()
     phase = "deposit"
     wall_before = 0.0
     dep = {}  # the deposit's outcome, carried in the checkpoint across a resume

@@ -1,19 +1,22 @@
 """Scenes: a TOML file describing one simulation, loaded into frozen dataclasses.
 
 Every key, its unit, default and effect are documented in ``docs/scenes.md``.
-`load_scene` rejects unknown keys in known tables (naming file, table and
-key); the ``[freeze_thaw]`` table is kept raw (``Scene.freeze_thaw``) for
-`ftlab.sim.freeze_thaw` to validate. `Scene.to_toml` writes every resolved
-default out; runs record it as ``RUN/scene.toml``.
+Every table, ``[freeze_thaw]`` included (`ftlab.sim.freeze_thaw.FreezeThawConfig`),
+goes through one validator (`ftlab.sim.config.read_table`), which rejects
+unknown keys and wrong types naming file, table and key. ``None`` means
+"inherit" (the key named in the field's comment); in TOML it is spelled by
+leaving the key out. `Scene.to_toml` writes every resolved default out;
+runs record it as ``RUN/scene.toml``.
 """
 from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from ftlab.errors import InputError
+from ftlab.sim.config import check_value, read_table, table_dict
 
 
 @dataclass(frozen=True)
@@ -50,10 +53,10 @@ class ContactCfg:
     damping_t_ratio: float = 0.5
     friction: float = 0.5
     rolling_friction: float = 0.0
-    wall_kn: float = -1.0            # < 0: same as kn
-    wall_restitution: float = -1.0   # < 0: same as restitution
-    wall_friction: float = -1.0      # < 0: same as friction
-    wall_rolling_friction: float = -1.0
+    wall_kn: float | None = None     # None: same as kn
+    wall_restitution: float | None = None   # None: same as restitution
+    wall_friction: float | None = None      # None: same as friction
+    wall_rolling_friction: float | None = None  # None: same as rolling_friction
 
 
 @dataclass(frozen=True)
@@ -95,9 +98,9 @@ class PrepCfg:
     """``[prep]``: pile preparation by raining grains from a loose column."""
 
     method: str = "rain"             # only "rain" for now
-    friction: float = -1.0           # mu during deposition (< 0: contact.friction)
-    wall_friction: float = -1.0      # mu_wall during deposition (< 0: prep.friction)
-    rolling_friction: float = -1.0   # mu_r during deposition (< 0: contact.rolling_friction)
+    friction: float | None = None          # mu during deposition (None: contact.friction)
+    wall_friction: float | None = None     # mu_wall during deposition (None: prep.friction)
+    rolling_friction: float | None = None  # mu_r during deposition (None: contact.rolling_friction)
     column_height: float = 0.0       # m, insertion column top; 0 = auto (loose column)
     column_fraction: float = 0.30    # auto column: grains fill this volume fraction of it
     ke_threshold: float = 1e-6       # static when KE per grain < ke_threshold m g d
@@ -120,7 +123,7 @@ class Scene:
     stability: StabilityCfg = field(default_factory=StabilityCfg)
     output: OutputCfg = field(default_factory=OutputCfg)
     prep: PrepCfg = field(default_factory=PrepCfg)
-    freeze_thaw: dict | None = None
+    freeze_thaw: object = None       # ftlab.sim.freeze_thaw.FreezeThawConfig, None: no [freeze_thaw]
     source: str = ""
 
     def to_toml(self) -> str:
@@ -128,13 +131,20 @@ class Scene:
         import tomli_w
 
         d = {"name": self.name, "seed": self.seed}
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name in TABLES:
-                d[f.name] = {k: (list(x) if isinstance(x, tuple) else x) for k, x in asdict(v).items()}
+        for name in TABLES:
+            d[name] = table_dict(getattr(self, name))
         if self.freeze_thaw is not None:
-            d["freeze_thaw"] = self.freeze_thaw
+            d["freeze_thaw"] = table_dict(self.freeze_thaw)
         return tomli_w.dumps(d)
+
+    def prep_friction(self) -> tuple[float, float, float]:
+        """(mu, mu_wall, mu_roll) while the pile is deposited, the "inherit"
+        keys of ``[prep]`` resolved."""
+        p, c = self.prep, self.contact
+        mu = c.friction if p.friction is None else p.friction
+        muw = mu if p.wall_friction is None else p.wall_friction
+        mur = c.rolling_friction if p.rolling_friction is None else p.rolling_friction
+        return mu, muw, mur
 
     # -------- derived quantities (SI) --------
     @property
@@ -171,17 +181,18 @@ class Scene:
 
         c = self.contact
         mu = c.friction if friction is None else friction
-        muw = (c.wall_friction if c.wall_friction >= 0 else mu) if wall_friction is None else wall_friction
+        muw = (mu if c.wall_friction is None else c.wall_friction) if wall_friction is None \
+            else wall_friction
         mur = c.rolling_friction if rolling_friction is None else rolling_friction
-        murw = c.wall_rolling_friction if c.wall_rolling_friction >= 0 else mur
+        murw = mur if c.wall_rolling_friction is None else c.wall_rolling_friction
         st = self.stability
         return Params.make(
             container=self.engine_container(), dt=self.resolved_dt(),
             skin=self.time.skin * self.grains.diameter, n_kinds=n_kinds, kn=c.kn,
             restitution=c.restitution, kt_ratio=c.kt_ratio, damping_t_ratio=c.damping_t_ratio,
             mu=mu, mu_roll=mur, overlap_limit=st.max_overlap,
-            wall_kn=c.wall_kn if c.wall_kn > 0 else c.kn,
-            wall_restitution=c.wall_restitution if c.wall_restitution >= 0 else c.restitution,
+            wall_kn=c.kn if c.wall_kn is None else c.wall_kn,
+            wall_restitution=c.restitution if c.wall_restitution is None else c.wall_restitution,
             wall_mu=muw, wall_mu_roll=murw, gravity=(0.0, 0.0, -self.gravity.g), model=c.model,
             check_energy=st.check_energy, check_every=st.check_every, energy_tol=st.energy_tol)
 
@@ -202,58 +213,21 @@ class Scene:
 TABLES = {"container": ContainerCfg, "grains": GrainsCfg, "contact": ContactCfg,
           "gravity": GravityCfg, "time": TimeCfg, "stability": StabilityCfg,
           "output": OutputCfg, "prep": PrepCfg}
-TOP_KEYS = {"name": str, "seed": int}
-
-
-def _coerce(where, key, default, value):
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise InputError(f"{where}: key '{key}' must be true or false, got {value!r}")
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise InputError(f"{where}: key '{key}' must be an integer, got {value!r}")
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise InputError(f"{where}: key '{key}' must be a number, got {value!r}")
-        if not math.isfinite(value):
-            raise InputError(f"{where}: key '{key}' must be finite, got {value!r}")
-        return float(value)
-    if isinstance(default, str) and key != "dt":
-        if not isinstance(value, str):
-            raise InputError(f"{where}: key '{key}' must be a string, got {value!r}")
-        return value
-    if isinstance(default, tuple):
-        if not isinstance(value, list) or len(value) != len(default):
-            raise InputError(f"{where}: key '{key}' must be a list of {len(default)} values, got {value!r}")
-        return tuple(_coerce(where, key, d, v) for d, v in zip(default, value))
-    return value
+TOP_KEYS = {"name": "str", "seed": "int"}
 
 
 def scene_from_dict(data: dict, source: str = "<dict>") -> Scene:
     """Build and validate a Scene from a parsed TOML dict."""
+    from ftlab.sim.freeze_thaw import FreezeThawConfig
+
     kw = {}
     for key, value in data.items():
         if key in TOP_KEYS:
-            kw[key] = _coerce(f"{source}", key, TOP_KEYS[key](), value)
+            kw[key] = check_value(f"{source}", key, TOP_KEYS[key], None, value)
         elif key == "freeze_thaw":
-            if not isinstance(value, dict):
-                raise InputError(f"{source}: [freeze_thaw] must be a table")
-            kw[key] = value
+            kw[key] = FreezeThawConfig.from_table(value, source)
         elif key in TABLES:
-            if not isinstance(value, dict):
-                raise InputError(f"{source}: '{key}' must be a table ([{key}])")
-            cls = TABLES[key]
-            defaults = cls()
-            names = {f.name for f in fields(cls)}
-            sub = {}
-            for k2, v2 in value.items():
-                if k2 not in names:
-                    raise InputError(f"{source}: table [{key}]: unknown key '{k2}'; known keys: "
-                                     + ", ".join(sorted(names)))
-                sub[k2] = _coerce(f"{source}: table [{key}]", k2, getattr(defaults, k2), v2)
-            kw[key] = cls(**sub)
+            kw[key] = read_table(TABLES[key], value, f"{source}: table [{key}]")
         else:
             raise InputError(f"{source}: unknown table or key '{key}'; known: "
                              + ", ".join(sorted([*TOP_KEYS, *TABLES, "freeze_thaw"])))
@@ -262,9 +236,13 @@ def scene_from_dict(data: dict, source: str = "<dict>") -> Scene:
     return sc
 
 
-def load_scene(path) -> Scene:
+def load_scene(path, overrides: dict | None = None) -> Scene:
     """Read and validate a scene TOML file. Raises InputError naming the
-    file, table and key of the first problem."""
+    file, table and key of the first problem. ``overrides``: dotted keys
+    set before validation (`ftlab.sim.overrides.apply_overrides`; the
+    ``--set`` of ``ftlab sim run``)."""
+    from ftlab.sim.overrides import apply_overrides
+
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: scene file not found")
@@ -272,6 +250,8 @@ def load_scene(path) -> Scene:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: not valid TOML: {exc}") from None
+    if overrides:
+        data = apply_overrides(data, overrides, where=f"{path} --set")
     return scene_from_dict(data, str(path))
 
 
@@ -310,8 +290,10 @@ def _validate(sc: Scene, src: str):
     for key in ("kt_ratio", "damping_t_ratio", "friction", "rolling_friction"):
         if getattr(k, key) < 0:
             bad("contact", key, "must be >= 0")
-    if k.wall_restitution > 1:
-        bad("contact", "wall_restitution", "must be <= 1 (< 0: same as restitution)")
+    if k.wall_restitution is not None and k.wall_restitution > 1:
+        bad("contact", "wall_restitution", "must be <= 1 (leave it out: same as restitution)")
+    if k.wall_kn == 0:
+        bad("contact", "wall_kn", "must be > 0 (leave it out: same as kn)")
     t = sc.time
     if isinstance(t.dt, str):
         if t.dt != "auto":
