@@ -10,11 +10,11 @@ state; the state is not advanced, so the parts can be timed alone):
 
 - ``law``: the contact-law loop alone on one block of 64 contacts kept in
   L1, in ns per contact: what the vectorised loop costs on this CPU;
-- ``pass``: the whole force pass (`ftlab.sim._contacts._pass`);
+- ``pass``: the whole force pass (`ftlab.sim._contacts.contact_pass`);
 - ``pass without X``: the pass with one of its loops left out (load,
   gather, law, Coulomb limit, history store, scatter), pairs only;
 - ``kick``: the kick (force buffers reduced over the rows each thread wrote,
-  velocity and position update, `kick_drift_c`), and its parallel-region
+  velocity and position update, `ftlab.sim._integrate.kick_drift`), and its parallel-region
   launch alone (``first`` and no ``drift``: nothing to do).
 
 The docs/performance.md figures of 2026-12-17 come from this script.
@@ -39,6 +39,7 @@ def main(argv=None):
     from numba import njit
 
     import ftlab.sim._contacts as KC
+    import ftlab.sim._integrate as KI
     from ftlab.sim.engine import Engine
     from ftlab.sim.scene import load_scene
     from lammps_io import read_dump
@@ -54,16 +55,18 @@ def main(argv=None):
 
     st = read_dump(a.dump)
     sc = load_scene(REPO / "scenes" / "bench_pour.toml")
-    e = Engine(st, sc.engine_params(), threads=a.threads, sort_every=1000, contact_list=True)
+    e = Engine(st, sc.engine_params(), threads=a.threads, sort_every=1000)
     e.run(200)   # sorted into cell order at the start, lists built
     numba.set_num_threads(a.threads)
-    s, p = e._s, e.params
+    # the engine's own arrays (a benchmark of its parts: private on purpose)
+    s = e.state
     B = KC.BLK
-    cl = e._cl
-    npair, nwall, _, _ = KC.build_inner(
-        s.pos, s.radius, s.mass, s.kind, e._nbr, e._nn, e._shear, s.wall_hist, e._ptab, e._wtab,
-        e._model, e._use_t, e.inner_skin, e._box, e._per, e._planes, e._cyl_r, cl["pw"], cl["pi"],
-        cl["ww"], cl["wi"])
+    parts, inner, walls = e._parts(), e._inner, e._walls
+    npair, nwall, ok = KI.draw_inner(e._model, e._use_t, e.inner_skin, parts, e._nl, inner, walls,
+                                     e._law, e._bufs.counters)
+    assert ok
+    cl = {"pw": inner.pw, "pi": inner.pi}
+    box, per = walls.box, walls.periodic
     n = s.n
 
     def median_ns(f, per):
@@ -81,12 +84,12 @@ def main(argv=None):
     # the law alone, on the first block (kept in L1)
     w = np.empty(KC.NF * B)
     KC._load(B, w, cl["pw"][0])
-    KC._gather_pairs(B, w, cl["pi"][0], s.pos, s.vel, s.omega, True, False, e._box, e._per)
+    KC._gather_pairs(B, w, cl["pi"][0], s.pos, s.vel, s.omega, True, False, box, per)
 
     @njit
     def law_reps(w, reps, dt):
         for _ in range(reps):
-            KC._law(64, w, False, 0, True, False, dt)
+            KC._block_law(64, w, False, 0, True, False, dt)
 
     w0 = w.copy()
     out["law, ns per contact"] = median_ns(lambda: law_reps(w0.copy(), 200, 0.0), 200 * B)
@@ -103,9 +106,9 @@ def main(argv=None):
             if mask & 2:
                 KC._gather_pairs(m, w, pi_[b], pos, vel, omega, True, False, box, per)
             if mask & 4:
-                KC._law(m, w, False, 0, True, False, dt)
+                KC._block_law(m, w, False, 0, True, False, dt)
             if mask & 8:
-                KC._coulomb(m, w, False)
+                KC._block_coulomb(m, w, False)
             if mask & 16:
                 KC._store_history(m, w, pw[b])
             if mask & 32:
@@ -119,27 +122,24 @@ def main(argv=None):
         mask = 63 if k < 0 else 63 - (1 << k)
         key = "pairs, all loops" if k < 0 else f"pairs, without {name}"
         out[key] = median_ns(lambda: pairs(mask, npair, pw_copy, cl["pi"], s.pos, s.vel, s.omega,
-                                           0.0, fb, tb, e._box, e._per), n)
+                                           0.0, fb, tb, box, per), n)
 
     def whole_pass():
-        KC._pass(npair, nwall, cl["pw"], cl["pi"], cl["ww"], cl["wi"], s.pos, s.vel, s.omega,
-                 e._model, e._use_t, e._use_r, 0.0, e._box, e._per, e._planes, e._cyl_r, e._bij,
-                 e._bk, e._br0, e._bchunk, e._fbuf, e._tbuf, e._rows, e._ovmax, e._energy, False)
+        KC.contact_pass(e._model, e._use_t, e._use_r, False, 0.0, npair, nwall, inner, parts,
+                        walls, e._bonds, e._bufs)
 
     out["pass (pairs and walls)"] = median_ns(whole_pass, n)
 
     def kick(first, drift):
         # dt = 0: the state does not move, however often it is called
-        KC.kick_drift_c(first, drift, 0.0, s.pos, s.vel, s.omega, s.force, s.torque, e._fbuf,
-                        e._tbuf, e._rows, e._inv_mass, e._inv_inertia, s.mass, s.inertia, s.kind,
-                        p.gravity, e._drag, e._use_drag, e._disp, e._disp_in, e._box, e._per,
-                        e._chunk_b, e._dmax, e._dmax_in)
+        KI.kick_drift(first, drift, True, 0.0, e._use_drag, parts, e._nl, inner, walls, e._law,
+                      e._bufs)
 
     out["kick (reduce + kick + drift)"] = median_ns(lambda: kick(False, True), n)
     out["kick, launch only"] = median_ns(lambda: kick(True, False), n)
 
     print(f"N = {n}, {npair} inner pairs, {nwall} wall contacts, {a.threads} thread(s); "
-          f"force-buffer rows per thread {e._rows.tolist()}")
+          f"force-buffer rows per thread {e._bufs.rows.tolist()}")
     for k, v in out.items():
         unit = "" if "per contact" in k else " ns per particle"
         print(f"{k:34s} {v:8.2f}{unit}")

@@ -4,6 +4,8 @@ Usage (from the repository root; LAMMPS from `pip install lammps mpich` in the v
 
     .venv/bin/python benchmarks/bench_dem.py --work /tmp/bench_dem [--steps 20000]
         [--repeats 3] [--skip-pour] [--scaling 500,1850,5000,20000] [--json out.json]
+    .venv/bin/python benchmarks/bench_dem.py --ab OTHER_TREE --dump PILE.dump
+        [--steps 4000] [--repeats 7] [--threads 1,2] [--json out.json]
 
 What it does, in one go:
 1. pour: LAMMPS ``pour.in`` (1 core) and ``ftlab sim pile scenes/bench_pour.toml``
@@ -18,6 +20,12 @@ What it does, in one go:
 3. scaling: ftlab on piles of 500 ... 20 000 grains made by cutting or
    stacking copies of the settled pile in the same tube (same local
    structure), 1 thread.
+
+``--ab OTHER_TREE``: this tree's ftlab against another checkout's (e.g. a
+``git worktree`` at main) on one pile, alternately, ``--repeats`` times per
+thread count; each timing is the process CPU time of the ``--steps`` steps
+(less sensitive to other load than wall time), per particle-step; medians
+and the ratio this / other.
 
 The machine may be shared: every comparison is made side by side in the same
 run, interleaved, and the load average is recorded with each timing.
@@ -94,23 +102,24 @@ def analyze(work: Path, dump: Path) -> dict:
                               "overlap_gg_mean_over_d")}
 
 
-def ftlab_run_on(state_path: Path, nsteps: int, threads: int, base=None,
-                 contact_list: bool = True) -> float:
+def ftlab_run_on(state_path: Path, nsteps: int, threads: int, tree: Path = REPO,
+                 clock: str = "perf_counter") -> float:
     """Seconds per particle-step of ftlab on a dump, in a fresh process
-    (numba thread count fixed at start, cache warm); ``contact_list=False``:
-    the neighbour-list force pass instead of the default inner contact list."""
+    (numba thread count fixed at start, cache warm), with the ftlab of
+    ``tree`` (a checkout's root) and ``clock`` = "perf_counter" (wall) or
+    "process_time" (CPU time of the process, all its threads)."""
     code = f"""
 import sys, time
-sys.path.insert(0, {str(HERE)!r})
+sys.path.insert(0, {str(tree)!r})
+sys.path.insert(1, {str(HERE)!r})
 from lammps_io import read_dump
 from ftlab.sim.scene import load_scene
 from ftlab.sim.engine import Engine
 st = read_dump({str(state_path)!r})
 sc = load_scene({str(REPO / 'scenes' / 'bench_pour.toml')!r})
-e = Engine(st, sc.engine_params(), threads={threads}, sort_every=1000,  # as LAMMPS's atom sort
-           contact_list={bool(contact_list)})
+e = Engine(st, sc.engine_params(), threads={threads}, sort_every=1000)  # as LAMMPS's atom sort
 e.run(200)
-t0 = time.perf_counter(); e.run({nsteps}); w = time.perf_counter() - t0
+t0 = time.{clock}(); e.run({nsteps}); w = time.{clock}() - t0
 print(w / ({nsteps} * st.n))
 """
     env = dict(os.environ, NUMBA_NUM_THREADS=str(max(threads, 1)))
@@ -206,8 +215,6 @@ def markdown(res: dict) -> str:
     L.append(f"| LAMMPS (serial / 2 MPI ranks), us per particle-step | {m['lammps_1']:.3f} | {m['lammps_2']:.3f} | {st['speedup_2_over_1_lammps']:.2f}x |")
     L.append(f"| ftlab (1 / 2 numba threads), us per particle-step | {m['ftlab_1']:.3f} | {m['ftlab_2']:.3f} | {st['speedup_2_over_1_ftlab']:.2f}x |")
     L.append(f"| ratio ftlab / LAMMPS | {st['ratio_ftlab_over_lammps_1core']:.2f} | {st['ratio_ftlab_over_lammps_2core']:.2f} | |")
-    if "ftlab_1_nl" in m:
-        L.append(f"| ftlab, neighbour-list pass (`contact_list=False`), 1 thread | {m['ftlab_1_nl']:.3f} | | |")
     L.append("")
     L.append("| N (same tube, 1 thread) | " + " | ".join(str(n) for n in res["scaling"]) + " |")
     L.append("|---|" + "---|" * len(res["scaling"]))
@@ -217,6 +224,27 @@ def markdown(res: dict) -> str:
              f"load average (1 min) at start {res['load1_start']}, at end {res['load1_end']}; "
              f"during the settled-pile runs {min(st['load1'])}-{max(st['load1'])}.")
     return "\n".join(L)
+
+
+def ab(other: Path, dump: Path, steps: int, repeats: int, threads: list[int]) -> dict:
+    """This tree against ``other`` on ``dump``: CPU time per particle-step
+    (us), alternating the two trees ``repeats`` times per thread count."""
+    if not (other / "ftlab" / "__init__.py").is_file():
+        raise SystemExit(f"bench_dem --ab: {other} holds no ftlab package")
+    res = {"cpu": cpu(), "nproc": os.cpu_count(), "steps": steps, "repeats": repeats,
+           "this": str(REPO), "other": str(other.resolve()), "load1": [], "runs": {}}
+    for T in threads:
+        t = {"this": [], "other": []}
+        for rep in range(repeats):
+            for name, tree in (("this", REPO), ("other", other)) if rep % 2 == 0 else \
+                    (("other", other), ("this", REPO)):
+                res["load1"].append(load1())
+                t[name].append(1e6 * ftlab_run_on(dump, steps, T, tree, "process_time"))
+                print(T, name, rep, f"{t[name][-1]:.4f} us/pstep CPU", flush=True)
+        med = {k: stt.median(v) for k, v in t.items()}
+        res["runs"][T] = {"us_per_pstep_cpu": t, "median": med, "ratio_this_over_other":
+                          med["this"] / med["other"]}
+    return res
 
 
 def main(argv=None):
@@ -231,7 +259,17 @@ def main(argv=None):
     ap.add_argument("--scaling-steps", type=int, default=4000)
     ap.add_argument("--json", default=None)
     ap.add_argument("--accuracy", action="store_true", help="only the restitution / energy-error curves")
+    ap.add_argument("--ab", default=None, metavar="OTHER_TREE",
+                    help="only: this tree against another checkout on --dump (CPU time, interleaved)")
+    ap.add_argument("--dump", default=None, help="--ab: the pile (a LAMMPS text dump)")
+    ap.add_argument("--threads", default="1,2", help="--ab: thread counts")
     a = ap.parse_args(argv)
+    if a.ab:
+        res = ab(Path(a.ab), Path(a.dump), a.steps, a.repeats, [int(t) for t in a.threads.split(",")])
+        print(json.dumps(res, indent=1))
+        if a.json:
+            Path(a.json).write_text(json.dumps(res, indent=1))
+        return 0
     if a.accuracy:
         res = accuracy()
         print(json.dumps(res, indent=1))
@@ -277,8 +315,7 @@ def main(argv=None):
     print(json.dumps({"pour": {k: res[k] for k in ("lammps_pour", "ftlab_pour")}}, indent=1), flush=True)
 
     # ---- 2. settled pile, 1 and 2 cores, interleaved ----
-    # ftlab_1_nl: the neighbour-list force pass (Engine(contact_list=False)), 1 thread
-    times = {k: [] for k in ("lammps_1", "lammps_2", "ftlab_1", "ftlab_2", "ftlab_1_nl")}
+    times = {k: [] for k in ("lammps_1", "lammps_2", "ftlab_1", "ftlab_2")}
     loads = []
     for rep in range(a.repeats):
         for k in times:
@@ -289,8 +326,6 @@ def main(argv=None):
                 lammps(work, ["-in", "bench.in", "-var", "rst", "settled_N1850.restart", "-var", "D", "0.010",
                               "-var", "nsteps", str(a.steps), "-log", logf.name, "-screen", "none"], np_=npr)
                 times[k].append(loop_time(logf) / (a.steps * 1850))
-            elif k == "ftlab_1_nl":
-                times[k].append(ftlab_run_on(lmp_dump, a.steps, 1, contact_list=False))
             else:
                 times[k].append(ftlab_run_on(lmp_dump, a.steps, int(k[-1])))
             print(k, rep, f"{1e6 * times[k][-1]:.4f} us/pstep (load {loads[-1]})", flush=True)

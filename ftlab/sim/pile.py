@@ -278,7 +278,7 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
             "t_collision_s": eng.t_collision, "steps": int(st.step), "wall_s": wall,
             "sim_time_s": st.time, "deposit_time_s": t_dep,
             "us_per_particle_step": 1e6 * eng.stats["wall_s"] / max(1, eng.stats["steps"] * st.n),
-            "threads": eng._T, "list_builds": eng.stats["list_builds"],
+            "threads": eng.threads, "list_builds": eng.stats["list_builds"],
             "static": bool(static), "deposit_static": bool(deposit_static), "ke_per_grain_mgd": ke,
             "ke_top_grain": hot,
             "prep_friction": mu_prep, "prep_wall_friction": muw_prep,
