@@ -12,6 +12,8 @@ from ftlab.errors import InputError, NumericalError
 from ftlab.sim.engine import Container, Engine, Params, collision_time, zeta_from_restitution
 from ftlab.sim.state import State
 
+from dem_reference import ReferenceEngine
+
 D = 1e-3
 RHO = 2500.0
 M = RHO * math.pi / 6 * D**3
@@ -32,46 +34,6 @@ def params(dt_div=50, e=0.5, container=FREE, meff=M / 2, g=(0, 0, 0), **kw):
                        gravity=g, **kw)
 
 
-def head_on(e, dt_div, v=0.1, **kw):
-    """Two grains approaching at +-v, starting just apart; returns the
-    measured restitution (separation speed / approach speed)."""
-    st = State.spheres([[0, 0, 0], [D * 1.00001, 0, 0]], D / 2, RHO, vel=[[v, 0, 0], [-v, 0, 0]])
-    eng = Engine(st, params(dt_div, e, **kw))
-    eng.run(4 * dt_div)
-    return (st.vel[1, 0] - st.vel[0, 0]) / (2 * v)
-
-
-@pytest.mark.parametrize("e", [0.05, 0.5, 0.99])
-def test_pair_restitution_converges_to_linear_model(e):
-    # Reference: a linear spring-dashpot with damping ratio zeta gives
-    # e = exp(-pi zeta / sqrt(1 - zeta^2)) exactly in continuous time; the
-    # integration error must shrink as dt does (the measured curve is in docs/sim.md).
-    errs = [abs(head_on(e, div) - e) for div in (10, 50, 200)]
-    assert errs[2] < errs[0]
-    assert errs[1] < 0.015   # dt = t_c/50: measured 0.0035 (e=0.05), 0.0072 (0.5), 3e-4 (0.99)
-    assert errs[2] < 0.004   # dt = t_c/200
-
-
-def test_wall_restitution_converges():
-    # Same law against a wall (m* = m): e from zeta, error shrinking with dt.
-    errs = []
-    for div in (10, 50, 200):
-        st = State.spheres([[0, 0, 0.50001 * D]], D / 2, RHO, vel=[[0, 0, -0.1]])
-        cont = Container(kind="cylinder", radius=5 * D, bottom=0.0)
-        eng = Engine(st, params(div, 0.5, container=cont, meff=M))
-        eng.run(4 * div)
-        errs.append(abs(st.vel[0, 2] / 0.1 - 0.5))
-    assert errs[2] < errs[1] < errs[0]
-    assert errs[2] < 3e-3
-
-
-def test_zeta_formula_inverse():
-    # e = exp(-pi z / sqrt(1 - z^2)) inverted in closed form.
-    for e in (0.1, 0.5, 0.9):
-        z = float(zeta_from_restitution(e))
-        assert math.exp(-math.pi * z / math.sqrt(1 - z * z)) == pytest.approx(e, rel=1e-12)
-
-
 def _gas(n_side=3, spacing=1.3, vscale=0.2, seed=0):
     rng = np.random.default_rng(seed)
     g = np.arange(n_side) * spacing * D
@@ -82,111 +44,166 @@ def _gas(n_side=3, spacing=1.3, vscale=0.2, seed=0):
     return pos, vel, om
 
 
-def test_energy_error_shrinks_as_dt_squared_without_damping():
-    # Reference: velocity Verlet is second order: with e = 1, mu = 0 the
-    # largest energy error over a run of colliding grains (no drift, bounded)
-    # shrinks ~4x per halving of dt at coarse steps (measured 5.0x from
-    # t_c/10 to t_c/20; below t_c/40 single contact onsets dominate and the
-    # fall is slower, ~2.5x per halving: docs/sim.md).
-    box = Container(kind="box", size=(3.9 * D,) * 3, periodic=(True, True, True))
-    errs = []
-    for div in (10, 20, 40):
-        pos, vel, _ = _gas()
-        st = State.spheres(pos, D / 2, RHO, vel=vel)
-        eng = Engine(st, params(div, 1.0, container=box, mu=0.0))
-        E0 = eng.mechanical_energy()
-        dev = []
-        eng.run(40 * div * 20, callback=lambda en: dev.append(abs(en.mechanical_energy() - E0)), every=40)
-        errs.append(max(dev) / E0)
-    assert errs[0] < 0.01
-    assert 3.5 < errs[0] / errs[1] < 6.5
-    assert errs[2] < 0.6 * errs[1]
-
-
-def test_momentum_and_angular_momentum_conserved_in_free_collisions():
-    # Reference: pair forces are equal and opposite and the torques use lever
-    # arms adding up to the centre distance, so P and L (orbital + spin) are
-    # conserved to round-off with friction, damping and rolling friction on.
-    pos, vel, om = _gas(spacing=1.05, vscale=0.3, seed=3)
-    vel -= 0.2 * (pos - pos.mean(0)) / D  # converge on the centre: many collisions
-    st = State.spheres(pos, D / 2, RHO, vel=vel, omega=om)
-
-    def PL(s):
-        P = (s.mass[:, None] * s.vel).sum(0)
-        L = (np.cross(s.pos, s.mass[:, None] * s.vel) + s.inertia[:, None] * s.omega).sum(0)
-        return P, L
-
-    P0, L0 = PL(st)
-    eng = Engine(st, params(50, 0.5, mu=0.5, mu_roll=0.05))
-    eng.run(3000)
-    P1, L1 = PL(st)
-    pscale = (st.mass[:, None] * np.abs(st.vel)).sum()
-    lscale = np.abs(np.cross(st.pos, st.mass[:, None] * st.vel)).sum() + np.abs(st.inertia[:, None] * st.omega).sum()
-    assert np.abs(P1 - P0).max() < 1e-12 * pscale
-    assert np.abs(L1 - L0).max() < 1e-11 * lscale
-    assert eng.kinetic_energy() < 0.95 * 0.5 * (M * (vel**2).sum() + 0.4 * M * (D / 2) ** 2 * (om**2).sum())
-
-
 FLOOR = Container(kind="box", size=(0.05, 0.05, 0.05), periodic=(True, True, False))
+# the engines the analytic tests run against: the numba engine and its plain
+# NumPy twin (tests/dem_reference.py); long runs of the slow twin are marked slow
+ENGINES = {"numba": Engine, "reference": ReferenceEngine}
+BOTH = pytest.mark.parametrize("engine", ["numba", "reference"])
+BOTH_SLOW_TWIN = pytest.mark.parametrize(
+    "engine", ["numba", pytest.param("reference", marks=pytest.mark.slow)])
 
 
 def _on_floor(vx=0.0, mu=0.3, g=9.81, **kw):
-    r = D / 2
-    dz = M * g / KN
-    st = State.spheres([[0.025, 0.025, r - dz]], r, RHO, vel=[[vx, 0, 0]])
-    p = params(50, 0.5, container=FLOOR, meff=M, g=(0, 0, -g), mu=mu, **kw)
-    return st, Engine(st, p)
+    """One grain resting on the floor (its static overlap) sliding at vx."""
+    return TestAnalytic().on_floor("numba", vx, mu, g, **kw)
 
 
-def test_sliding_sphere_ends_rolling_at_five_sevenths():
-    # Reference: a sphere launched sliding (v0, no spin) on a plane with
-    # Coulomb friction mu rolls without slip from t = 2 v0 / (7 mu g) on, at
-    # v = 5/7 v0 (angular momentum about the contact point is conserved).
-    v0, mu, g = 0.1, 0.3, 9.81
-    st, eng = _on_floor(v0, mu, g)
-    t_roll = 2 * v0 / (7 * mu * g)
-    times, slip = [], []
+class TestAnalytic:
+    """Analytic results and conservation laws, on both engines (trackpy style)."""
 
-    def rec(en):
-        s = en.state
-        h = s.pos[0, 2]
-        times.append(s.time)
-        slip.append(s.vel[0, 0] - s.omega[0, 1] * h)  # contact-point speed (w_y > 0 rolls +x)
-        return False
+    def head_on(self, engine, e, dt_div, v=0.1, **kw):
+        """Two grains approaching at +-v, starting just apart; returns the
+        measured restitution (separation speed / approach speed)."""
+        st = State.spheres([[0, 0, 0], [D * 1.00001, 0, 0]], D / 2, RHO, vel=[[v, 0, 0], [-v, 0, 0]])
+        eng = ENGINES[engine](st, params(dt_div, e, **kw))
+        eng.run(4 * dt_div)
+        return (st.vel[1, 0] - st.vel[0, 0]) / (2 * v)
 
-    eng.run(int(2 * t_roll / eng.params.dt), callback=rec, every=20)
-    slip = np.array(slip)
-    k = np.argmax(np.abs(slip) < 0.01 * v0)
-    assert abs(times[k] - t_roll) < 0.02 * t_roll
-    assert st.vel[0, 0] == pytest.approx(5 / 7 * v0, rel=0.005)
+    @BOTH
+    @pytest.mark.parametrize("e", [0.05, 0.5, 0.99])
+    def test_pair_restitution_converges_to_linear_model(self, engine, e):
+        # Reference: a linear spring-dashpot with damping ratio zeta gives
+        # e = exp(-pi zeta / sqrt(1 - zeta^2)) exactly in continuous time; the
+        # integration error must shrink as dt does (the measured curve is in docs/sim.md).
+        errs = [abs(self.head_on(engine, e, div) - e) for div in (10, 50, 200)]
+        assert errs[2] < errs[0]
+        assert errs[1] < 0.015   # dt = t_c/50: measured 0.0035 (e=0.05), 0.0072 (0.5), 3e-4 (0.99)
+        assert errs[2] < 0.004   # dt = t_c/200
+
+    @BOTH
+    def test_wall_restitution_converges(self, engine):
+        # Same law against a wall (m* = m): e from zeta, error shrinking with dt.
+        errs = []
+        for div in (10, 50, 200):
+            st = State.spheres([[0, 0, 0.50001 * D]], D / 2, RHO, vel=[[0, 0, -0.1]])
+            cont = Container(kind="cylinder", radius=5 * D, bottom=0.0)
+            eng = ENGINES[engine](st, params(div, 0.5, container=cont, meff=M))
+            eng.run(4 * div)
+            errs.append(abs(st.vel[0, 2] / 0.1 - 0.5))
+        assert errs[2] < errs[1] < errs[0]
+        assert errs[2] < 3e-3
+
+    @BOTH_SLOW_TWIN
+    def test_energy_error_shrinks_as_dt_squared_without_damping(self, engine):
+        # Reference: velocity Verlet is second order: with e = 1, mu = 0 the
+        # largest energy error over a run of colliding grains (no drift, bounded)
+        # shrinks ~4x per halving of dt at coarse steps (measured 5.0x from
+        # t_c/10 to t_c/20; below t_c/40 single contact onsets dominate and the
+        # fall is slower, ~2.5x per halving: docs/sim.md).
+        box = Container(kind="box", size=(3.9 * D,) * 3, periodic=(True, True, True))
+        errs = []
+        for div in (10, 20, 40):
+            pos, vel, _ = _gas()
+            st = State.spheres(pos, D / 2, RHO, vel=vel)
+            eng = ENGINES[engine](st, params(div, 1.0, container=box, mu=0.0))
+            E0 = eng.mechanical_energy()
+            dev = []
+            eng.run(40 * div * 20, callback=lambda en: dev.append(abs(en.mechanical_energy() - E0)),
+                    every=40)
+            errs.append(max(dev) / E0)
+        assert errs[0] < 0.01
+        assert 3.5 < errs[0] / errs[1] < 6.5
+        assert errs[2] < 0.6 * errs[1]
+
+    @BOTH
+    def test_momentum_and_angular_momentum_conserved_in_free_collisions(self, engine):
+        # Reference: pair forces are equal and opposite and the torques use lever
+        # arms adding up to the centre distance, so P and L (orbital + spin) are
+        # conserved to round-off with friction, damping and rolling friction on.
+        pos, vel, om = _gas(spacing=1.05, vscale=0.3, seed=3)
+        vel -= 0.2 * (pos - pos.mean(0)) / D  # converge on the centre: many collisions
+        st = State.spheres(pos, D / 2, RHO, vel=vel, omega=om)
+
+        def PL(s):
+            P = (s.mass[:, None] * s.vel).sum(0)
+            L = (np.cross(s.pos, s.mass[:, None] * s.vel) + s.inertia[:, None] * s.omega).sum(0)
+            return P, L
+
+        P0, L0 = PL(st)
+        eng = ENGINES[engine](st, params(50, 0.5, mu=0.5, mu_roll=0.05))
+        eng.run(3000)
+        P1, L1 = PL(st)
+        pscale = (st.mass[:, None] * np.abs(st.vel)).sum()
+        lscale = np.abs(np.cross(st.pos, st.mass[:, None] * st.vel)).sum() + \
+            np.abs(st.inertia[:, None] * st.omega).sum()
+        assert np.abs(P1 - P0).max() < 1e-12 * pscale
+        assert np.abs(L1 - L0).max() < 1e-11 * lscale
+        assert eng.kinetic_energy() < 0.95 * 0.5 * (M * (vel**2).sum() + 0.4 * M * (D / 2) ** 2 * (om**2).sum())
+
+    def on_floor(self, engine, vx=0.0, mu=0.3, g=9.81, **kw):
+        r = D / 2
+        dz = M * g / KN
+        st = State.spheres([[0.025, 0.025, r - dz]], r, RHO, vel=[[vx, 0, 0]])
+        p = params(50, 0.5, container=FLOOR, meff=M, g=(0, 0, -g), mu=mu, **kw)
+        return st, ENGINES[engine](st, p)
+
+    @BOTH
+    def test_sliding_sphere_ends_rolling_at_five_sevenths(self, engine):
+        # Reference: a sphere launched sliding (v0, no spin) on a plane with
+        # Coulomb friction mu rolls without slip from t = 2 v0 / (7 mu g) on, at
+        # v = 5/7 v0 (angular momentum about the contact point is conserved).
+        v0, mu, g = 0.1, 0.3, 9.81
+        st, eng = self.on_floor(engine, v0, mu, g)
+        t_roll = 2 * v0 / (7 * mu * g)
+        times, slip = [], []
+
+        def rec(en):
+            s = en.state
+            h = s.pos[0, 2]
+            times.append(s.time)
+            slip.append(s.vel[0, 0] - s.omega[0, 1] * h)  # contact-point speed (w_y > 0 rolls +x)
+            return False
+
+        eng.run(int(2 * t_roll / eng.params.dt), callback=rec, every=20)
+        slip = np.array(slip)
+        k = np.argmax(np.abs(slip) < 0.01 * v0)
+        assert abs(times[k] - t_roll) < 0.02 * t_roll
+        assert st.vel[0, 0] == pytest.approx(5 / 7 * v0, rel=0.005)
+
+    @BOTH
+    def test_tangential_force_never_exceeds_coulomb_limit(self, engine):
+        # Reference: Coulomb's law |F_t| <= mu |F_n| for the wall force on a
+        # sliding sphere (F_wall = F_total - m g), checked at every step.
+        mu = 0.3
+        st, eng = self.on_floor(engine, 0.2, mu)
+        worst = []
+
+        def rec(en):
+            f = en.forces[0] - M * np.array([0, 0, -9.81])
+            worst.append(math.hypot(f[0], f[1]) - mu * abs(f[2]) * (1 + 1e-9))
+            return False
+
+        eng.run(3000, callback=rec, every=1)
+        assert max(worst) <= 0.0
+
+    @BOTH_SLOW_TWIN
+    def test_rolling_friction_decelerates_at_five_sevenths_mu_r_g(self, engine):
+        # Reference: a sphere rolling without slip against a constant rolling
+        # torque mu_r r m g decelerates at a = mu_r g r^2 / (r^2 + I/m) = 5/7 mu_r g.
+        mur, g, v0 = 0.02, 9.81, 0.05
+        st, eng = self.on_floor(engine, v0, 0.5, g, mu_roll=mur)
+        st.omega[0, 1] = v0 / st.pos[0, 2]
+        t = 0.1
+        eng.run(int(t / eng.params.dt))
+        a = (v0 - st.vel[0, 0]) / st.time
+        assert a == pytest.approx(5 / 7 * mur * g, rel=0.02)
 
 
-def test_tangential_force_never_exceeds_coulomb_limit():
-    # Reference: Coulomb's law |F_t| <= mu |F_n| for the wall force on a
-    # sliding sphere (F_wall = F_total - m g), checked at every step.
-    mu = 0.3
-    st, eng = _on_floor(0.2, mu)
-    worst = []
-
-    def rec(en):
-        f = en.forces[0] - M * np.array([0, 0, -9.81])
-        worst.append(math.hypot(f[0], f[1]) - mu * abs(f[2]) * (1 + 1e-9))
-        return False
-
-    eng.run(3000, callback=rec, every=1)
-    assert max(worst) <= 0.0
-
-
-def test_rolling_friction_decelerates_at_five_sevenths_mu_r_g():
-    # Reference: a sphere rolling without slip against a constant rolling
-    # torque mu_r r m g decelerates at a = mu_r g r^2 / (r^2 + I/m) = 5/7 mu_r g.
-    mur, g, v0 = 0.02, 9.81, 0.05
-    st, eng = _on_floor(v0, 0.5, g, mu_roll=mur)
-    st.omega[0, 1] = v0 / st.pos[0, 2]
-    t = 0.1
-    eng.run(int(t / eng.params.dt))
-    a = (v0 - st.vel[0, 0]) / st.time
-    assert a == pytest.approx(5 / 7 * mur * g, rel=0.02)
+def test_zeta_formula_inverse():
+    # e = exp(-pi z / sqrt(1 - z^2)) inverted in closed form.
+    for e in (0.1, 0.5, 0.9):
+        z = float(zeta_from_restitution(e))
+        assert math.exp(-math.pi * z / math.sqrt(1 - z * z)) == pytest.approx(e, rel=1e-12)
 
 
 def test_drag_and_bond_and_kind_gravity():
@@ -347,7 +364,7 @@ def test_soft_springs_overlap_limit_named():
 def test_very_stiff_springs_and_extreme_friction_stay_finite():
     # kn = 5e7 N/m (1e4 x the reference) with dt = t_c/50, mu = 0 and mu = 1e6:
     # e still matches, and a huge mu makes a sliding sphere stick (no NaN).
-    assert head_on(0.5, 200, kn=5e7) == pytest.approx(0.5, abs=3e-3)
+    assert TestAnalytic().head_on("numba", 0.5, 200, kn=5e7) == pytest.approx(0.5, abs=3e-3)
     st, eng = _on_floor(0.1, 1e6)
     eng.run(3000)
     assert np.isfinite(st.pos).all()
@@ -439,7 +456,7 @@ def test_kinds_that_do_not_collide_pass_through_each_other():
         f = eng.forces
         assert f[0, 0] == pytest.approx(-f_expected, rel=1e-12, abs=1e-15)
         assert f[1, 0] == pytest.approx(f_expected, rel=1e-12, abs=1e-15)
-        assert (eng._nn.sum() == 0) == (f_expected == 0.0)
+        assert (len(eng.contacts()[0]) == 0) == (f_expected == 0.0)  # not even listed
     with pytest.raises(InputError, match="collide must be a symmetric"):
         params(n_kinds=2, collide=np.array([[True, False], [True, True]]))
 
