@@ -10,7 +10,7 @@ state; the state is not advanced, so the parts can be timed alone):
 
 - ``law``: the contact-law loop alone on one block of 64 contacts kept in
   L1, in ns per contact: what the vectorised loop costs on this CPU;
-- ``pass``: the whole force pass (`ftlab.sim._contacts.contact_pass`);
+- ``pass``: the whole force pass (`ftlab.sim._contacts.force_pass`);
 - ``pass without X``: the pass with one of its loops left out (load,
   gather, law, Coulomb limit, history store, scatter), pairs only;
 - ``kick``: the kick (force buffers reduced over the rows each thread wrote,
@@ -125,8 +125,8 @@ def main(argv=None):
                                            0.0, fb, tb, box, per), n)
 
     def whole_pass():
-        KC.contact_pass(e._model, e._use_t, e._use_r, False, 0.0, npair, nwall, inner, parts,
-                        walls, e._bonds, e._bufs)
+        KC.force_pass(e._model, e._use_t, e._use_r, False, 0.0, npair, nwall, inner, parts, walls,
+                      e._bonds, e._bufs)
 
     out["pass (pairs and walls)"] = median_ns(whole_pass, n)
 

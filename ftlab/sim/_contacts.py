@@ -527,10 +527,9 @@ def contact_pass(model, use_t, use_r, want_energy, dt, npair, nwall, inner, part
     scatter, each its own loop.
 
     model, use_t and use_r are compile-time constants (`numba.literally`):
-    one specialisation per combination in use, compiled on first use.
-    want_energy and dt are run-time values: call it with variables there,
-    not constants (a constant is typed as a literal, i.e. another
-    specialisation to compile)."""
+    call it through `force_pass`, which passes them as constants. (Called
+    from Python, a function that asks for literals re-runs type inference
+    at every call: 2x the cost of a settled-pile step when `advance` did.)"""
     literally(model)
     literally(use_t)
     literally(use_r)
@@ -607,3 +606,38 @@ def contact_pass(model, use_t, use_r, want_energy, dt, npair, nwall, inner, part
         energy[t] = en
         rows[t, 0] = rlo
         rows[t, 1] = rhi
+
+
+@njit(cache=True, error_model="numpy")
+def force_pass(model, use_t, use_r, want_energy, dt, npair, nwall, inner, parts, walls, bonds, bufs):
+    """`contact_pass` with the model flags as compile-time constants (one
+    specialisation per combination, all compiled with the caller).
+    want_energy and dt must be run-time values (a constant there is typed
+    as a literal: another set of specialisations)."""
+    if model == 0:
+        if use_t:
+            if use_r:
+                contact_pass(0, True, True, want_energy, dt, npair, nwall, inner, parts, walls,
+                             bonds, bufs)
+            else:
+                contact_pass(0, True, False, want_energy, dt, npair, nwall, inner, parts, walls,
+                             bonds, bufs)
+        elif use_r:
+            contact_pass(0, False, True, want_energy, dt, npair, nwall, inner, parts, walls,
+                         bonds, bufs)
+        else:
+            contact_pass(0, False, False, want_energy, dt, npair, nwall, inner, parts, walls,
+                         bonds, bufs)
+    elif use_t:
+        if use_r:
+            contact_pass(1, True, True, want_energy, dt, npair, nwall, inner, parts, walls,
+                         bonds, bufs)
+        else:
+            contact_pass(1, True, False, want_energy, dt, npair, nwall, inner, parts, walls,
+                         bonds, bufs)
+    elif use_r:
+        contact_pass(1, False, True, want_energy, dt, npair, nwall, inner, parts, walls,
+                     bonds, bufs)
+    else:
+        contact_pass(1, False, False, want_energy, dt, npair, nwall, inner, parts, walls,
+                     bonds, bufs)

@@ -15,9 +15,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import literally, njit, prange
+from numba import njit, prange
 
-from ftlab.sim._contacts import BLK, build_inner, contact_pass, write_back
+from ftlab.sim._contacts import BLK, build_inner, force_pass, write_back
 from ftlab.sim._neighbours import rebuild
 
 
@@ -148,12 +148,7 @@ def advance(nsteps, first, pending, dt, skin, inner_skin, model, use_t, use_r, u
     that saw it); 3 the inner list needs counters[3] pair and counters[4]
     wall slots. Codes 1 and 3: grow, call again with pending=True.
     counters[0] / [1] count the neighbour-list / inner-list builds. The
-    histories are in the neighbour-list slots on return. model, use_t and
-    use_r are compile-time constants (one specialisation per combination
-    in use, handed on to `contact_pass`)."""
-    literally(model)
-    literally(use_t)
-    literally(use_r)
+    histories are in the neighbour-list slots on return."""
     s = 0
     code = 0
     npair = 0
@@ -185,8 +180,8 @@ def advance(nsteps, first, pending, dt, skin, inner_skin, model, use_t, use_r, u
             if not ok:
                 return s, 3
             built = True
-        contact_pass(model, use_t, use_r, s == nsteps - 1, dt, npair, nwall, inner, parts, walls,
-                     bonds, bufs)
+        force_pass(model, use_t, use_r, s == nsteps - 1, dt, npair, nwall, inner, parts, walls,
+                   bonds, bufs)
         s += 1
         if bufs.ovmax.max() > 1.0:
             code = 2

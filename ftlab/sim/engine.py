@@ -416,7 +416,7 @@ class Engine:
         advanced), its elastic energy and overlap ratio into the buffers;
         if ``collect``, the totals (with gravity and drag) into force/torque,
         else the buffers zeroed. Called with run-time flags only: the
-        kernels' specialisations are the stepping ones (`KC.contact_pass`)."""
+        kernels' specialisations are the stepping ones (`KC.force_pass`)."""
         self._lists_current()
         bufs = self._bufs
         bufs.ovmax[:] = 0
@@ -429,8 +429,8 @@ class Engine:
                 if ok:
                     break
                 self._grow_inner(int(bufs.counters[3] * 1.25) + 64, int(bufs.counters[4] * 1.25) + 64)
-            KC.contact_pass(self._model, self._use_t, self._use_r, True, 0.0, npair, nwall,
-                            self._inner, parts, self._walls, self._bonds, bufs)
+            KC.force_pass(self._model, self._use_t, self._use_r, True, 0.0, npair, nwall,
+                          self._inner, parts, self._walls, self._bonds, bufs)
             if collect:
                 KI.kick_drift(False, False, False, 0.0, self._use_drag, parts, self._nl,
                               self._inner, self._walls, self._law, bufs)
