@@ -1,9 +1,11 @@
 """The named groups of arrays the step kernels take (numba accepts namedtuples).
 
 The engine owns and allocates them; `ftlab.sim._integrate.advance` takes
-the groups and hands their arrays to the parallel kernels, which unpack
-them before their parallel loops (a namedtuple field written inside a
-``prange`` loses the write in numba 0.60: always unpack first).
+the groups and hands their arrays to the parallel kernels as plain
+arguments. Never pass a group into a ``parallel=True`` function: numba
+0.60 loses writes to arrays taken from a namedtuple there, even when they
+are unpacked before the ``prange`` loop (the neighbour list's displacement
+maximum stayed 0, so the list was never rebuilt; caught by the energy test).
 """
 from __future__ import annotations
 

@@ -513,8 +513,9 @@ def _energy(n, w, model):
 
 
 @njit(cache=True, parallel=True, error_model="numpy", fastmath=FAST)
-def contact_pass(model, use_t, use_r, want_energy, dt, npair, nwall, inner, parts, walls, bonds,
-                 bufs):
+def contact_pass(model, use_t, use_r, want_energy, dt, npair, nwall, pw, pi_, ww, wi, pos, vel,
+                 omega, planes, cyl_r, box, periodic, bij, bk, br0, bchunk, fbuf, tbuf, rows, ovmax,
+                 energy):
     """Forces of every inner-list contact (and bond) at the current state,
     added into thread t's buffers fbuf[t], tbuf[t] (zero on entry); rows[t]:
     the rows it wrote, [rows[t, 0], rows[t, 1]). Thread t takes a
@@ -533,12 +534,6 @@ def contact_pass(model, use_t, use_r, want_energy, dt, npair, nwall, inner, part
     literally(model)
     literally(use_t)
     literally(use_r)
-    # unpacked before the parallel loop (see `ftlab.sim._arrays`)
-    pw, pi_, ww, wi = inner.pw, inner.pi, inner.ww, inner.wi
-    pos, vel, omega = parts.pos, parts.vel, parts.omega
-    planes, cyl_r, box, periodic = walls.planes, walls.cyl_r, walls.box, walls.periodic
-    bij, bk, br0, bchunk = bonds.ij, bonds.k, bonds.r0, bonds.chunk
-    fbuf, tbuf, rows, ovmax, energy = bufs.fbuf, bufs.tbuf, bufs.rows, bufs.ovmax, bufs.energy
     T = fbuf.shape[0]
     B = BLK
     nbp = (npair + B - 1) // B
@@ -610,34 +605,43 @@ def contact_pass(model, use_t, use_r, want_energy, dt, npair, nwall, inner, part
 
 @njit(cache=True, error_model="numpy")
 def force_pass(model, use_t, use_r, want_energy, dt, npair, nwall, inner, parts, walls, bonds, bufs):
-    """`contact_pass` with the model flags as compile-time constants (one
-    specialisation per combination, all compiled with the caller).
-    want_energy and dt must be run-time values (a constant there is typed
-    as a literal: another set of specialisations)."""
+    """`contact_pass` on the engine's array groups, with the model flags as
+    compile-time constants (one specialisation per combination, all
+    compiled with the caller). The groups are unpacked here, outside any
+    parallel loop: numba 0.60 loses some writes to arrays taken from a
+    namedtuple in a parallel function. want_energy and dt must be run-time
+    values (a constant there is typed as a literal: another set of
+    specialisations)."""
+    pw, pi_, ww, wi = inner.pw, inner.pi, inner.ww, inner.wi
+    pos, vel, om = parts.pos, parts.vel, parts.omega
+    pl, cyl, box, per = walls.planes, walls.cyl_r, walls.box, walls.periodic
+    bij, bk, br0, bch = bonds.ij, bonds.k, bonds.r0, bonds.chunk
+    fb, tb, rows, ovm, en = bufs.fbuf, bufs.tbuf, bufs.rows, bufs.ovmax, bufs.energy
+    we, n, m = want_energy, npair, nwall
     if model == 0:
         if use_t:
             if use_r:
-                contact_pass(0, True, True, want_energy, dt, npair, nwall, inner, parts, walls,
-                             bonds, bufs)
+                contact_pass(0, True, True, we, dt, n, m, pw, pi_, ww, wi, pos, vel, om, pl, cyl,
+                             box, per, bij, bk, br0, bch, fb, tb, rows, ovm, en)
             else:
-                contact_pass(0, True, False, want_energy, dt, npair, nwall, inner, parts, walls,
-                             bonds, bufs)
+                contact_pass(0, True, False, we, dt, n, m, pw, pi_, ww, wi, pos, vel, om, pl, cyl,
+                             box, per, bij, bk, br0, bch, fb, tb, rows, ovm, en)
         elif use_r:
-            contact_pass(0, False, True, want_energy, dt, npair, nwall, inner, parts, walls,
-                         bonds, bufs)
+            contact_pass(0, False, True, we, dt, n, m, pw, pi_, ww, wi, pos, vel, om, pl, cyl,
+                         box, per, bij, bk, br0, bch, fb, tb, rows, ovm, en)
         else:
-            contact_pass(0, False, False, want_energy, dt, npair, nwall, inner, parts, walls,
-                         bonds, bufs)
+            contact_pass(0, False, False, we, dt, n, m, pw, pi_, ww, wi, pos, vel, om, pl, cyl,
+                         box, per, bij, bk, br0, bch, fb, tb, rows, ovm, en)
     elif use_t:
         if use_r:
-            contact_pass(1, True, True, want_energy, dt, npair, nwall, inner, parts, walls,
-                         bonds, bufs)
+            contact_pass(1, True, True, we, dt, n, m, pw, pi_, ww, wi, pos, vel, om, pl, cyl,
+                         box, per, bij, bk, br0, bch, fb, tb, rows, ovm, en)
         else:
-            contact_pass(1, True, False, want_energy, dt, npair, nwall, inner, parts, walls,
-                         bonds, bufs)
+            contact_pass(1, True, False, we, dt, n, m, pw, pi_, ww, wi, pos, vel, om, pl, cyl,
+                         box, per, bij, bk, br0, bch, fb, tb, rows, ovm, en)
     elif use_r:
-        contact_pass(1, False, True, want_energy, dt, npair, nwall, inner, parts, walls,
-                     bonds, bufs)
+        contact_pass(1, False, True, we, dt, n, m, pw, pi_, ww, wi, pos, vel, om, pl, cyl,
+                     box, per, bij, bk, br0, bch, fb, tb, rows, ovm, en)
     else:
-        contact_pass(1, False, False, want_energy, dt, npair, nwall, inner, parts, walls,
-                     bonds, bufs)
+        contact_pass(1, False, False, we, dt, n, m, pw, pi_, ww, wi, pos, vel, om, pl, cyl,
+                     box, per, bij, bk, br0, bch, fb, tb, rows, ovm, en)

@@ -21,8 +21,22 @@ from ftlab.sim._contacts import BLK, build_inner, force_pass, write_back
 from ftlab.sim._neighbours import rebuild
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def kick_drift(first, drift, kick, dt, use_drag, parts, nl, inner, walls, law, bufs):
+    """`_kick_drift` on the engine's array groups, unpacked here, outside
+    the parallel loop (numba 0.60 loses some writes to arrays taken from a
+    namedtuple in a parallel function: the neighbour list's displacement
+    check did)."""
+    _kick_drift(first, drift, kick, dt, use_drag, parts.pos, parts.vel, parts.omega, parts.force,
+                parts.torque, parts.inv_mass, parts.inv_inertia, parts.mass, parts.inertia,
+                parts.kind, bufs.fbuf, bufs.tbuf, bufs.rows, law.gkind, law.drag, nl.disp, nl.dmax,
+                inner.disp, inner.dmax, nl.chunk_b, walls.box, walls.periodic)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _kick_drift(first, drift, kick, dt, use_drag, pos, vel, omega, force, torque, inv_mass,
+                inv_inertia, mass, inertia, kind, fbuf, tbuf, rows, gkind, drag, disp, dmax, disp_in,
+                dmax_in, chunk_b, box, periodic):
     """Unless ``first``: gravity and drag into force/torque, the force
     buffers added in and zeroed (buffer b only over the rows the pass
     wrote, rows[b, 0] to rows[b, 1]: with the rows in cell order each
@@ -31,14 +45,8 @@ def kick_drift(first, drift, kick, dt, use_drag, parts, nl, inner, walls, law, b
     the previous step's second half kick. If ``drift``: this step's first
     half kick and drift (``kick`` is implied); nl.dmax[t] / inner.dmax[t]:
     the largest squared displacement in chunk t since the last neighbour-list
-    / inner-list build. ``first``, not ``drift``, not ``kick``: nothing."""
-    pos, vel, omega, force, torque = parts.pos, parts.vel, parts.omega, parts.force, parts.torque
-    inv_mass, inv_inertia, mass, inertia, kind = (parts.inv_mass, parts.inv_inertia, parts.mass,
-                                                  parts.inertia, parts.kind)
-    fbuf, tbuf, rows = bufs.fbuf, bufs.tbuf, bufs.rows
-    gkind, drag = law.gkind, law.drag
-    disp, dmax, disp_in, dmax_in, chunk_b = nl.disp, nl.dmax, inner.disp, inner.dmax, nl.chunk_b
-    box, periodic = walls.box, walls.periodic
+    / inner-list build. ``first``, not ``drift``, not ``kick``: nothing.
+    Plain arrays only (see `kick_drift`)."""
     T = chunk_b.shape[0] - 1
     nb = fbuf.shape[0]
     h = 0.5 * dt
