@@ -64,6 +64,9 @@ def register(subparsers) -> None:
     run.add_argument("--resume", action="store_true", help="continue a killed run in RUN")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--strict", action="store_true", help=STRICT_HELP)
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="sets",
+                     help="change one scene key (TABLE.KEY=VALUE, VALUE a TOML literal, e.g. "
+                          "--set freeze_thaw.dilation=1.10); repeatable, as the sweeps' overrides")
     run.set_defaults(func=_run)
 
 
@@ -108,15 +111,20 @@ def _pile(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from ftlab.sim.freeze_thaw import run_protocol
+    from ftlab.sim.overrides import parse_sets
     from ftlab.sim.runfolder import read_cycle_rows
     from ftlab.sim.runstatus import exit_status, run_status, warning_lines
 
+    sets = parse_sets(args.sets)
+    pile = sets.get("freeze_thaw.pile")
+    if isinstance(pile, str) and pile and not Path(pile).is_absolute():
+        sets["freeze_thaw.pile"] = str(Path(pile).resolve())  # a path typed here: from the cwd
     _note_fresh(args)
-    run_protocol(args.scene, args.out, resume=args.resume, quiet=args.quiet)
+    run_protocol(args.scene, args.out, resume=args.resume, quiet=args.quiet, overrides=sets)
     status = run_status(args.out)
-    from pathlib import Path
-
     for line in warning_lines(status, read_cycle_rows(Path(args.out) / "cycles.csv"), args.out):
         print(line, file=sys.stderr)
     return exit_status(status, args.strict)

@@ -319,7 +319,7 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
             "t_collision_s": eng.t_collision, "steps": int(st.step), "wall_s": r["wall_s"],
             "sim_time_s": st.time, "deposit_time_s": r["t_dep"],
             "us_per_particle_step": 1e6 * eng.stats["wall_s"] / max(1, eng.stats["steps"] * st.n),
-            "threads": eng._T, "list_builds": eng.stats["list_builds"],
+            "threads": eng.threads, "list_builds": eng.stats["list_builds"],
             "static": r["static"], "deposit_static": r["deposit_static"], "ke_per_grain_mgd": r["ke"],
             "ke_top_grain": hot,
             "prep_friction": mu, "prep_wall_friction": muw,
