@@ -89,6 +89,9 @@ class FreezeThawConfig:
     settle_ke: float = 1e-4             # static when KE per grain < settle_ke m g d (measured trade: docs/speed_accuracy.md)
     settle_chunk: int = 5000            # time steps between static checks
     settle_max_steps: int = 100000      # give up settling after this many steps (flagged in cycles.csv)
+    settle_eta_tol: float = 0.0         # > 0: also static once eta_core and eta_height each moved < this between two checks (0 = off)
+    void_dt_factor: float = 1.0         # void-phase time step / scene dt; its step counts are divided by it (same physical times)
+    settle_dt_factor: float = 1.0       # settle time step / scene dt; settle_chunk and settle_max_steps divided by it
     bulk_margin: float = 2.0            # d; bulk Voronoi cells are this far from wall, bottom and top
     write_cells: bool = True            # write RUN/voronoi/cells_NNN.csv every cycle
     threads: int = 0                    # numba threads (0 = numba's default); results depend on it
@@ -151,6 +154,11 @@ class FreezeThawConfig:
                 bad(key, "must be >= 0")
         if not self.settle_ke > 0:
             bad("settle_ke", "must be > 0 (units of m g d)")
+        if not 0.0 <= self.settle_eta_tol < 0.1:
+            bad("settle_eta_tol", "must be in [0, 0.1) (a packing-fraction change; 0 = off)")
+        for key in ("void_dt_factor", "settle_dt_factor"):
+            if not 0.0 < getattr(self, key) <= 20.0:
+                bad(key, "must be in (0, 20] (a multiple of the scene's time.dt; 1 = off)")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -211,11 +219,29 @@ def _ke_mgd(eng, scene, n_grains):
     return ke / (max(n_grains, 1) * scene.grain_mass * g * scene.grains.diameter)
 
 
+def _settle_probe(eng, scene):
+    """(eta_core, eta_height) of the grains now: what the settle's early stop
+    watches (eta_core as in `measure`; 0 where its slab is empty)."""
+    from ftlab.sim.measure import eta_height, eta_region, top_height
+
+    st, R, d = eng.state, scene.tube_radius, scene.grains.diameter
+    H = top_height(st, R)
+    core = eta_region(st, 4 * d, H - 4 * d, R - 2 * d) if H > 8 * d and R > 2 * d else 0.0
+    return np.array([core, eta_height(st, R)])
+
+
 def settle(eng, scene, cfg, n_grains):
     """Run in chunks until KE per grain < settle_ke m g d or settle_max_steps.
+
+    With ``settle_eta_tol`` > 0 the settle also ends (static) once eta_core
+    and eta_height have each changed by less than that between two
+    consecutive checks, ``settle_chunk`` steps apart: the packing has stopped
+    changing while rattlers and the top layer still carry kinetic energy
+    (docs/speed_accuracy.md, the settle trajectory).
     Returns (steps, static, ke_mgd)."""
     steps = 0
     ke = _ke_mgd(eng, scene, n_grains)
+    prev = None
     while steps < cfg.settle_max_steps:
         k = min(cfg.settle_chunk, cfg.settle_max_steps - steps)
         eng.run(k)
@@ -223,7 +249,33 @@ def settle(eng, scene, cfg, n_grains):
         ke = _ke_mgd(eng, scene, n_grains)
         if ke < cfg.settle_ke:
             return steps, True, ke
+        if cfg.settle_eta_tol > 0:
+            now = _settle_probe(eng, scene)
+            if prev is not None and float(np.abs(now - prev).max()) < cfg.settle_eta_tol:
+                return steps, True, ke
+            prev = now
     return steps, ke < cfg.settle_ke, ke
+
+
+def _steps(n, factor, least=0):
+    """A step count for a time step ``factor`` times the scene's: the same
+    physical time (n unchanged when factor is 1)."""
+    return n if factor == 1.0 else max(least, int(round(n / factor)))
+
+
+def _engine(state, params, factor, key, threads):
+    """An Engine at ``factor`` x the params' dt; a dt beyond the stability
+    limit names the scene key to lower."""
+    from ftlab.sim.engine import Engine
+
+    if factor == 1.0:
+        return Engine(state, params, threads=threads)
+    try:
+        return Engine(state, params.with_(dt=params.dt * factor), threads=threads)
+    except NumericalError as exc:
+        raise NumericalError(f"freeze_thaw.{key} = {factor:g}: {exc}; lower freeze_thaw.{key}"
+                             + (" or raise freeze_thaw.void_mass_floor (the voids' mass sets the "
+                                "shortest collision time)" if key == "void_dt_factor" else "")) from None
 
 
 # ----------------------------------------------------------------- one cycle
@@ -236,11 +288,10 @@ def run_cycle(state, scene, cfg, *, threads=None):
         The settled grain state, and the cycle's figures (rise, counts,
         steps, timings; the measurement is done by the caller).
     """
-    from ftlab.sim.engine import Engine
     from ftlab.sim.measure import top_height
     from ftlab.sim.state import GRAIN, VOID, State
     from ftlab.sim.state import spatial_order
-    from ftlab.sim.voids import find_voids
+    from ftlab.sim.voids import find_links, find_voids
 
     R = scene.tube_radius
     d = scene.grains.diameter
@@ -253,7 +304,11 @@ def run_cycle(state, scene, cfg, *, threads=None):
     t0 = _time.perf_counter()
     H0 = top_height(st, R)
     vd = find_voids(st.pos, st.radius, R, H0, z_bottom=0.0, fraction=cfg.void_radius_fraction,
-                    min_radius=cfg.void_min_radius * d, merge_distance=cfg.void_merge * d)
+                    min_radius=cfg.void_min_radius * d, merge_distance=cfg.void_merge * d, link=False)
+    t_l = _time.perf_counter()
+    links, rest = find_links(vd.centres, vd.radii)
+    vd = replace(vd, links=links, rest=rest)
+    t_links = _time.perf_counter() - t_l
     nv = vd.n
     if nv == 0:
         raise InputError("freeze_thaw: no pore could hold a void (pile too small or void_min_radius too large)")
@@ -271,7 +326,8 @@ def run_cycle(state, scene, cfg, *, threads=None):
     drag_c = 1.0 / cfg.drag_time if cfg.drag_time > 0 else 0.0
     drag = np.full(both.n, drag_c) if drag_c > 0 else None
     pv = void_params(scene, cfg, drag=drag, void_gravity=vg)
-    eng = Engine(both, pv, threads=threads)
+    fv = cfg.void_dt_factor
+    eng = _engine(both, pv, fv, "void_dt_factor", threads)
     kl = _kn_link(scene, cfg)
     rest0 = vd.rest.copy()
     if len(rest0):
@@ -284,11 +340,16 @@ def run_cycle(state, scene, cfg, *, threads=None):
         if cfg.link_rest == "grow" and len(rest0):
             eng.bonds_r0[:] = rest0 * f
 
+    chunk = _steps(cfg.ramp_chunk, fv, least=1)
+    n_freeze, n_hold, n_thaw = (_steps(cfg.freeze_steps, fv, 1), _steps(cfg.hold_steps, fv),
+                                _steps(cfg.thaw_steps, fv, 1))
+    builds = []  # neighbour-list builds at the end of each void phase
+
     def ramp(f_from, f_to, nsteps):
-        nch = max(1, int(math.ceil(nsteps / cfg.ramp_chunk)))
+        nch = max(1, int(math.ceil(nsteps / chunk)))
         done = 0
         for c in range(nch):
-            k = min(cfg.ramp_chunk, nsteps - done)
+            k = min(chunk, nsteps - done)
             set_factor(f_from + (f_to - f_from) * (c + 1) / nch)
             eng.run(k)
             done += k
@@ -297,10 +358,14 @@ def run_cycle(state, scene, cfg, *, threads=None):
     F = cfg.dilation
     phase = "freeze"
     try:
-        ramp(1.0, F, cfg.freeze_steps)
+        ramp(1.0, F, n_freeze)
         H_ramp = top_height(eng.state, R)
-        if cfg.hold_steps:
-            eng.run(cfg.hold_steps)
+        builds.append(int(eng.stats["list_builds"]))
+        t_h = _time.perf_counter()
+        if n_hold:
+            eng.run(n_hold)
+        t_hold = _time.perf_counter() - t_h
+        builds.append(int(eng.stats["list_builds"]))
         H_hold = top_height(eng.state, R)
         ov_hold = eng.max_overlap(kind=GRAIN)
         t_freeze = _time.perf_counter() - t1
@@ -308,7 +373,7 @@ def run_cycle(state, scene, cfg, *, threads=None):
         phase = "thaw"
         if not cfg.thaw_drag and drag is not None:
             eng.set_params(replace(eng.params, drag=None))
-        ramp(F, 1.0, cfg.thaw_steps)
+        ramp(F, 1.0, n_thaw)
     except NumericalError as exc:
         # name the protocol's knobs: in the void phase it is the ice, not dt
         raise NumericalError(
@@ -317,15 +382,19 @@ def run_cycle(state, scene, cfg, *, threads=None):
             f"hard: lower freeze_thaw.dilation, lengthen freeze_thaw.freeze_steps, or soften "
             f"the links (freeze_thaw.link_stiffness)") from None
     H_thaw = top_height(eng.state, R)
-    steps_void = cfg.freeze_steps + cfg.hold_steps + cfg.thaw_steps
+    builds.append(int(eng.stats["list_builds"]))
+    steps_void = n_freeze + n_hold + n_thaw
     grains = eng.state.select(eng.state.kind == GRAIN)
     t_thaw = _time.perf_counter() - t2
     t3 = _time.perf_counter()
     pg = scene.engine_params()
     if cfg.settle_drag_time > 0:
         pg = pg.with_(drag=np.full(grains.n, 1.0 / cfg.settle_drag_time))
-    eng2 = Engine(grains, pg, threads=threads)
-    nset, static, ke = settle(eng2, scene, cfg, ng)
+    fs = cfg.settle_dt_factor
+    eng2 = _engine(grains, pg, fs, "settle_dt_factor", threads)
+    cfg_s = cfg if fs == 1.0 else replace(cfg, settle_chunk=_steps(cfg.settle_chunk, fs, 1),
+                                          settle_max_steps=_steps(cfg.settle_max_steps, fs))
+    nset, static, ke = settle(eng2, scene, cfg_s, ng)
     out = eng2.state
     t_settle = _time.perf_counter() - t3
     if out.n != ng:
@@ -341,6 +410,11 @@ def run_cycle(state, scene, cfg, *, threads=None):
         "t_thaw_s": t_thaw, "t_settle_s": t_settle, "steps_void": int(steps_void),
         "list_builds_void": int(eng.stats["list_builds"]),
         "list_builds_settle": int(eng2.stats["list_builds"]),
+        # where a cycle's particle-steps go (benchmarks/bench_cycle.py, docs/performance.md)
+        "t_links_s": t_links, "t_hold_s": t_hold, "steps_freeze": n_freeze, "steps_hold": n_hold,
+        "steps_thaw": n_thaw, "list_builds_freeze": builds[0], "list_builds_hold": builds[1] - builds[0],
+        "list_builds_thaw": builds[2] - builds[1],
+        "settle_stop": "ke" if ke < cfg.settle_ke else ("eta" if static else "cap"),
     }
     return out, info
 
@@ -423,7 +497,6 @@ def run_protocol(scene_path, out_dir, resume: bool = False, quiet: bool = False)
     ``resume``: continue from the last complete cycle of a killed run.
     Returns 0 (all settles static) or 1 (some cycle hit settle_max_steps).
     """
-    from ftlab.sim.io import load_snapshot, save_snapshot
     from ftlab.sim.scene import load_scene
 
     scene = load_scene(scene_path)
