@@ -1,118 +1,261 @@
-"""Wall time of one freeze–thaw cycle, on 1 and 2 cores, and where it goes.
+"""One freeze–thaw cycle: where its time and particle-steps go, beside the LAMMPS peer.
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_cycle.py --scene scenes/paper_loose.toml \\
-        --pile RUN/snapshots/cycle_000.npz [--threads 1 2] [--json out.json]
+    python benchmarks/bench_cycle.py --scene scenes/paper_loose.toml \\
+        --pile RUN/snapshots/cycle_000.npz [--threads 1 2] [--repeats 1] \\
+        [--set void_dt_factor=2 ...] [--peer] [--peer-venv /work/lmpvenv] [--json out.json]
 
-``--pile``: a settled pile of the scene (e.g. cycle 0 of an ``ftlab sim run``,
-or ``ftlab sim pile SCENE --out P`` -> ``P/pile.npz``); without it the pile is
-poured first (minutes).  Each thread count runs the same cycle from the same
-pile (a warm-up cycle with 1 thread compiles the kernels first; its time is
-not counted).  Reported per thread count:
+``--pile``: a settled pile of the scene (cycle 0 of an ``ftlab sim run``, or
+``ftlab sim pile SCENE --out P`` -> ``P/pile.npz``); without it the pile is
+poured first (minutes).  ``--set KEY=VALUE`` changes ``[freeze_thaw]`` keys
+(the levers of ``docs/speed_accuracy.md``); several ``--set`` groups can be
+compared with ``--variant "KEY=V KEY=V"`` (each variant runs every thread
+count, interleaved with the others, ``--repeats`` times; medians).
 
-* ``voids``: Delaunay + void radii + links (``find_voids``) and insertion,
-* ``freeze``, ``thaw``: the void phase (grains + voids + links, drag),
-* ``settle``: grains only until static,
-* ``measure``: Voronoi cells (``ftlab.structure``), eta_height, eta_core,
-* inside the engine phases: neighbour-list builds (count x the time of one
-  build on the same system, timed separately) and the rest (forces +
-  integration), and µs per particle-step,
+Per run it records, for each phase (voids = Delaunay + radii, links,
+freeze ramp, hold, thaw ramp, settle, measurement): wall seconds,
+particle-steps, neighbour-list builds; the cycle's process CPU seconds
+(all threads; what a busy machine does not inflate) and its wall time; and
+µs per particle-step in the void phase and the settle.
 
-beside the LAMMPS peer's 85–105 s per cycle on one core
-(``shared/bench/freeze_thaw_lammps/README.md``: void phase ≈ 42–47 s at
-0.19 µs per atom-step, settling 20–35 s, measurement ≈ 13 s).
+``--peer``: the LAMMPS peer (``shared/bench/freeze_thaw_lammps/ft.py``)
+runs one cycle on the same pile, written as a LAMMPS dump, with the same
+dilation and ramps (its own settle criterion, 1e-6 m g d and a 150 000-step
+cap, unless ``--peer-like-ftlab`` gives it ftlab's), on 1 core and on 2
+(OpenMP styles, ``-sf omp -pk omp 2``).  Its cycle time is the wall time it
+reports for cycle 1; its CPU seconds are the child process's, scaled by
+the share of its wall time that cycle 1 took (its set-up re-settles the
+pile and measures it first).  Printed: the ratio ftlab / peer per thread
+count.  The CPU model is recorded with the results.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
+import statistics as stt
+import subprocess
 import sys
 import time
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
-PEER = {"cycle_s": (85.0, 105.0), "void_phase_s": 45.0, "settle_s": 30.0, "measure_s": 13.0,
-        "us_per_atom_step_void": 0.19}
+HERE = Path(__file__).resolve().parent
+PEER_DIR = HERE.parent.parent / "shared" / "bench" / "freeze_thaw_lammps"
+PHASES = ("voids", "links", "freeze", "hold", "thaw", "settle", "measure")
 
 
-def _rebuild_time(state, params, repeat=5):
-    from ftlab.sim.engine import Engine
-
-    eng = Engine(state.copy(), params)
-    eng.run(1)
-    t = time.perf_counter()
-    for _ in range(repeat):
-        eng._rebuild_now()
-    return (time.perf_counter() - t) / repeat
+def cpu_model() -> str:
+    for line in open("/proc/cpuinfo"):
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return "unknown"
 
 
-def bench(scene_path, pile, threads_list, quiet=False):
+def load1() -> float:
+    return float(open("/proc/loadavg").read().split()[0])
+
+
+def parse_sets(items):
+    """``KEY=VALUE`` strings -> dict (values parsed as TOML scalars)."""
+    import tomllib
+
+    out = {}
+    for it in items:
+        k, _, v = it.partition("=")
+        out[k.strip()] = tomllib.loads(f"x = {v.strip()}")["x"]
+    return out
+
+
+def one_cycle(st, scene, cfg, threads):
+    """Run one cycle and its measurement; return the phase table."""
+    import numba
+
+    from ftlab.sim import freeze_thaw as FT
+
+    numba.set_num_threads(threads)
+    c0, t0 = time.process_time(), time.perf_counter()
+    st2, info = FT.run_cycle(st, scene, cfg, threads=threads)
+    t1 = time.perf_counter()
+    row, _ = FT.measure(st2, scene, cfg)
+    t_meas = time.perf_counter() - t1
+    cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+    ng, npart = st.n, st.n + info["n_voids"]
+    t_ramp = info["t_freeze_s"] - info["t_hold_s"]
+    ph = {
+        "voids": (info["t_voids_s"] - info["t_links_s"], 0, 0),
+        "links": (info["t_links_s"], 0, 0),
+        "freeze": (t_ramp, info["steps_freeze"] * npart, info["list_builds_freeze"]),
+        "hold": (info["t_hold_s"], info["steps_hold"] * npart, info["list_builds_hold"]),
+        "thaw": (info["t_thaw_s"], info["steps_thaw"] * npart, info["list_builds_thaw"]),
+        "settle": (info["t_settle_s"], info["settle_steps"] * ng, info["list_builds_settle"]),
+        "measure": (t_meas, 0, 0),
+    }
+    void_s = info["t_freeze_s"] + info["t_thaw_s"]
+    return {
+        "threads": threads, "cycle_s": wall, "cpu_s": cpu, "load1": load1(),
+        "phases": {k: {"s": v[0], "particle_steps": int(v[1]), "list_builds": int(v[2])}
+                   for k, v in ph.items()},
+        "n_grains": ng, "n_voids": info["n_voids"], "n_links": info["n_links"],
+        "steps_void": info["steps_void"], "settle_steps": info["settle_steps"],
+        "settle_stop": info["settle_stop"],
+        "us_per_particle_step_void": 1e6 * void_s / max(1, info["steps_void"] * npart),
+        "us_per_particle_step_settle": 1e6 * info["t_settle_s"] / max(1, info["settle_steps"] * ng),
+        "eta_bulk_after": row["eta_bulk"], "eta_core_after": row["eta_core"],
+        "rise_mm": info["rise_mm"], "overlap_hold_d": info["overlap_hold_d"],
+    }
+
+
+def write_dump(path, st):
+    """The grains of ``st`` as a LAMMPS text dump (the columns ft.py reads)."""
+    n = st.n
+    lo, hi = st.pos.min(0) - 1e-3, st.pos.max(0) + 1e-3
+    cols = np.column_stack([st.id, st.pos, st.radius, st.vel, st.omega])
+    with open(path, "w") as f:
+        f.write(f"ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS ff ff ff\n")
+        for a, b in zip(lo, hi):
+            f.write(f"{a:.10g} {b:.10g}\n")
+        f.write("ITEM: ATOMS id x y z radius vx vy vz omegax omegay omegaz\n")
+        np.savetxt(f, cols, fmt=["%d"] + ["%.17g"] * 10)
+
+
+PEER_WRAP = """
+import sys, lammps
+_L = lammps.lammps
+def patched(*a, cmdargs=None, **kw):
+    return _L(*a, cmdargs=(cmdargs or []) + ["-sf", "omp", "-pk", "omp", sys.argv.pop(1)], **kw)
+lammps.lammps = patched
+sys.path.insert(0, {dir!r})
+sys.argv = [sys.argv[0]] + sys.argv[1:]
+import ft
+ft.main()
+"""
+
+
+def peer_cycle(dump, work, scene, cfg, cores, venv, like_ftlab):
+    """One cycle of the LAMMPS peer on ``dump``; returns its figures."""
+    import csv
+
+    out = Path(work) / f"peer_{cores}"
+    args = ["--dump", str(dump), "--out", str(out), "--cycles", "1",
+            "--D", repr(2 * scene.tube_radius), "--f", repr(cfg.dilation),
+            "--nup", str(cfg.freeze_steps), "--nhold", str(cfg.hold_steps),
+            "--ndown", str(cfg.thaw_steps), "--tau-drag", repr(cfg.drag_time),
+            "--mvoid", repr(cfg.void_mass_floor)]
+    if like_ftlab:
+        args += ["--kecrit", repr(cfg.settle_ke), "--settle-cap", str(cfg.settle_max_steps)]
+    env = dict(os.environ, OMP_NUM_THREADS=str(cores), LD_LIBRARY_PATH=str(Path(venv) / "lib"))
+    py = str(Path(venv) / "bin" / "python")
+    if cores == 1:
+        cmd = [py, str(PEER_DIR / "ft.py")] + args
+    else:
+        cmd = [py, "-c", PEER_WRAP.format(dir=str(PEER_DIR)), str(cores)] + args
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(cmd, cwd=str(PEER_DIR), env=env, check=True, stdout=subprocess.DEVNULL)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    rows = list(csv.DictReader(open(out / "cycles.csv")))
+    c1 = rows[1]
+    t_cyc = float(c1["t_cycle_s"])
+    return {"cores": cores, "cycle_s": t_cyc, "cpu_s": cpu * t_cyc / wall, "process_wall_s": wall,
+            "process_cpu_s": cpu, "void_s": float(c1["t_void_s"]), "settle_s": float(c1["t_settle_s"]),
+            "measure_s": float(c1["t_measure_s"]), "settle_steps": int(float(c1["settle_steps"])),
+            "eta_vor_before": float(rows[0]["eta_vor"]), "eta_vor_after": float(c1["eta_vor"]),
+            "load1": load1()}
+
+
+def bench(a):
     import numba
 
     from ftlab.sim import freeze_thaw as FT
     from ftlab.sim.io import load_snapshot
     from ftlab.sim.scene import load_scene
-    from ftlab.sim.state import State
-    from ftlab.sim.voids import find_voids
-    from ftlab.sim.measure import top_height
 
-    scene = load_scene(scene_path)
-    cfg = FT.FreezeThawConfig.from_table(scene.freeze_thaw, str(scene_path))
-    if pile:
-        st, _ = load_snapshot(pile)
+    scene = load_scene(a.scene)
+    cfg = FT.FreezeThawConfig.from_table(scene.freeze_thaw, str(a.scene))
+    if a.pile:
+        st, _ = load_snapshot(a.pile)
         st = st.select(st.kind == 0)
     else:
         from ftlab.sim.pile import make_pile
 
-        st = make_pile(scene, quiet=quiet)
-    # the void-phase system, to time one neighbour-list build
-    vd = find_voids(st.pos, st.radius, scene.tube_radius, top_height(st, scene.tube_radius),
-                    min_radius=cfg.void_min_radius * scene.grains.diameter)
-    mi = np.maximum(cfg.void_density * 4 / 3 * np.pi * vd.radii**3, cfg.void_mass_floor * scene.grain_mass)
-    voids = State(pos=vd.centres, vel=np.zeros((vd.n, 3)), omega=np.zeros((vd.n, 3)), radius=vd.radii,
-                  mass=mi, inertia=0.4 * mi * vd.radii**2, kind=np.ones(vd.n, np.int64),
-                  id=np.arange(vd.n) + int(st.id.max()) + 1)
-    both = st.concat(voids)
-    pv = FT.void_params(scene, cfg)
-    out = {"scene": str(scene_path), "n_grains": int(st.n), "n_voids": int(vd.n),
-           "host_cpus": __import__("os").cpu_count(), "peer_lammps_1core": PEER, "runs": []}
-    # warm-up (compiles): a short cycle with a small dilation (a full one in
-    # 50 steps squeezes grains past the overlap limit)
+        st = make_pile(scene, quiet=True)
+    base = parse_sets(a.set)
+    variants = {"base" if not base else " ".join(a.set): base}
+    for v in a.variant:
+        variants[v] = {**base, **parse_sets(v.split())}
+    cfgs = {name: FT.FreezeThawConfig.from_table({**scene.freeze_thaw, **kv}, str(a.scene))
+            for name, kv in variants.items()}
+    out = {"scene": str(a.scene), "pile": str(a.pile), "n_grains": int(st.n), "cpu": cpu_model(),
+           "host_cpus": os.cpu_count(), "variants": {k: dict(v) for k, v in variants.items()},
+           "runs": [], "peer": []}
+    # warm-up (compiles): a short cycle with a small dilation
     numba.set_num_threads(1)
-    from dataclasses import replace
-
-    FT.run_cycle(st, scene, replace(cfg, dilation=1.0 + 0.1 * (cfg.dilation - 1.0), freeze_steps=100,
-                                    hold_steps=0, thaw_steps=100, settle_max_steps=cfg.settle_chunk),
-                 threads=1)
-    FT.measure(st, scene, cfg)
-    for t in threads_list:
-        numba.set_num_threads(t)
-        tb_void = _rebuild_time(both, pv)
-        tb_grain = _rebuild_time(st, scene.engine_params())
-        t0 = time.perf_counter()
-        st2, info = FT.run_cycle(st, scene, cfg, threads=t)
-        t1 = time.perf_counter()
-        row, _ = FT.measure(st2, scene, cfg)
-        t_meas = time.perf_counter() - t1
-        n_void = st.n + info["n_voids"]
-        void_s = info["t_freeze_s"] + info["t_thaw_s"]
-        nb_void = info["list_builds_void"] * tb_void
-        nb_settle = info["list_builds_settle"] * tb_grain
-        r = {"threads": t, "cycle_s": t1 - t0 + t_meas, "voids_s": info["t_voids_s"],
-             "freeze_s": info["t_freeze_s"], "thaw_s": info["t_thaw_s"], "settle_s": info["t_settle_s"],
-             "measure_s": t_meas, "steps_void": info["steps_void"], "settle_steps": info["settle_steps"],
-             "particles_void": n_void,
-             "us_per_particle_step_void": 1e6 * void_s / (info["steps_void"] * n_void),
-             "us_per_particle_step_settle": 1e6 * info["t_settle_s"] / max(1, info["settle_steps"] * st.n),
-             "neighbour_builds_void": info["list_builds_void"], "neighbour_s_void": nb_void,
-             "neighbour_builds_settle": info["list_builds_settle"], "neighbour_s_settle": nb_settle,
-             "forces_integration_s": void_s + info["t_settle_s"] - nb_void - nb_settle,
-             "eta_bulk_after": row["eta_bulk"], "rise_mm": info["rise_mm"]}
-        out["runs"].append(r)
-        if not quiet:
-            print(json.dumps(r), file=sys.stderr, flush=True)
+    warm = replace(cfg, dilation=1.0 + 0.1 * (cfg.dilation - 1.0), freeze_steps=100, hold_steps=0,
+                   thaw_steps=100, settle_max_steps=cfg.settle_chunk)
+    if not a.only_peer:
+        FT.run_cycle(st, scene, warm, threads=1)
+        FT.measure(st, scene, cfg)
+    for rep in range(0 if a.only_peer else a.repeats):
+        for t in a.threads:
+            for name, c in cfgs.items():
+                r = one_cycle(st, scene, c, t)
+                r.update(variant=name, repeat=rep)
+                out["runs"].append(r)
+                print(json.dumps({k: v for k, v in r.items() if k != "phases"}), file=sys.stderr,
+                      flush=True)
+    if a.peer:
+        work = Path(a.work)
+        work.mkdir(parents=True, exist_ok=True)
+        dump = work / "start.dump"
+        write_dump(dump, st)
+        for cores in a.threads:
+            p = peer_cycle(dump.resolve(), work.resolve(), scene, cfg, cores, a.peer_venv,
+                           a.peer_like_ftlab)
+            out["peer"].append(p)
+            print(json.dumps(p), file=sys.stderr, flush=True)
     return out
+
+
+def table(res) -> str:
+    """Markdown: per variant and thread count, the median of each phase."""
+    L = [f"CPU: {res['cpu']}; {res['n_grains']} grains",
+         "", "| variant | threads | " + " | ".join(PHASES) + " | cycle wall s | cycle CPU s | "
+         "particle-steps void / settle (M) | list builds void / settle | µs/p-step void / settle | "
+         "settle stop | η_bulk after |",
+         "|---" * (len(PHASES) + 10) + "|"]
+    groups = {}
+    for r in res["runs"]:
+        groups.setdefault((r["variant"], r["threads"]), []).append(r)
+    for (v, t), rs in groups.items():
+        med = {p: stt.median(r["phases"][p]["s"] for r in rs) for p in PHASES}
+        r = rs[0]
+        ps = r["phases"]
+        pv = sum(ps[p]["particle_steps"] for p in ("freeze", "hold", "thaw"))
+        bv = sum(ps[p]["list_builds"] for p in ("freeze", "hold", "thaw"))
+        L.append(f"| {v} | {t} | " + " | ".join(f"{med[p]:.2f}" for p in PHASES)
+                 + f" | {stt.median(x['cycle_s'] for x in rs):.1f} | {stt.median(x['cpu_s'] for x in rs):.1f}"
+                 f" | {pv / 1e6:.0f} / {ps['settle']['particle_steps'] / 1e6:.0f} | {bv} / "
+                 f"{ps['settle']['list_builds']} | {r['us_per_particle_step_void']:.3f} / "
+                 f"{r['us_per_particle_step_settle']:.3f} | {r['settle_stop']} | "
+                 + ", ".join(f"{x['eta_bulk_after']:.4f}" for x in rs) + " |")
+    for p in res["peer"]:
+        L.append(f"| LAMMPS peer | {p['cores']} | void phase {p['void_s']:.1f} s, settle {p['settle_s']:.1f} s "
+                 f"({p['settle_steps']} steps), measure {p['measure_s']:.1f} s | | | | | | | | "
+                 f"{p['cycle_s']:.1f} | {p['cpu_s']:.1f} | | | | | {p['eta_vor_after']:.4f} (η_vor) |")
+    for p in res["peer"]:
+        for (v, t), rs in groups.items():
+            if t == p["cores"]:
+                c = stt.median(x["cycle_s"] for x in rs)
+                L.append(f"\nratio ftlab ({v}) / peer, {t} core(s): wall {c / p['cycle_s']:.3f}, "
+                         f"CPU {stt.median(x['cpu_s'] for x in rs) / p['cpu_s']:.3f}")
+    return "\n".join(L)
 
 
 def main(argv=None):
@@ -120,23 +263,22 @@ def main(argv=None):
     ap.add_argument("--scene", default="scenes/paper_loose.toml")
     ap.add_argument("--pile", default=None, help="settled pile snapshot (.npz) of the scene")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--set", action="append", default=[], help="[freeze_thaw] KEY=VALUE for every run")
+    ap.add_argument("--variant", action="append", default=[],
+                    help='"KEY=V KEY=V": one more setting, run beside the base one')
+    ap.add_argument("--peer", action="store_true", help="also run the LAMMPS peer's cycle")
+    ap.add_argument("--only-peer", action="store_true", help="run the peer only (e.g. beside another run)")
+    ap.add_argument("--peer-venv", default="/work/lmpvenv")
+    ap.add_argument("--peer-like-ftlab", action="store_true",
+                    help="give the peer ftlab's settle criterion (settle_ke, settle_max_steps)")
+    ap.add_argument("--work", default="/tmp/bench_cycle", help="folder for the peer's files")
     ap.add_argument("--json", default=None, help="write the results here")
-    ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
-    res = bench(a.scene, a.pile, a.threads, quiet=a.quiet)
-    txt = json.dumps(res, indent=1)
+    res = bench(a)
     if a.json:
-        with open(a.json, "w") as f:
-            f.write(txt)
-    print(txt)
-    rows = res["runs"]
-    print("\nthreads | cycle s | voids | freeze | thaw | settle | measure | nbr-list s | µs/p-step void | settle",
-          file=sys.stderr)
-    for r in rows:
-        print(f"{r['threads']} | {r['cycle_s']:.1f} | {r['voids_s']:.2f} | {r['freeze_s']:.1f} | {r['thaw_s']:.1f} | "
-              f"{r['settle_s']:.1f} | {r['measure_s']:.2f} | {r['neighbour_s_void'] + r['neighbour_s_settle']:.2f} | "
-              f"{r['us_per_particle_step_void']:.3f} | {r['us_per_particle_step_settle']:.3f}", file=sys.stderr)
-    print(f"LAMMPS peer, 1 core: {PEER['cycle_s'][0]:.0f}-{PEER['cycle_s'][1]:.0f} s per cycle", file=sys.stderr)
+        Path(a.json).write_text(json.dumps(res, indent=1))
+    print(table(res))
 
 
 if __name__ == "__main__":
