@@ -166,18 +166,39 @@ def test_settle_levers_same_end_state(small, reference):
     assert info["settle_steps"] <= info0["settle_steps"] // 2
 
 
-def test_settle_eta_tol_stops_only_when_eta_is_flat(small):
-    # constructed ground truth: a settled pile (KE < 1e-5 m g d: grains move
-    # ~1e-4 d in 500 steps) keeps its packing fractions to far better than
-    # 1e-4, so with settle_ke unreachable (1e-300) the eta criterion alone
-    # must stop the settle at the second check
-    from ftlab.sim.engine import Engine
+def _lattice(v_z):
+    """Constructed ground truth for the eta stop: 72 grains 1.5 d apart in
+    the 6 mm tube, no gravity, no contacts; each spins (KE > 0) and moves
+    up at v_z (m/s)."""
+    import tomllib
 
-    sc, pile = small
-    eng = Engine(pile.copy(), sc.engine_params(), threads=1)
-    cfg = replace(FT.FreezeThawConfig(**CFG), settle_ke=1e-300, settle_eta_tol=1e-4, settle_chunk=500)
-    steps, static, ke = FT.settle(eng, sc, cfg, pile.n)
-    assert static and steps == 1000
+    from ftlab.sim.engine import Engine
+    from ftlab.sim.scene import scene_from_dict
+    from ftlab.sim.state import State
+
+    sc = scene_from_dict(tomllib.loads(SCENE + "[gravity]\ng = 0.0\n"))
+    g = np.array([-1.5e-3, 0.0, 1.5e-3])
+    X, Y, Z = np.meshgrid(g, g, 0.75e-3 + 1.5e-3 * np.arange(8), indexing="ij")
+    st = State.spheres(np.c_[X.ravel(), Y.ravel(), Z.ravel()], 0.5e-3, 2500.0, seed=1)
+    st.omega[:] = 10.0
+    st.vel[:, 2] = v_z
+    return sc, Engine(st, sc.engine_params(), threads=1), st.n
+
+
+def test_settle_eta_tol_stops_only_when_eta_is_flat():
+    cfg = replace(FT.FreezeThawConfig(**CFG), settle_ke=1e-300, settle_eta_tol=1e-4,
+                  settle_chunk=500, settle_max_steps=2000)
+    # spinning in place: eta_core and eta_height exactly constant while KE
+    # stays above settle_ke, so the eta criterion alone stops the settle at
+    # its second check
+    sc, eng, n = _lattice(0.0)
+    steps, static, ke = FT.settle(eng, sc, cfg, n)
+    assert static and steps == 1000 and ke > cfg.settle_ke
+    # rising at 0.1 m/s: the top moves 0.037 d per check (dt 0.74 us x 500),
+    # eta_height changes by ~4e-3 of itself, far above the tolerance: no stop
+    sc, eng, n = _lattice(0.1)
+    steps, static, ke = FT.settle(eng, sc, cfg, n)
+    assert not static and steps == 2000
 
 
 def test_too_large_factor_names_the_key(small):
