@@ -145,6 +145,7 @@ def peer_cycle(dump, work, scene, cfg, cores, venv, like_ftlab):
             "--D", repr(2 * scene.tube_radius), "--f", repr(cfg.dilation),
             "--nup", str(cfg.freeze_steps), "--nhold", str(cfg.hold_steps),
             "--ndown", str(cfg.thaw_steps), "--tau-drag", repr(cfg.drag_time),
+            "--dtdiv", repr(1.0 / scene.time.dt_fraction), "--mu", repr(scene.contact.friction),
             "--mvoid", repr(cfg.void_mass_floor)]
     if like_ftlab:
         args += ["--kecrit", repr(cfg.settle_ke), "--settle-cap", str(cfg.settle_max_steps)]

@@ -82,7 +82,9 @@ def main(argv=None):
     jobs, keys = [], []
     for k, (scene, pile) in enumerate(piles):
         for name, kv in settings:
-            run = out / f"{scene}_p{k}_{name}"
+            # named by the pile's folder (or file), so that a later call with more piles reuses it
+            tag = Path(pile).parent.name if Path(pile).name == "pile.npz" else Path(pile).stem
+            run = out / f"{scene}_{tag}_{name}"
             jobs.append((str(run), scene_text(scene, pile, a.cycles, kv)))
             keys.append((scene, k, name))
     with ProcessPoolExecutor(a.workers) as ex:
