@@ -115,8 +115,8 @@ def test_trajectory_matches_the_plain_reference_engine(name):
         y = getattr(sb, f)
         assert np.abs(x - y).max() <= 1e-6 * np.abs(x).max() + 1e-300, f
     kb = _pair_histories(sb)   # the engine exports the non-zero histories
-    ka = {(int(sa.id[i]), int(sa.id[j])): h for (i, j), h in ref.hist.items()
-          if not isinstance(j, str) and np.abs(h).max() > 0}
+    ka = {(int(sa.id[key[0]]), int(sa.id[key[1]])): h for key, h in ref.hist.items()
+          if len(key) == 2 and np.abs(h).max() > 0}   # pairs; walls are (i, "wall", p)
     assert ka.keys() == kb.keys()
     if ka:
         scale = max(np.abs(h).max() for h in ka.values())

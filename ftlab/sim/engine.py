@@ -310,8 +310,8 @@ class Engine:
 
     # ------------------------------------------------------------ histories
     def _rebuild_now(self):
-        nl = self._nl
         while True:
+            nl = self._nl  # a new tuple after _grow
             with self._threads_set():
                 need = KN.rebuild(self._s.pos, self._s.radius, self._s.kind, self._law.cmask,
                                   self.params.skin, self._walls.periodic, self._walls.box, nl.nbr,

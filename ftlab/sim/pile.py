@@ -186,16 +186,6 @@ def _claim_out(out: Path, toml: str, resume: bool) -> State | None:
     return None
 
 
-def prep_friction(scene: Scene) -> tuple[float, float, float]:
-    """The preparation's (friction, wall friction, rolling friction): the
-    ``[prep]`` values, negative ones meaning "the scene's"."""
-    p = scene.prep
-    mu = p.friction if p.friction >= 0 else scene.contact.friction
-    muw = p.wall_friction if p.wall_friction >= 0 else mu
-    mur = p.rolling_friction if p.rolling_friction >= 0 else scene.contact.rolling_friction
-    return mu, muw, mur
-
-
 def _pour(scene: Scene, ckpt: Path | None, resume: bool, quiet: bool) -> dict:
     """Deposit, then (when the preparation friction differs from the
     scene's) resettle at the scene's friction.
@@ -211,7 +201,7 @@ def _pour(scene: Scene, ckpt: Path | None, resume: bool, quiet: bool) -> dict:
     from ftlab.sim.io import load_snapshot, save_snapshot
 
     p = scene.prep
-    mu, muw, mur = prep_friction(scene)
+    mu, muw, mur = scene.prep_friction()
     prep_params = scene.engine_params(friction=mu, wall_friction=muw, rolling_friction=mur)
     final_params = scene.engine_params()
     same = (mu == scene.contact.friction and muw == final_params.wall_mu[0]
