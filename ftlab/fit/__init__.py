@@ -11,6 +11,7 @@ by ``ftlab --help`` - does not pull in lmfit, scipy and matplotlib.
 from __future__ import annotations
 
 import importlib
+from typing import Any
 
 _EXPORTS = {
     "LAWS": "ftlab.fit.laws",
@@ -35,7 +36,7 @@ _EXPORTS = {
 __all__ = list(_EXPORTS)
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> Any:
     mod = _EXPORTS.get(name)
     if mod is None:
         raise AttributeError(f"module 'ftlab.fit' has no attribute {name!r}")
@@ -44,5 +45,5 @@ def __getattr__(name):
     return value
 
 
-def __dir__():
+def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))

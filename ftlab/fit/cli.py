@@ -2,6 +2,14 @@
 argparse at import time; the fitting stack is imported by the handler)."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, cast
+
+if TYPE_CHECKING:
+    import argparse
+
+    from matplotlib.figure import Figure
+
+    from ftlab.fit.report import FitReport
 
 LAW_CHOICES = ("mehta", "kww", "nowak", "all")
 
@@ -38,7 +46,7 @@ examples:
 """
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add ``ftlab fit`` to the ``ftlab`` command."""
     from ftlab.clihelp import HelpFormatter
 
@@ -84,10 +92,10 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _pairs(items, what, numeric):
+def _pairs(items: list[str], what: str, numeric: bool) -> dict[str, Any]:
     from ftlab.errors import InputError
 
-    out = {}
+    out: dict[str, Any] = {}
     for item in items:
         if "=" not in item:
             raise InputError(f"--{what} {item!r}: expected P=VALUE, e.g. --{what} tau=3.5")
@@ -95,18 +103,19 @@ def _pairs(items, what, numeric):
         k, v = k.strip(), v.strip()
         if not k or not v:
             raise InputError(f"--{what} {item!r}: expected P=VALUE, e.g. --{what} tau=3.5")
+        value: str | float = v
         if numeric:
             try:
-                v = float(v)
+                value = float(v)
             except ValueError:
                 raise InputError(f"--{what} {item}: '{v}' is not a number") from None
         if k in out:
             raise InputError(f"--{what}: parameter '{k}' given twice")
-        out[k] = v
+        out[k] = value
     return out
 
 
-def _check_plot_path(path):
+def _check_plot_path(path: str) -> None:
     import os
 
     from ftlab.errors import InputError
@@ -124,7 +133,7 @@ def _check_plot_path(path):
     check_writable(parent, f"--plot {path}")
 
 
-def _save(fig, path):
+def _save(fig: Figure, path: str) -> None:
     import io
     import os
 
@@ -135,7 +144,7 @@ def _save(fig, path):
     atomic_write_bytes(path, buf.getvalue())
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     import json
     import sys
 
@@ -186,7 +195,7 @@ def run(args) -> int:
             from ftlab.fit.plot import plot_global
 
             ax = plot_global(rep, data, xlabel=xlabel, ylabel=ylabel)
-            _save(ax.figure, args.plot)
+            _save(cast("Figure", ax.figure), args.plot)
             print(f"ftlab fit: wrote {args.plot}", file=sys.stderr)
         return 0
 
@@ -236,12 +245,12 @@ def run(args) -> int:
             ax = plot_fit(results[0][1], x, y, s, xlabel=xlabel, ylabel=ylabel, title=labels[0])
         else:
             ax = plot_many([r[1][0] for r in results], data, labels, xlabel=xlabel, ylabel=ylabel)
-        _save(ax.figure, args.plot)
+        _save(cast("Figure", ax.figure), args.plot)
         print(f"ftlab fit: wrote {args.plot}", file=sys.stderr)
     return 0
 
 
-def _ranking(reps):
+def _ranking(reps: list[FitReport]) -> list[dict[str, Any]]:
     import math
 
     best = reps[0].aic
@@ -269,7 +278,7 @@ def _ranking(reps):
     return rows
 
 
-def _ranking_table(table, reps):
+def _ranking_table(table: str, reps: list[FitReport]) -> str:
     rows = _ranking(reps)
     lines = [f"{table}: laws ranked by AIC (lower is better)",
              f"  {'rank':<5}{'law':<8}{'AIC':>10}{'dAIC':>8}{'BIC':>10}{'weight':>8}  identifiable"]

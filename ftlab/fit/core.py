@@ -22,11 +22,14 @@ stderr or a stderr larger than its value, ``identifiable`` is also False
 """
 from __future__ import annotations
 
+import ast
 import math
 import warnings as _warnings
+from collections.abc import Collection, Iterable, Mapping
 
 import numpy as np
 import lmfit
+from numpy.typing import ArrayLike
 from scipy import stats
 
 from ftlab.errors import FitError, InputError
@@ -51,7 +54,7 @@ POLISH_KWS = {"xtol": 1e-15, "ftol": 1e-15, "gtol": 1e-15, "jac": "3-point"}
 MAGNITUDE = (1e-100, 1e100)
 
 
-def _check_magnitude(a, source, name):
+def _check_magnitude(a: np.ndarray, source: str, name: str) -> None:
     lo, hi = MAGNITUDE
     m = np.abs(a)
     bad = np.flatnonzero((m > hi) | ((m < lo) & (m > 0)))
@@ -61,32 +64,43 @@ def _check_magnitude(a, source, name):
                          "rescale the column to units near 1")
 
 
-def validate(x, y, sigma=None, source="data", x_name="x", y_name="y", sigma_name="sigma"):
+def _as_series(v: ArrayLike, source: str, name: str) -> np.ndarray:
+    """One column of a series as a finite 1-D float64 array, or InputError."""
+    if v is None:
+        raise InputError(f"{source}: {name} is missing (None); expected a 1-D array of numbers")
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{source}: {name} is not numeric") from None
+    if a.ndim != 1:
+        raise InputError(f"{source}: {name} must be one-dimensional, got shape {a.shape}")
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        raise InputError(
+            f"{source}: {name} has a non-finite value ({a[bad[0]]}) at index {bad[0]}"
+        )
+    _check_magnitude(a, source, name)
+    return a
+
+
+def validate(
+    x: ArrayLike,
+    y: ArrayLike,
+    sigma: ArrayLike | float | None = None,
+    source: str = "data",
+    x_name: str = "x",
+    y_name: str = "y",
+    sigma_name: str = "sigma",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Check and convert one series; raise InputError naming what is wrong.
 
     Returns float64 arrays (x, y, sigma or None).
     """
-    arrays = {}
     if sigma is not None and np.ndim(sigma) == 0 and np.ndim(y) == 1:
         sigma = np.full(np.shape(y), sigma, dtype=float)  # one sigma for every point
-    for name, v in ((x_name, x), (y_name, y), (sigma_name, sigma)):
-        if v is None:
-            arrays[name] = None
-            continue
-        try:
-            a = np.asarray(v, dtype=float)
-        except (TypeError, ValueError):
-            raise InputError(f"{source}: {name} is not numeric") from None
-        if a.ndim != 1:
-            raise InputError(f"{source}: {name} must be one-dimensional, got shape {a.shape}")
-        bad = np.flatnonzero(~np.isfinite(a))
-        if bad.size:
-            raise InputError(
-                f"{source}: {name} has a non-finite value ({a[bad[0]]}) at index {bad[0]}"
-            )
-        _check_magnitude(a, source, name)
-        arrays[name] = a
-    xa, ya, sa = arrays[x_name], arrays[y_name], arrays[sigma_name]
+    xa = _as_series(x, source, x_name)
+    ya = _as_series(y, source, y_name)
+    sa = None if sigma is None else _as_series(sigma, source, sigma_name)
     if xa.shape != ya.shape or (sa is not None and sa.shape != ya.shape):
         shapes = f"{x_name} {xa.shape}, {y_name} {ya.shape}" + (
             f", {sigma_name} {sa.shape}" if sa is not None else ""
@@ -126,7 +140,9 @@ def _aic_bic(chisqr, n, k):
     return t + 2 * k, t + math.log(n) * k
 
 
-def f_test(chi2_small, k_small, chi2_big, k_big, n):
+def f_test(
+    chi2_small: float, k_small: int, chi2_big: float, k_big: int, n: int
+) -> tuple[float, float] | tuple[None, None]:
     """F-test of nested least-squares models (small nested in big).
 
     F = ((chi2_small - chi2_big)/(k_big - k_small)) / (chi2_big/(n - k_big));
@@ -150,17 +166,17 @@ def _at_bound(par, scale):
 
 
 def fit_model(
-    model,
-    x,
-    y,
-    sigma=None,
-    params=None,
-    absolute_sigma=False,
-    scales=None,
-    law_name=None,
-    formula="",
-    polish=True,
-):
+    model: lmfit.Model,
+    x: ArrayLike,
+    y: ArrayLike,
+    sigma: ArrayLike | None = None,
+    params: lmfit.Parameters | None = None,
+    absolute_sigma: bool = False,
+    scales: Mapping[str, float] | None = None,
+    law_name: str | None = None,
+    formula: str = "",
+    polish: bool = True,
+) -> FitReport:
     """Fit any lmfit Model to one series and report it honestly.
 
     Parameters
@@ -359,12 +375,10 @@ MAX_EXPR_CHARS = 500
 MAX_EXPR_DEPTH = 30
 
 
-def check_expression(expr, names, what):
+def check_expression(expr: str, names: Collection[str], what: str) -> ast.Expression:
     """Refuse anything in a tie expression but arithmetic on parameter names,
     numbers and a few math functions, before lmfit's asteval evaluates it.
     Returns the parsed tree (for :func:`expression_value`)."""
-    import ast
-
     if len(expr) > MAX_EXPR_CHARS:
         raise InputError(f"{what[:60]}...: the expression has {len(expr)} characters; at most "
                          f"{MAX_EXPR_CHARS} are accepted")
@@ -396,8 +410,6 @@ def check_expression(expr, names, what):
 
 def _depth(node, level=1):
     """Nesting depth of an expression tree (iterative: no recursion limit)."""
-    import ast
-
     deepest, todo = level, [(node, level)]
     while todo:
         n, k = todo.pop()
@@ -413,7 +425,7 @@ _FLOAT_FUNCS = {"exp": math.exp, "log": math.log, "log10": math.log10, "sqrt": m
                 "tanh": math.tanh, "minimum": min, "maximum": max}
 
 
-def expression_value(tree, values, what):
+def expression_value(tree: ast.Expression, values: Mapping[str, float], what: str) -> float:
     """The value of a checked tie expression (``check_expression``) in
     Python floats, at the parameter ``values`` ({name: float}).
 
@@ -421,7 +433,6 @@ def expression_value(tree, values, what):
     instead of building a 10000-bit integer; an overflow or a value outside
     a function's domain raises InputError naming the expression.
     """
-    import ast
     import operator as op
 
     bin_ops = {ast.Add: op.add, ast.Sub: op.sub, ast.Mult: op.mul, ast.Div: op.truediv,
@@ -507,17 +518,17 @@ def _as_float(v, what):
 
 
 def fit_law(
-    x,
-    y,
-    sigma=None,
-    law="mehta",
-    fix=None,
-    tie=None,
-    conf_interval=False,
-    init=None,
-    absolute_sigma=False,
-    label=None,
-):
+    x: ArrayLike,
+    y: ArrayLike,
+    sigma: ArrayLike | float | None = None,
+    law: str = "mehta",
+    fix: Mapping[str, float] | None = None,
+    tie: Mapping[str, str] | None = None,
+    conf_interval: bool = False,
+    init: Mapping[str, float] | None = None,
+    absolute_sigma: bool = False,
+    label: str | None = None,
+) -> FitReport:
     """Fit a compaction law to one series eta(n).
 
     Parameters
@@ -587,7 +598,7 @@ def fit_law(
             f"sigma spans a factor {sigma.max() / sigma.min():.3g} (smallest {sigma[i]:.3g} at index {i}, "
             f"n = {x[i]:g}): the fit is pinned to the few points with the smallest sigma"
         )
-    if law in ("mehta", "kww") and tau.value and not tau.fixed and np.ptp(x) < tau.value:
+    if law in ("mehta", "kww") and tau is not None and tau.value and not tau.fixed and np.ptp(x) < tau.value:
         rep.notes.append(
             f"the series spans {np.ptp(x) / tau.value:.2g} tau only: eta_inf is an extrapolation "
             "beyond the data"
@@ -721,7 +732,16 @@ def _add_ci(rep):
     rep.ci = out
 
 
-def compare_laws(x, y, sigma=None, laws=None, absolute_sigma=False, label=None, fix=None, tie=None):
+def compare_laws(
+    x: ArrayLike,
+    y: ArrayLike,
+    sigma: ArrayLike | float | None = None,
+    laws: Iterable[str] | None = None,
+    absolute_sigma: bool = False,
+    label: str | None = None,
+    fix: Mapping[str, float] | None = None,
+    tie: Mapping[str, str] | None = None,
+) -> list[FitReport]:
     """Fit several laws to one series and rank them by AIC (ties by BIC).
 
     Returns

@@ -16,10 +16,13 @@ from __future__ import annotations
 
 import math
 import warnings as _warnings
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Union
 
 import numpy as np
 import lmfit
+from numpy.typing import ArrayLike
 
 from ftlab.errors import FitError, InputError
 from ftlab.fit.core import (
@@ -34,7 +37,15 @@ from ftlab.fit.core import (
     validate,
 )
 from ftlab.fit.laws import LAWS
-from ftlab.fit.report import ParamReport, clean, finite_or_none, fmt
+from ftlab.fit.report import FitReport, ParamReport, clean, finite_or_none, fmt
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+#: one series given to :func:`fit_global`: (x, y), (x, y, sigma) or a DataFrame
+SeriesLike = Union[
+    tuple[ArrayLike, ArrayLike], tuple[ArrayLike, ArrayLike, "ArrayLike | None"], "pd.DataFrame"
+]
 
 
 @dataclass
@@ -59,12 +70,12 @@ class GlobalFitReport:
     """
 
     law: str
-    share: tuple
-    labels: list
-    shared: dict
-    series: list
-    separate: list
-    comparison: dict
+    share: tuple[str, ...]
+    labels: list[str]
+    shared: dict[str, ParamReport]
+    series: list[dict[str, ParamReport]]
+    separate: list[FitReport]
+    comparison: dict[str, Any]
     chisqr: float | None = None
     redchi: float | None = None
     aic: float | None = None
@@ -72,20 +83,20 @@ class GlobalFitReport:
     ndata: int = 0
     nvarys: int = 0
     success: bool = True
-    warnings: list = field(default_factory=list)
-    correl: dict = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    correl: dict[str, dict[str, float]] = field(default_factory=dict)
 
     @property
     def verdict(self) -> str:
         return self.comparison["verdict"]
 
-    def eval(self, i, x):
+    def eval(self, i: int, x: ArrayLike) -> np.ndarray:
         """Global-fit model curve of series i at x."""
         # shape parameters of a constant (not identifiable) series are None
         vals = {k: (1.0 if p.value is None else p.value) for k, p in self.series[i].items()}
         return LAWS[self.law].eval(n=np.asarray(x, float), **vals)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return clean(
             {
                 "law": self.law,
@@ -148,7 +159,7 @@ class GlobalFitReport:
         return "\n".join(lines)
 
 
-def _g(v, spec=".3g"):
+def _g(v: float | None, spec: str = ".3g") -> str:
     return "—" if v is None else format(v, spec)
 
 
@@ -171,14 +182,14 @@ def _coerce_series(item, i):
 
 
 def fit_global(
-    series,
-    law="mehta",
-    share=("eta_inf",),
-    labels=None,
-    fix=None,
-    tie=None,
-    absolute_sigma=False,
-):
+    series: Sequence[SeriesLike],
+    law: str = "mehta",
+    share: Iterable[str] = ("eta_inf",),
+    labels: Sequence[str] | None = None,
+    fix: Mapping[str, float] | None = None,
+    tie: Mapping[str, str] | None = None,
+    absolute_sigma: bool = False,
+) -> GlobalFitReport:
     """Fit one law to several series at once with shared parameter(s).
 
     Parameters
@@ -209,7 +220,7 @@ def fit_global(
         fit_law(x, y, s, law=law, fix=fix, tie=tie, absolute_sigma=absolute_sigma, label=str(lab))
         for (x, y, s), lab in zip(data, labels)
     ]
-    warns = []
+    warns: list[str] = []
     params = _joint_params(model, law, share, separate, fix, tie, warns)
     res = _minimise(model, law, params, data, absolute_sigma, warns)
 
@@ -235,7 +246,7 @@ def fit_global(
             correl[n] = row
     return GlobalFitReport(
         law=law,
-        share=share,
+        share=tuple(share),
         labels=[str(x) for x in labels],
         shared=shared,
         series=per,

@@ -10,11 +10,19 @@ the camera has too), an ensemble folder or its ``ensemble.csv``
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ftlab.errors import InputError
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+#: one series as read: x, y (float64, shape (N,)) and sigma (or None)
+Series = tuple[np.ndarray, np.ndarray, "np.ndarray | None"]
 
 #: x columns tried in order when none is named
 X_DEFAULTS = ("n", "cycle")
@@ -24,7 +32,7 @@ Y_DEFAULTS = ("eta", "eta_height_mean", "eta_height", "eta_bulk_mean", "eta_bulk
 SIGMA_DEFAULT = "eta_err"
 
 
-def resolve_table(path) -> Path:
+def resolve_table(path: str | os.PathLike[str]) -> Path:
     """The table behind ``path``: itself for a file, ``ensemble.csv`` for an
     ensemble folder (it holds ``ensemble.csv`` and ``realisations.csv``),
     ``cycles.csv`` for a run folder.
@@ -47,7 +55,9 @@ def resolve_table(path) -> Path:
                      "folder (ensemble.csv and realisations.csv)")
 
 
-def auto_columns(columns, y_col=None, sigma_col=None):
+def auto_columns(
+    columns: Iterable[str], y_col: str | None = None, sigma_col: str | None = None
+) -> tuple[str | None, str | None, bool]:
     """The (y, sigma) columns used for a table with ``columns``.
 
     ``y_col`` None: the first of :data:`Y_DEFAULTS` present. ``sigma_col``
@@ -69,7 +79,12 @@ def auto_columns(columns, y_col=None, sigma_col=None):
     return y_col, sigma_col, auto
 
 
-def read_tables(path, x_col=None, y_col=None, sigma_col=None):
+def read_tables(
+    path: str | os.PathLike[str],
+    x_col: str | None = None,
+    y_col: str | None = None,
+    sigma_col: str | None = None,
+) -> list[tuple[str, Series, str | None]]:
     """Every series in a table: one per scene of an ensemble table, else one.
 
     Parameters
@@ -100,7 +115,13 @@ def read_tables(path, x_col=None, y_col=None, sigma_col=None):
     return [(label, read_series(table, x_col, y_col, sigma_col), y_used)]
 
 
-def read_series(path, x_col=None, y_col=None, sigma_col=None, scene=None):
+def read_series(
+    path: str | os.PathLike[str],
+    x_col: str | None = None,
+    y_col: str | None = None,
+    sigma_col: str | None = None,
+    scene: str | None = None,
+) -> Series:
     """Read (x, y, sigma) from a CSV table (header row, comma-separated).
 
     Parameters
@@ -175,10 +196,9 @@ def read_series(path, x_col=None, y_col=None, sigma_col=None, scene=None):
     for c in (x_col, y_col, sigma_col):
         if c is not None and c not in cols:
             raise InputError(f"{p}: column '{c}' is missing; columns found: {found}")
-    out = []
-    for c in (x_col, y_col, sigma_col):
-        out.append(None if c is None else _numeric(df[c], p, c))
-    x, y, s = out
+    x = _numeric(df[x_col], p, x_col)
+    y = _numeric(df[y_col], p, y_col)
+    s = None if sigma_col is None else _numeric(df[sigma_col], p, sigma_col)
     if len(y) < 3:
         raise InputError(f"{p}: {len(y)} data row(s); a fit needs at least 3 (more than its parameters)")
     if s is not None:
@@ -195,7 +215,7 @@ def read_series(path, x_col=None, y_col=None, sigma_col=None, scene=None):
     return x, y, s
 
 
-def _numeric(col, path, name):
+def _numeric(col: pd.Series, path: str, name: str) -> np.ndarray:
     """Column of strings -> float64, naming the first bad cell's row."""
     vals = np.empty(len(col), dtype=float)
     for i, cell in enumerate(col.tolist()):

@@ -20,8 +20,12 @@ of delta_eta, without any hand-set default.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any, ClassVar
+
 import numpy as np
 import lmfit
+from numpy.typing import ArrayLike
 
 # exp() arguments are clipped to +-_EXP_CLIP so that the model never overflows
 # or underflows (exp(-700) ~ 1e-304 is still a normal float64).
@@ -31,11 +35,11 @@ _TINY = 1e-300
 _GUESS_MAX_POINTS = 2000
 
 
-def _safe_exp(z):
+def _safe_exp(z: ArrayLike) -> np.ndarray:
     return np.exp(np.clip(z, -_EXP_CLIP, _EXP_CLIP))
 
 
-def mehta(n, eta_inf=0.6, delta_eta=0.02, tau=1.0):
+def mehta(n: ArrayLike, eta_inf: float = 0.6, delta_eta: float = 0.02, tau: float = 1.0) -> np.ndarray:
     """Barker-Mehta law eta(n) = eta_inf - delta_eta * exp(-n / tau).
 
     Parameters
@@ -60,7 +64,9 @@ def mehta(n, eta_inf=0.6, delta_eta=0.02, tau=1.0):
         return eta_inf - delta_eta * _safe_exp(-n / tau)
 
 
-def kww(n, eta_inf=0.6, delta_eta=0.02, tau=1.0, beta=1.0):
+def kww(
+    n: ArrayLike, eta_inf: float = 0.6, delta_eta: float = 0.02, tau: float = 1.0, beta: float = 1.0
+) -> np.ndarray:
     """Stretched exponential eta(n) = eta_inf - delta_eta * exp(-(n/tau)**beta).
 
     ``n >= 0``; beta = 1 is the Mehta law, beta < 1 stretched, beta > 1
@@ -74,7 +80,9 @@ def kww(n, eta_inf=0.6, delta_eta=0.02, tau=1.0, beta=1.0):
         return eta_inf - delta_eta * _safe_exp(-np.minimum(z, _EXP_CLIP))
 
 
-def nowak(n, eta_inf=0.6, delta_eta=0.02, B=1.0, tau=1.0):
+def nowak(
+    n: ArrayLike, eta_inf: float = 0.6, delta_eta: float = 0.02, B: float = 1.0, tau: float = 1.0
+) -> np.ndarray:
     """Inverse-logarithmic law eta(n) = eta_inf - delta_eta / (1 + B*ln(1 + n/tau)).
 
     ``n >= 0``, ``B >= 0``, ``tau > 0``.  Reference: Nowak, Knight, Ben-Naim,
@@ -89,13 +97,13 @@ def nowak(n, eta_inf=0.6, delta_eta=0.02, B=1.0, tau=1.0):
 # --- guesses -----------------------------------------------------------------
 
 
-def _weights(y, sigma):
+def _weights(y: np.ndarray, sigma: ArrayLike | None) -> np.ndarray:
     if sigma is None:
         return np.ones_like(y, dtype=float)
     return 1.0 / np.asarray(sigma, dtype=float)
 
 
-def _tau_grid(n, num=160):
+def _tau_grid(n: ArrayLike, num: int = 160) -> np.ndarray:
     """Log-spaced tau candidates from a fraction of the finest spacing of n to
     far beyond its span (where the law is indistinguishable from a line)."""
     u = np.unique(np.asarray(n, dtype=float))
@@ -106,7 +114,9 @@ def _tau_grid(n, num=160):
     return np.geomspace(lo, 100.0 * span, num)
 
 
-def _linear_profile(basis, y, w):
+def _linear_profile(
+    basis: np.ndarray, y: np.ndarray, w: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Weighted least squares of y ~ a - b * basis for many bases at once.
 
     basis: shape (K, N); returns a (K,), b (K,), chi2 (K,)."""
@@ -127,12 +137,12 @@ def _linear_profile(basis, y, w):
     return a, -c, chi2
 
 
-def _best(a, b, chi2):
+def _best(a: np.ndarray, b: np.ndarray, chi2: np.ndarray) -> tuple[int, float, float]:
     k = int(np.argmin(chi2))
     return k, float(a[k]), float(b[k])
 
 
-def guess_mehta(y, n, sigma=None):
+def guess_mehta(y: ArrayLike, n: ArrayLike, sigma: ArrayLike | None = None) -> dict[str, float]:
     """Start values for the Mehta law: scan tau, solve eta_inf and delta_eta."""
     y = np.asarray(y, float)
     n = np.asarray(n, float)
@@ -148,7 +158,7 @@ def guess_mehta(y, n, sigma=None):
     return {"eta_inf": a0, "delta_eta": b0 * float(_safe_exp(n0 / tau0)), "tau": tau0}
 
 
-def guess_kww(y, n, sigma=None):
+def guess_kww(y: ArrayLike, n: ArrayLike, sigma: ArrayLike | None = None) -> dict[str, float]:
     """Start values for KWW: scan (tau, beta), solve eta_inf and delta_eta."""
     y = np.asarray(y, float)
     n = np.asarray(n, float)
@@ -165,7 +175,7 @@ def guess_kww(y, n, sigma=None):
     return {"eta_inf": a0, "delta_eta": b0, "tau": float(T[k]), "beta": float(Bt[k])}
 
 
-def guess_nowak(y, n, sigma=None):
+def guess_nowak(y: ArrayLike, n: ArrayLike, sigma: ArrayLike | None = None) -> dict[str, float]:
     """Start values for Nowak's law: scan (B, tau), solve eta_inf and delta_eta."""
     y = np.asarray(y, float)
     n = np.asarray(n, float)
@@ -186,22 +196,24 @@ def guess_nowak(y, n, sigma=None):
 class _Law(lmfit.Model):
     """An lmfit Model with the law's bounds and a grid-profile guess."""
 
-    _func = None
-    _guess = None
-    _hints: dict = {}
+    _func: ClassVar[Callable[..., np.ndarray] | None] = None
+    _guess: ClassVar[Callable[..., dict[str, float]] | None] = None
+    _hints: ClassVar[dict[str, dict[str, float]]] = {}
     #: parameters that only mean something when delta_eta != 0
-    shape_params: tuple = ()
+    shape_params: tuple[str, ...] = ()
     #: x must be >= 0 (power or logarithm of n / tau)
-    needs_nonnegative_x = False
-    formula = ""
+    needs_nonnegative_x: bool = False
+    formula: str = ""
 
-    def __init__(self, **kws):
+    def __init__(self, **kws: Any) -> None:
         kws.setdefault("independent_vars", ["n"])
         super().__init__(type(self)._func, **kws)
         for name, hint in self._hints.items():
             self.set_param_hint(name, **hint)
 
-    def guess(self, data, n=None, sigma=None, **kws):
+    def guess(
+        self, data: ArrayLike, n: ArrayLike | None = None, sigma: ArrayLike | None = None, **kws: Any
+    ) -> lmfit.Parameters:
         """Parameters with data-driven start values (see module docstring).
 
         Parameters
@@ -223,14 +235,17 @@ class _Law(lmfit.Model):
             idx = order[np.linspace(0, data.size - 1, _GUESS_MAX_POINTS).astype(int)]
             data, n = data[idx], n[idx]
             sigma = None if sigma is None else np.asarray(sigma, float)[idx]
+        guess = type(self)._guess
+        if guess is None:
+            raise TypeError(f"{type(self).__name__} has no guess function (_guess)")
         with np.errstate(under="ignore"):  # underflow to 0 is harmless here
-            start = type(self)._guess(data, n, sigma)
+            start = guess(data, n, sigma)
         params = self.make_params()
         for name, value in start.items():
             params[name].set(value=value)
         return lmfit.models.update_param_vals(params, self.prefix, **kws)
 
-    def scales(self, n, y):
+    def scales(self, n: ArrayLike, y: ArrayLike) -> dict[str, float]:
         """Typical magnitude of each parameter (to judge 'at a bound')."""
         n = np.asarray(n, float)
         y = np.asarray(y, float)
@@ -242,7 +257,7 @@ class _Law(lmfit.Model):
         return out
 
 
-def _static(f):
+def _static(f: Callable[..., Any]) -> staticmethod:
     return staticmethod(f)
 
 

@@ -4,14 +4,28 @@ Uses matplotlib's object API (no pyplot state), so it works headless.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Literal, Union
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ftlab.mpltext import literal
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from ftlab.fit.global_fit import GlobalFitReport
+    from ftlab.fit.report import FitReport
+
+#: one plotted series: (x, y) or (x, y, sigma|None)
+XY = Union[tuple[ArrayLike, ArrayLike], tuple[ArrayLike, ArrayLike, "ArrayLike | None"]]
 
 _COLORS = ("C0", "C3", "C2", "C1", "C4", "C5")
 
 
-def _new_figure(residuals=True):
+def _new_figure(residuals: bool = True) -> tuple[Figure, Axes, Axes | None]:
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(6.4, 5.2) if residuals else (6.4, 4.2), layout="constrained")
@@ -27,7 +41,7 @@ _SYMBOL = {"eta_inf": r"$\eta_\infty$", "delta_eta": r"$\Delta\eta$", "tau": r"$
            "beta": r"$\beta$", "B": "$B$"}
 
 
-def _undetermined(rep):
+def _undetermined(rep: FitReport) -> list[str]:
     out = []
     for k, p in rep.params.items():
         if p.value is None or (not p.fixed and not p.expr and
@@ -36,7 +50,7 @@ def _undetermined(rep):
     return out
 
 
-def _label(rep):
+def _label(rep: FitReport) -> str:
     if rep.model == "constant":
         p = rep.params["eta_inf"]
         return (f"{rep.law}: not identifiable, constant "
@@ -49,22 +63,30 @@ def _label(rep):
     return f"{rep.law}{aic}: " + "; ".join(t for t in (", ".join(bits), tail) if t)
 
 
-def _pm(v, s):
+def _pm(v: float | None, s: float | None) -> str:
     if s is None or not s > 0:
         return f"{v:.4g}"
     digits = min(max(0, 1 - int(np.floor(np.log10(s)))), 8)
     return f"{v:.{digits}f}±{s:.{digits}f}"
 
 
-def _legend_loc(rep):
+def _legend_loc(rep: FitReport) -> Literal["best", "lower right", "upper right"]:
     d = rep.params.get("delta_eta")
     if d is None or d.value is None or d.value == 0:
         return "best"
     return "lower right" if d.value > 0 else "upper right"
 
 
-def plot_fit(report, x, y, sigma=None, ax=None, xlabel="cycle n", ylabel=r"packing fraction $\eta$",
-             title=None):
+def plot_fit(
+    report: FitReport | list[FitReport] | tuple[FitReport, ...],
+    x: ArrayLike,
+    y: ArrayLike,
+    sigma: ArrayLike | None = None,
+    ax: Axes | None = None,
+    xlabel: str = "cycle n",
+    ylabel: str = r"packing fraction $\eta$",
+    title: str | None = None,
+) -> Axes:
     """Plot data, fitted curve(s) and, when ax is None, a residual panel.
 
     Parameters
@@ -122,7 +144,13 @@ def plot_fit(report, x, y, sigma=None, ax=None, xlabel="cycle n", ylabel=r"packi
     return ax
 
 
-def plot_global(report, data, ax=None, xlabel="cycle n", ylabel=r"packing fraction $\eta$"):
+def plot_global(
+    report: GlobalFitReport,
+    data: Sequence[XY],
+    ax: Axes | None = None,
+    xlabel: str = "cycle n",
+    ylabel: str = r"packing fraction $\eta$",
+) -> Axes:
     """Plot a :class:`GlobalFitReport`: every series with its global-fit curve,
     and the shared eta_inf (when shared) as a band of ±1 stderr.
 
@@ -143,10 +171,10 @@ def plot_global(report, data, ax=None, xlabel="cycle n", ylabel=r"packing fracti
         ax.plot(xs, report.eval(i, xs), "-", color=c, lw=1.5)
     if "eta_inf" in report.shared:
         p = report.shared["eta_inf"]
-        ax.axhline(p.value, color="k", lw=1, ls="--",
-                   label=r"shared $\eta_\infty$ = " + (f"{p.value:.4f}" if p.value is not None else "?"))
-        if p.stderr:
-            ax.axhspan(p.value - p.stderr, p.value + p.stderr, color="k", alpha=0.08)
+        if p.value is not None:  # None: the shared optimum is not finite (see the report's warnings)
+            ax.axhline(p.value, color="k", lw=1, ls="--", label=r"shared $\eta_\infty$ = " + f"{p.value:.4f}")
+            if p.stderr:
+                ax.axhspan(p.value - p.stderr, p.value + p.stderr, color="k", alpha=0.08)
     ax.set_title(literal(report.comparison["verdict"]), fontsize="x-small", wrap=True)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
@@ -155,7 +183,14 @@ def plot_global(report, data, ax=None, xlabel="cycle n", ylabel=r"packing fracti
     return ax
 
 
-def plot_many(reports, data, labels, ax=None, xlabel="cycle n", ylabel=r"packing fraction $\eta$"):
+def plot_many(
+    reports: Sequence[FitReport],
+    data: Sequence[XY],
+    labels: Sequence[str],
+    ax: Axes | None = None,
+    xlabel: str = "cycle n",
+    ylabel: str = r"packing fraction $\eta$",
+) -> Axes:
     """Several series, each with its own (separate) fit, on one Axes.
 
     ``reports[i]`` is the FitReport of ``data[i] = (x, y, sigma|None)``.

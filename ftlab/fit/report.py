@@ -6,13 +6,16 @@ JSON never holds NaN or inf: a number that could not be estimated is
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
-def finite_or_none(v):
-    """A plain float, or None when v is None, NaN or infinite."""
+def finite_or_none(v: Any) -> float | None:
+    """A plain float, or None when v is None, NaN or infinite (or not a number)."""
     if v is None:
         return None
     try:
@@ -22,7 +25,7 @@ def finite_or_none(v):
     return f if math.isfinite(f) else None
 
 
-def clean(obj):
+def clean(obj: Any) -> Any:
     """Recursively convert numpy scalars/arrays to JSON-safe Python values."""
     if isinstance(obj, dict):
         return {str(k): clean(v) for k, v in obj.items()}
@@ -39,7 +42,7 @@ def clean(obj):
     return obj
 
 
-def fmt(v, stderr=None):
+def fmt(v: float | None, stderr: float | None = None) -> str:
     """'0.5923 ± 0.0011' with digits chosen from the stderr."""
     if v is None:
         return "—"
@@ -76,12 +79,12 @@ class ParamReport:
         """Whether the parameter is tied to an expression of the others."""
         return self.expr is not None
 
-    def __getitem__(self, key):  # report.params["tau"]["value"] works too
+    def __getitem__(self, key: str) -> Any:  # report.params["tau"]["value"] works too
         if key == "tied":
             return self.tied
         return getattr(self, key)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return clean(
             {
                 "value": self.value,
@@ -131,9 +134,9 @@ class FitReport:
 
     law: str
     model: str
-    params: dict
+    params: dict[str, ParamReport]
     formula: str = ""
-    correl: dict = field(default_factory=dict)
+    correl: dict[str, dict[str, float]] = field(default_factory=dict)
     chisqr: float | None = None
     redchi: float | None = None
     aic: float | None = None
@@ -141,43 +144,45 @@ class FitReport:
     ndata: int = 0
     nvarys: int = 0
     identifiable: bool = True
-    warnings: list = field(default_factory=list)
-    notes: list = field(default_factory=list)
-    ci: dict | None = None
+    warnings: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    ci: dict[str, dict[str, float | None]] | None = None
     success: bool = True
     message: str = ""
     nfev: int = 0
     weighted: bool = False
     absolute_sigma: bool = False
-    constant_test: dict = field(default_factory=dict)
+    constant_test: dict[str, float | None] = field(default_factory=dict)
     free_fit: "FitReport | None" = None
     label: str | None = None
-    _func: object = None  # callable(n, **values) giving the reported model
-    result: object = field(default=None, repr=False, compare=False)
+    _func: Callable[..., Any] | None = None  # callable(n, **values) giving the reported model
+    result: Any = field(default=None, repr=False, compare=False)  # lmfit ModelResult | None
 
     @property
-    def _result(self):  # the name the fitting core sets
+    def _result(self) -> Any:  # the name the fitting core sets
         return self.result
 
     @_result.setter
-    def _result(self, value):
+    def _result(self, value: Any) -> None:
         self.result = value
 
     @property
-    def values(self) -> dict:
+    def values(self) -> dict[str, float | None]:
         """Parameter name -> value (None where not estimated)."""
         return {k: p.value for k, p in self.params.items()}
 
-    def eval(self, x):
+    def eval(self, x: ArrayLike) -> np.ndarray:
         """The reported model at x (the constant model when not identifiable)."""
         x = np.asarray(x, dtype=float)
         if self.model == "constant":
             return np.full_like(x, self.params["eta_inf"].value, dtype=float)
+        if self._func is None:
+            raise TypeError(f"FitReport of law '{self.law}' has no model function (_func) to evaluate")
         return np.asarray(self._func(x, **self.values), dtype=float)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The DESIGN.md Fit JSON object (extended)."""
-        d = {
+        d: dict[str, Any] = {
             "law": self.law,
             "model": self.model,
             "formula": self.formula,
@@ -243,5 +248,5 @@ class FitReport:
         return "\n".join(lines)
 
 
-def _g(v, spec=".4g"):
+def _g(v: float | None, spec: str = ".4g") -> str:
     return "—" if v is None else format(v, spec)
