@@ -186,16 +186,6 @@ def _claim_out(out: Path, toml: str, resume: bool) -> State | None:
     return None
 
 
-def prep_friction(scene: Scene) -> tuple[float, float, float]:
-    """The preparation's (friction, wall friction, rolling friction): the
-    ``[prep]`` values, negative ones meaning "the scene's"."""
-    p = scene.prep
-    mu = p.friction if p.friction >= 0 else scene.contact.friction
-    muw = p.wall_friction if p.wall_friction >= 0 else mu
-    mur = p.rolling_friction if p.rolling_friction >= 0 else scene.contact.rolling_friction
-    return mu, muw, mur
-
-
 def _pour(scene: Scene, ckpt: Path | None, resume: bool, quiet: bool) -> dict:
     """Deposit, then (when the preparation friction differs from the
     scene's) resettle at the scene's friction.
@@ -211,7 +201,7 @@ def _pour(scene: Scene, ckpt: Path | None, resume: bool, quiet: bool) -> dict:
     from ftlab.sim.io import load_snapshot, save_snapshot
 
     p = scene.prep
-    mu, muw, mur = prep_friction(scene)
+    mu, muw, mur = scene.prep_friction()
     prep_params = scene.engine_params(friction=mu, wall_friction=muw, rolling_friction=mur)
     final_params = scene.engine_params()
     same = (mu == scene.contact.friction and muw == final_params.wall_mu[0]
@@ -319,7 +309,7 @@ def make_pile(scene, out_dir=None, resume: bool = False, quiet: bool = False) ->
             "t_collision_s": eng.t_collision, "steps": int(st.step), "wall_s": r["wall_s"],
             "sim_time_s": st.time, "deposit_time_s": r["t_dep"],
             "us_per_particle_step": 1e6 * eng.stats["wall_s"] / max(1, eng.stats["steps"] * st.n),
-            "threads": eng._T, "list_builds": eng.stats["list_builds"],
+            "threads": eng.threads, "list_builds": eng.stats["list_builds"],
             "static": r["static"], "deposit_static": r["deposit_static"], "ke_per_grain_mgd": r["ke"],
             "ke_top_grain": hot,
             "prep_friction": mu, "prep_wall_friction": muw,
