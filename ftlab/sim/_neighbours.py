@@ -1,7 +1,9 @@
 """The neighbour search: a half Verlet list from cell lists (numba kernels).
 
 Row i of ``nbr`` holds every j > i closer than r_i + r_j + skin (minimum
-image on periodic axes) whose kinds collide; ``shear[i, k]`` is the
+image on periodic axes) whose kinds collide and that are not excluded
+(``excl_ptr``/``excl_j``: a CSR table of the pairs (i, j > i) left out, e.g.
+bonded voids, whose springs replace their contact); ``shear[i, k]`` is the
 tangential history of pair (i, nbr[i, k]), carried to the pair's new slot at
 every rebuild. The list is rebuilt when twice the largest displacement plus
 twice the largest radius growth since the last build exceeds the skin.
@@ -62,16 +64,20 @@ def bin_particles(pos, cell, lo, ncell, periodic, box):
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def build_rows(pos, radius, kind, cmask, skin, cell, lo, ncell, periodic, box, start, lst, nbr,
-               nn, chunk_b):
+               nn, chunk_b, excl_ptr, excl_j):
     """Half neighbour list: row i holds every j > i with |x_i - x_j| <
     r_i + r_j + skin (minimum image on periodic axes) whose kinds collide
     (cmask[kind[i], kind[j]] != 0; pairs of kinds that never touch are not
-    listed at all). Returns the largest row
+    listed at all) and that are not excluded: with ``excl_ptr`` of shape
+    (N + 1,), the pairs (i, excl_j[excl_ptr[i]:excl_ptr[i + 1]]) are left
+    out (LAMMPS's ``special_bonds lj/coul 0``: bonded pairs, no contact);
+    ``excl_ptr`` of shape (1,) = no exclusions. Returns the largest row
     length needed; if it exceeds nbr.shape[1] the rows are incomplete and the
     caller must grow nbr and call again."""
     T = chunk_b.shape[0] - 1
     M = nbr.shape[1]
     anyper = periodic[0] != 0 or periodic[1] != 0 or periodic[2] != 0
+    has_ex = excl_ptr.shape[0] > 1
     need = np.zeros(T, np.int64)
     for t in prange(T):
         offs = np.empty((3, 3), np.int64)
@@ -122,6 +128,14 @@ def build_rows(pos, radius, kind, cmask, skin, cell, lo, ncell, periodic, box, s
                                 dx, dy, dz = min_image(dx, dy, dz, box, periodic)
                             cut = ri + radius[j] + skin
                             if dx * dx + dy * dy + dz * dz < cut * cut:
+                                if has_ex:
+                                    skip = False
+                                    for q in range(excl_ptr[i], excl_ptr[i + 1]):
+                                        if excl_j[q] == j:
+                                            skip = True
+                                            break
+                                    if skip:
+                                        continue
                                 if cnt < M:
                                     nbr[i, cnt] = j
                                 cnt += 1
@@ -188,9 +202,10 @@ def fill_history(nbr, nn, shear, hi, hj, hs):
 
 @njit(cache=True, error_model="numpy")
 def rebuild(pos, radius, kind, cmask, skin, periodic, box, nbr, nn, shear, use_t, chunk_a,
-            chunk_b, disp, scal, rbuild):
+            chunk_b, disp, scal, rbuild, excl_ptr, excl_j):
     """Rebuild the half list (cell lists), carry shear histories to the new
-    slots, rebalance the force chunks, reset displacements. Returns the
+    slots, rebalance the force chunks, reset displacements (``excl_ptr``,
+    ``excl_j``: the pairs left out, `build_rows`). Returns the
     largest row length needed; when it exceeds nbr.shape[1] nothing is
     changed and the caller must grow the list arrays first.
     scal[0]: radius growth since the last build (reset here)."""
@@ -221,7 +236,7 @@ def rebuild(pos, radius, kind, cmask, skin, periodic, box, nbr, nn, shear, use_t
     old_nbr = nbr.copy()
     old_nn = nn.copy()
     need = build_rows(pos, radius, kind, cmask, skin, cell, lo, ncell, periodic, box, start, lst,
-                      nbr, nn, chunk_b)
+                      nbr, nn, chunk_b, excl_ptr, excl_j)
     if need > nbr.shape[1]:
         nbr[:] = old_nbr
         nn[:] = old_nn

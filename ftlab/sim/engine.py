@@ -33,6 +33,19 @@ INNER_SKIN_DIV = 15.0  # default inner_skin = skin / this (0.01 d at the paper s
 M_START = 16           # neighbour-list slots per row at the start (grown on demand)
 
 
+def _exclusions(ij, n):
+    """The pairs (rows i < j) of ``ij`` as a CSR table for the neighbour
+    search (`ftlab.sim._neighbours.build_rows`): ptr (n + 1,), the partners
+    j > i of row i in ``js[ptr[i]:ptr[i + 1]]``."""
+    a = np.minimum(ij[:, 0], ij[:, 1])
+    b = np.maximum(ij[:, 0], ij[:, 1])
+    o = np.lexsort((b, a))
+    a, b = a[o], b[o]
+    ptr = np.zeros(n + 1, np.int64)
+    np.add.at(ptr, a + 1, 1)
+    return np.cumsum(ptr), np.ascontiguousarray(b, np.int64)
+
+
 class Engine:
     """Advance a `State` under `Params`.
 
@@ -79,6 +92,7 @@ class Engine:
         self._threads_given = threads
         self._threads_max = int(threads or numba.get_num_threads())
         self.stats = {"list_builds": 0, "inner_builds": 0, "steps": 0, "wall_s": 0.0}
+        self._exclude_bonded = False  # bonded pairs left out of contact (`set_bonds`)
         self._start(state)
 
     @classmethod
@@ -206,6 +220,8 @@ class Engine:
             r0 = np.array(np.broadcast_to(np.asarray(r0, np.float64), (len(ij),)))
         chunk = np.linspace(0, len(k), self._T + 1).round().astype(np.int64)
         self._bonds = Bonds(ij=ij, k=k, r0=r0, chunk=chunk)
+        self._excl = _exclusions(ij, n) if self._exclude_bonded and len(ij) else \
+            (np.zeros(1, np.int64), np.zeros(0, np.int64))
         self._forces_ok = False
 
     def set_params(self, params: Params) -> None:
@@ -215,10 +231,21 @@ class Engine:
         self._set_params_arrays()
         self._forces_ok = False
 
-    def set_bonds(self, i, j, k, r0) -> None:
-        """Set the harmonic bonds (rows i, j; k N/m; r0 m); empty arrays remove them."""
+    def set_bonds(self, i, j, k, r0, *, exclude_contact: bool = False) -> None:
+        """Set the harmonic bonds (rows i, j; k N/m; r0 m); empty arrays remove them.
+
+        ``exclude_contact``: bonded pairs have no contact (left out of the
+        neighbour list, as LAMMPS's ``special_bonds lj/coul 0`` does), so a
+        bond is their only interaction even where their kinds collide: for
+        voids that touch each other by contact but are held by their links
+        where they overlap at insertion. It stays in force (through sorts
+        and restarts) until the next `set_bonds`."""
+        was = self._exclude_bonded
+        self._exclude_bonded = bool(exclude_contact)
         self.params = replace(self.params, bonds=(i, j, k, r0))
         self._set_bonds(self.params.bonds)
+        if was or self._exclude_bonded:
+            self._nl.dmax[:] = np.inf  # the exclusions changed: rebuild before the next pass
         self._check_dt()
 
     @property
@@ -316,7 +343,7 @@ class Engine:
                 need = KN.rebuild(self._s.pos, self._s.radius, self._s.kind, self._law.cmask,
                                   self.params.skin, self._walls.periodic, self._walls.box, nl.nbr,
                                   nl.nn, nl.shear, self._use_t, nl.chunk_a, nl.chunk_b, nl.disp,
-                                  nl.scal, nl.rbuild)
+                                  nl.scal, nl.rbuild, self._excl[0], self._excl[1])
             if need <= nl.nbr.shape[1]:
                 break
             self._grow(need)
