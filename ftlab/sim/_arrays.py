@@ -28,8 +28,10 @@ Walls = namedtuple("Walls", "planes cyl_r box periodic whist")
 # harmonic bonds: ij (B, 2), k (B,) N/m, r0 (B,) m, chunk (T+1,)
 Bonds = namedtuple("Bonds", "ij k r0 chunk")
 # the contact tables (`Params.pair_table` / `wall_table`), the kinds that
-# collide, gravity per kind (K, 3) and drag per particle (N,) 1/s
-Law = namedtuple("Law", "ptab wtab cmask gkind drag")
+# collide, gravity per kind (K, 3), drag per particle (N,) 1/s, and the pairs
+# left out of contact (bonded pairs, `Engine.set_bonds`): a CSR table
+# excl_ptr (N + 1,) / excl_j, or excl_ptr of shape (1,) for none
+Law = namedtuple("Law", "ptab wtab cmask gkind drag excl_ptr excl_j")
 # per-thread force buffers (T, N, 3), the rows each wrote (T, 2), the
 # largest overlap ratio and the elastic energy per thread (T,), counters (5,)
 Buffers = namedtuple("Buffers", "fbuf tbuf rows ovmax energy counters")

@@ -177,7 +177,7 @@ def advance(nsteps, first, pending, dt, skin, inner_skin, model, use_t, use_r, u
             if outer:
                 need = rebuild(parts.pos, parts.radius, parts.kind, law.cmask, skin, walls.periodic,
                                walls.box, nl.nbr, nl.nn, nl.shear, use_t, nl.chunk_a, nl.chunk_b,
-                               nl.disp, nl.scal, nl.rbuild)
+                               nl.disp, nl.scal, nl.rbuild, law.excl_ptr, law.excl_j)
                 if need > nl.nbr.shape[1]:
                     counters[2] = need
                     return s, 1

@@ -190,7 +190,8 @@ class Engine:
             drag = np.zeros(1)
             self._use_drag = False
         self._law = Law(ptab=p.pair_table(), wtab=p.wall_table(), cmask=p.collide_mask(),
-                        gkind=p.gravity, drag=drag)
+                        gkind=p.gravity, drag=drag, excl_ptr=np.zeros(1, np.int64),
+                        excl_j=np.zeros(0, np.int64))
         self._set_bonds(p.bonds)
         self._check_dt()
         self._g_ref = float(np.abs(p.gravity).max()) if p.gravity.size else 0.0
@@ -220,8 +221,11 @@ class Engine:
             r0 = np.array(np.broadcast_to(np.asarray(r0, np.float64), (len(ij),)))
         chunk = np.linspace(0, len(k), self._T + 1).round().astype(np.int64)
         self._bonds = Bonds(ij=ij, k=k, r0=r0, chunk=chunk)
-        self._excl = _exclusions(ij, n) if self._exclude_bonded and len(ij) else \
-            (np.zeros(1, np.int64), np.zeros(0, np.int64))
+        if self._exclude_bonded and len(ij):
+            ptr, js = _exclusions(ij, n)
+            self._law = self._law._replace(excl_ptr=ptr, excl_j=js)
+        else:
+            self._law = self._law._replace(excl_ptr=np.zeros(1, np.int64), excl_j=np.zeros(0, np.int64))
         self._forces_ok = False
 
     def set_params(self, params: Params) -> None:
@@ -337,13 +341,13 @@ class Engine:
 
     # ------------------------------------------------------------ histories
     def _rebuild_now(self):
-        nl = self._nl
         while True:
+            nl = self._nl  # a new tuple after _grow
             with self._threads_set():
                 need = KN.rebuild(self._s.pos, self._s.radius, self._s.kind, self._law.cmask,
                                   self.params.skin, self._walls.periodic, self._walls.box, nl.nbr,
                                   nl.nn, nl.shear, self._use_t, nl.chunk_a, nl.chunk_b, nl.disp,
-                                  nl.scal, nl.rbuild, self._excl[0], self._excl[1])
+                                  nl.scal, nl.rbuild, self._law.excl_ptr, self._law.excl_j)
             if need <= nl.nbr.shape[1]:
                 break
             self._grow(need)
