@@ -22,7 +22,9 @@ with void spheres of water density before each freeze.  This module finds them:
 4. **Merging (optional).**  Delaunay splits one irregular pore into several
    tetrahedra whose circumcentres nearly coincide.  With ``merge_distance > 0``
    voids whose centres are closer than that are merged greedily, the larger
-   one kept; this is the knob for the void count per grain.
+   one kept; this is the knob for the void count per grain.  With
+   ``target_count`` the merge distance is found by bisection so that the
+   count comes as close to the target as the greedy merge allows.
 5. **Links.**  Two voids that overlap at insertion (``|c_i - c_j| < r_i + r_j``)
    are linked by a spring whose rest length is their distance at insertion, so
    that the ice network does not collapse as it grows.
@@ -75,6 +77,7 @@ class Voids:
     rest: np.ndarray
     n_tetrahedra: int
     min_gap: float
+    merge_distance: float = 0.0  # m, the merge distance used (bisected with target_count)
 
     @property
     def n(self) -> int:
@@ -135,7 +138,7 @@ def _circumcentres(p, simplices):
 
 
 def find_voids(pos, radius, tube_radius, z_top, *, z_bottom=0.0, fraction=1.0,
-               min_radius=0.0, merge_distance=0.0, link=True):
+               min_radius=0.0, merge_distance=0.0, link=True, target_count=0):
     """Place void spheres in the pores of a pile in a tube.
 
     Parameters
@@ -159,6 +162,13 @@ def find_voids(pos, radius, tube_radius, z_top, *, z_bottom=0.0, fraction=1.0,
         0 keeps one void per tetrahedron.
     link : bool
         Also find the links between overlapping voids.
+    target_count : int
+        > 0: ignore ``merge_distance`` and bisect it (between 0 and the mean
+        grain diameter) so that the number of voids after the merge is the
+        closest to this that the bisection finds (the count is a
+        non-increasing step function of the distance, up to the greedy
+        order); the distance used is ``Voids.merge_distance``.  A target
+        above the unmerged count gives the unmerged voids.
 
     Returns
     -------
@@ -191,6 +201,8 @@ def find_voids(pos, radius, tube_radius, z_top, *, z_bottom=0.0, fraction=1.0,
     keep = ((r > 0.0) & (r >= min_radius) & (rho + r <= tube_radius)
             & (cen[:, 2] - r >= z_bottom) & (cen[:, 2] + r <= z_top))
     cen, r, simp, rmax = cen[keep], r[keep], simp[keep], rmax[keep]
+    if target_count > 0 and len(r) > 1:
+        merge_distance = _bisect_merge(cen, r, int(target_count), float(2.0 * radius.mean()))
     if merge_distance > 0.0 and len(r) > 1:
         alive = _merge(cen, r, merge_distance)
         cen, r, simp, rmax = cen[alive], r[alive], simp[alive], rmax[alive]
@@ -214,7 +226,30 @@ def find_voids(pos, radius, tube_radius, z_top, *, z_bottom=0.0, fraction=1.0,
     cen, r, simp = cen[order], r[order], simp[order]
     links, rest = find_links(cen, r) if link else (np.zeros((0, 2), np.int64), np.zeros(0))
     return Voids(centres=cen, radii=r, grains=simp, links=links, rest=rest,
-                 n_tetrahedra=int(len(tri.simplices)), min_gap=float(min_gap))
+                 n_tetrahedra=int(len(tri.simplices)), min_gap=float(min_gap),
+                 merge_distance=float(merge_distance))
+
+
+def _bisect_merge(cen, r, target, dmax, iters=40, rtol=1e-3):
+    """The merge distance in [0, dmax] whose greedy merge (`_merge`) leaves
+    the count closest to ``target`` (bisection on the non-increasing count;
+    stops within ``rtol`` of the target or after ``iters`` halvings)."""
+    if len(r) <= target:
+        return 0.0
+    lo, hi = 0.0, float(dmax)
+    best_d, best_err = 0.0, len(r) - target
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        cnt = int(_merge(cen, r, mid).sum())
+        if abs(cnt - target) < best_err:
+            best_d, best_err = mid, abs(cnt - target)
+        if best_err <= rtol * target:
+            break
+        if cnt > target:
+            lo = mid
+        else:
+            hi = mid
+    return best_d
 
 
 def _merge(cen, r, dmin):
