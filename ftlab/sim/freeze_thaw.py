@@ -49,10 +49,12 @@ from ftlab.errors import InputError, NumericalError
 from ftlab.provenance import atomic_write_text, host, versions, write_json
 from ftlab.sim.config import read_table
 
-__all__ = ["FreezeThawConfig", "run_protocol", "run_cycle", "void_params", "CYCLE_COLUMNS"]
+__all__ = ["FreezeThawConfig", "run_protocol", "run_cycle", "void_params", "CYCLE_COLUMNS",
+           "heave_bound", "pore_volume", "void_pore_fraction", "ice_dilation"]
 
 CYCLE_COLUMNS = ("cycle", "eta_bulk", "eta_height", "eta_core", "sigma_v", "mu_v", "k", "ks", "n_bulk",
-                 "H_top_mm", "rise_mm", "rise_ramp_mm", "voids_per_grain", "links_per_grain",
+                 "H_top_mm", "rise_mm", "rise_ramp_mm", "rise_bound_mm", "void_pore_fraction",
+                 "dilation_used", "overlap_freeze_d", "voids_per_grain", "links_per_grain",
                  "n_voids", "n_links", "n_grains", "void_radius_median_d", "min_gap_d",
                  "settle_steps", "static", "ke_end_mgd", "steps", "wall_s", "cpu_s", "t_voids_s",
                  "t_freeze_s", "t_thaw_s", "t_settle_s", "t_measure_s")
@@ -93,6 +95,11 @@ class FreezeThawConfig:
     write_cells: bool = True            # write RUN/voronoi/cells_NNN.csv every cycle
     write_frozen: bool = False          # write RUN/snapshots/frozen_NNN.npz (grains + voids at full dilation) every cycle
     threads: int = 0                    # numba threads (0 = numba's default); results depend on it
+    # ice and void rules (issue 16); the defaults reproduce the runs made before them bit for bit
+    water_expansion: float = 0.09       # volumetric expansion of water on freezing, alpha (heave bound; void_growth "water"/"pore")
+    void_growth: str = "dilation"       # "dilation": radii x dilation; "water": each void's volume x (1 + alpha); "pore": the voids add alpha x all the pore water
+    void_void_contact: bool = False     # unlinked void pairs touch by contact (the LAMMPS peer's rule); linked pairs never (bonded only)
+    voids_per_grain: float = 0.0        # > 0: merge voids toward this count per grain (bisected merge distance; replaces void_merge)
 
     @classmethod
     def from_table(cls, table, source: str = "<scene>") -> "FreezeThawConfig":
@@ -137,9 +144,96 @@ class FreezeThawConfig:
                 bad(key, "must be >= 0")
         if not self.settle_ke > 0:
             bad("settle_ke", "must be > 0 (units of m g d)")
+        if not 0.0 < self.water_expansion < 0.2:
+            bad("water_expansion", f"is {self.water_expansion}; expected a volume fraction in (0, 0.2) "
+                "(water expands by about 0.09 on freezing)")
+        if self.void_growth not in VOID_GROWTH:
+            bad("void_growth", f"is {self.void_growth!r}; expected one of " + ", ".join(map(repr, VOID_GROWTH)))
+        if self.voids_per_grain < 0:
+            bad("voids_per_grain", "must be >= 0 (0 = off: void_merge sets the merging)")
+        if self.voids_per_grain > 0 and self.void_merge > 0:
+            bad("voids_per_grain", f"= {self.voids_per_grain:g} and void_merge = {self.void_merge:g} are both "
+                "set; the target count sets the merge distance: leave void_merge out")
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+VOID_GROWTH = ("dilation", "water", "pore")
+# keys added after runs were made: a resumed run's scene.toml that lacks them
+# holds their defaults (see _same_but_cycles)
+_NEW_KEYS = ("water_expansion", "void_growth", "void_void_contact", "voids_per_grain")
+
+
+# ----------------------------------------------------------------- ice accounting
+def pore_volume(grain_volume, tube_radius, H):
+    """The pore water below the pile top, m^3: pi R^2 H - V_g.
+
+    H (m): the top as the camera sees it (`ftlab.sim.measure.top_height`),
+    V_g (m^3): the grains' total volume, so that V_w = (1 - eta) pi R^2 H
+    with eta = V_g / (pi R^2 H), the experiment's packing fraction
+    (`eta_height`). Raises NumericalError when it is not positive.
+    """
+    pore = math.pi * tube_radius**2 * H - grain_volume
+    if not pore > 0:
+        raise NumericalError(f"freeze_thaw: pore volume below the top is {pore:.3g} m^3 (H = {H:.4g} m): "
+                             "the pile top is below the grains' solid height; the pile is not in the tube")
+    return float(pore)
+
+
+def heave_bound(grain_volume, tube_radius, H, alpha):
+    """The largest rise of the pile top that the freezing pore water can make, m.
+
+    The pile of height H (m) in a tube of radius R holds grains of total
+    volume V_g; the rest of the cylinder below the top is pore water,
+    V_w = pi R^2 H - V_g = (1 - eta) pi R^2 H (`pore_volume`). Freezing
+    expands it by alpha V_w. If all of that went into lifting the pile top
+    (none into the water layer above, none sideways: the tube is rigid, and
+    the grains are incompressible), the top would rise by
+    alpha V_w / (pi R^2)::
+
+        rise_bound = (1 - eta) * alpha * H
+
+    A rise above it means the grain skeleton dilated by more than the ice's
+    volume (the voids wedge grains apart and open pore space that no ice
+    fills). For a 22 mm pile at eta = 0.59 and alpha = 0.09: 0.81 mm.
+    """
+    return alpha * pore_volume(grain_volume, tube_radius, H) / (math.pi * tube_radius**2)
+
+
+def void_pore_fraction(void_radii, pore):
+    """The fraction of the pore water (``pore``, m^3) that voids of radii
+    ``void_radii`` (m, at insertion) stand for: sum 4/3 pi r^3 / pore
+    (the overlaps of linked voids counted twice, as their growth counts
+    them: each void's volume grows by F^3 - 1)."""
+    return float((4.0 / 3.0 * np.pi * np.asarray(void_radii, np.float64) ** 3).sum() / pore)
+
+
+def ice_dilation(cfg, fraction):
+    """The linear growth factor F of the void radii at full freeze.
+
+    ``void_growth``:
+
+    - ``"dilation"``: the hand-set ``dilation``;
+    - ``"water"``: each void is the ice of the water it occupies: its volume
+      grows by alpha, F = (1 + alpha)^(1/3) (1.0291 at alpha = 0.09); the
+      pore water outside the voids (1 - ``fraction``) expands too but
+      pushes on nothing in this model;
+    - ``"pore"``: the voids carry the expansion of all the pore water below
+      the top: sum (F^3 - 1) V_void = alpha V_pore, F = (1 + alpha /
+      fraction)^(1/3).
+    """
+    a = cfg.water_expansion
+    if cfg.void_growth == "dilation":
+        return float(cfg.dilation)
+    if cfg.void_growth == "water":
+        return float((1.0 + a) ** (1.0 / 3.0))
+    F = float((1.0 + a / fraction) ** (1.0 / 3.0)) if fraction > 0 else math.inf
+    if not F <= 2.0:
+        raise NumericalError(f"freeze_thaw: void_growth = 'pore' needs a growth factor {F:.3g} > 2 (the voids "
+                             f"stand for only {fraction:.3g} of the pore water): use void_growth = 'water' "
+                             "or larger voids (void_radius_fraction)")
+    return F
 
 
 # ----------------------------------------------------------------- engine set-up
@@ -157,15 +251,19 @@ def void_params(scene, cfg, *, drag=None, void_gravity=0.0):
     the same stiffness and restitution, friction ``void_friction`` and
     ``void_rolling_friction``.  Void–void: no contact; two voids are not
     even neighbours (``collide``: left out of the neighbour list), the links
-    hold the ice.
+    hold the ice.  With ``void_void_contact`` voids touch each other with
+    the same law and friction (the LAMMPS peer's rule); the linked pairs are
+    then left out of contact by the engine (`Engine.set_bonds` with
+    ``exclude_contact``), so a link is their only interaction.
     """
     base = scene.engine_params(n_kinds=2)
     kn = float(base.kn[0, 0])
     mu, mur = float(base.mu[0, 0]), float(base.mu_roll[0, 0])
     muv, murv = float(cfg.void_friction), float(cfg.void_rolling_friction)
     kn_t = np.array([[kn, kn], [kn, kn]])
-    mu_t = np.array([[mu, muv], [muv, 0.0]])
-    mur_t = np.array([[mur, murv], [murv, 0.0]])
+    vv = bool(cfg.void_void_contact)
+    mu_t = np.array([[mu, muv], [muv, muv if vv else 0.0]])
+    mur_t = np.array([[mur, murv], [murv, murv if vv else 0.0]])
     # the ice squeezes grains together and against the wall far harder than
     # gravity does: grain overlaps up to VOID_PHASE_OVERLAP (of d) are allowed
     # while voids exist (the linear law is as stable there; the guard is
@@ -174,7 +272,7 @@ def void_params(scene, cfg, *, drag=None, void_gravity=0.0):
     ov = max(float(base.overlap_limit[0, 0]), VOID_PHASE_OVERLAP)
     ov_t = np.array([[ov, max(ov, 0.3)], [max(ov, 0.3), np.inf]])
     g = -scene.gravity.g
-    return base.with_(kn=kn_t, collide=np.array([[True, True], [True, False]]),
+    return base.with_(kn=kn_t, collide=np.array([[True, True], [True, vv]]),
                       restitution=float(base.restitution[0, 0]),
                       kt_ratio=float(base.kt_ratio[0, 0]),
                       damping_t_ratio=float(base.damping_t_ratio[0, 0]), mu=mu_t, mu_roll=mur_t,
@@ -239,11 +337,15 @@ def run_cycle(state, scene, cfg, *, threads=None):
     t0 = _time.perf_counter()
     H0 = top_height(st, R)
     vd = find_voids(st.pos, st.radius, R, H0, z_bottom=0.0, fraction=cfg.void_radius_fraction,
-                    min_radius=cfg.void_min_radius * d, merge_distance=cfg.void_merge * d)
+                    min_radius=cfg.void_min_radius * d, merge_distance=cfg.void_merge * d,
+                    target_count=int(round(cfg.voids_per_grain * ng)))
     nv = vd.n
     if nv == 0:
         raise InputError("freeze_thaw: no pore could hold a void (pile too small or void_min_radius too large)")
     r0 = vd.radii.copy()
+    vg_grains = float((4.0 / 3.0 * np.pi * st.radius**3).sum())
+    phi_v = void_pore_fraction(r0, pore_volume(vg_grains, R, H0))
+    F = ice_dilation(cfg, phi_v)
     mw = cfg.void_density * 4.0 / 3.0 * np.pi * r0**3
     mi = np.maximum(mw, cfg.void_mass_floor * mg)
     start = int(st.id.max()) + 1
@@ -261,7 +363,8 @@ def run_cycle(state, scene, cfg, *, threads=None):
     kl = _kn_link(scene, cfg)
     rest0 = vd.rest.copy()
     if len(rest0):
-        eng.set_bonds(ng + vd.links[:, 0], ng + vd.links[:, 1], np.full(len(rest0), kl), rest0.copy())
+        eng.set_bonds(ng + vd.links[:, 0], ng + vd.links[:, 1], np.full(len(rest0), kl), rest0.copy(),
+                      exclude_contact=bool(cfg.void_void_contact))
     grain_r = st.radius.copy()
     t_voids = _time.perf_counter() - t0
 
@@ -280,7 +383,6 @@ def run_cycle(state, scene, cfg, *, threads=None):
             done += k
 
     t1 = _time.perf_counter()
-    F = cfg.dilation
     phase = "freeze"
     try:
         ramp(1.0, F, cfg.freeze_steps)
@@ -290,6 +392,10 @@ def run_cycle(state, scene, cfg, *, threads=None):
         H_hold = top_height(eng.state, R)
         frozen = eng.state.copy() if cfg.write_frozen else None
         ov_hold = eng.max_overlap(kind=GRAIN)
+        ci, cj, cov = eng.contacts()
+        gg = (eng.state.kind[ci] == GRAIN) & (eng.state.kind[cj] == GRAIN)
+        ov_freeze = float((cov[gg] / (2.0 * np.minimum(eng.state.radius[ci[gg]],
+                                                       eng.state.radius[cj[gg]]))).max(initial=0.0))
         t_freeze = _time.perf_counter() - t1
         t2 = _time.perf_counter()
         phase = "thaw"
@@ -319,6 +425,9 @@ def run_cycle(state, scene, cfg, *, threads=None):
         raise NumericalError(f"freeze_thaw: {ng - out.n} grains lost during the cycle")
     info = {
         "rise_mm": 1e3 * (H_hold - H0), "rise_ramp_mm": 1e3 * (H_ramp - H0),
+        "rise_bound_mm": 1e3 * heave_bound(vg_grains, R, H0, cfg.water_expansion),
+        "void_pore_fraction": phi_v, "dilation_used": F, "overlap_freeze_d": ov_freeze,
+        "void_merge_d": vd.merge_distance / d,
         "H_thaw_mm": 1e3 * H_thaw, "voids_per_grain": nv / ng, "links_per_grain": len(rest0) / ng,
         "n_voids": nv, "n_links": int(len(rest0)), "n_tetrahedra": vd.n_tetrahedra,
         "void_radius_median_d": float(np.median(r0) / d), "min_gap_d": float(vd.min_gap / d),
@@ -506,7 +615,8 @@ def _run_cycles(scene, cfg, scene_path, out, toml, resume, pile, quiet, threads)
             # busy machine does not inflate
             "cpu_s": cpu_before + _time.process_time() - c_start, "timings_s": timings,
             "threads": _threads(threads), "host": host(),
-            "complete": done >= cfg.cycles, **settle_status(rows)})
+            "complete": done >= cfg.cycles, "heave_over_bound": len(over_bound(rows)),
+            **settle_status(rows)})
 
     if not rows:
         t0 = _time.perf_counter()
@@ -544,6 +654,7 @@ def _run_cycles(scene, cfg, scene_path, out, toml, resume, pile, quiet, threads)
                    file=sys.stderr)
     # cycles done before a resume count too (their rows say static = 0/1)
     all_static = all(str(r.get("static", "")) not in ("0", "False") for r in rows)
+    warned = bool(over_bound(rows))  # a resumed run that warned before does not warn again
     try:
         for n in range(done + 1, cfg.cycles + 1):
             tc = _time.perf_counter()
@@ -567,6 +678,13 @@ def _run_cycles(scene, cfg, scene_path, out, toml, resume, pile, quiet, threads)
                 _write_cells(out / "voronoi" / f"cells_{n:03d}.csv", cells)
             rows.append(row)
             _write_rows(csv_path, rows)
+            if not warned and over_bound([row]):
+                warned = True  # once per run; manifest.json counts them all
+                print(f"ftlab: warning: {scene.name}: cycle {n}: the pile top rose {row['rise_mm']:.3f} mm "
+                      f"during the freeze, above the bound {row['rise_bound_mm']:.3f} mm that the pore "
+                      f"water's expansion (water_expansion = {cfg.water_expansion:g}) allows: the ice "
+                      "dilates the skeleton more than its own volume (manifest.json: heave_over_bound "
+                      "counts the cycles; docs/freeze_thaw.md, 'Heave check')", file=sys.stderr)
             total_steps += info["steps"]
             for key in ("voids", "freeze", "thaw", "settle", "measure"):
                 timings[key] = timings.get(key, 0.0) + info[f"t_{key}_s"]
@@ -582,11 +700,30 @@ def _run_cycles(scene, cfg, scene_path, out, toml, resume, pile, quiet, threads)
     return 0 if all_static else 1
 
 
+def over_bound(rows):
+    """The cycles of ``rows`` (dicts, numbers or the strings of cycles.csv)
+    whose freeze rose the pile top above its bound (`heave_bound`)."""
+    out = []
+    for r in rows:
+        try:
+            rise, bound = float(r.get("rise_mm", "")), float(r.get("rise_bound_mm", ""))
+        except (TypeError, ValueError):
+            continue  # cycle 0, or a row written before the bound was recorded
+        if rise > bound:
+            out.append(int(float(r["cycle"])))
+    return out
+
+
 def _same_but_cycles(text):
     import tomllib
 
     d = tomllib.loads(text)
-    d.get("freeze_thaw", {}).pop("cycles", None)
+    ft = d.get("freeze_thaw", {})
+    ft.pop("cycles", None)
+    defaults = FreezeThawConfig()
+    for key in _NEW_KEYS:  # a run made before these keys existed ran with their defaults
+        if key in ft and ft[key] == getattr(defaults, key):
+            del ft[key]
     return d
 
 
