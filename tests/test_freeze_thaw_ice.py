@@ -297,3 +297,20 @@ def test_physical_ice_with_peer_void_rules_end_to_end(pile_dir):
     assert float(r1["dilation_used"]) == pytest.approx(1.09 ** (1 / 3), rel=1e-14)
     man = json.loads((run / "manifest.json").read_text())
     assert man["heave_over_bound"] == int(float(r1["rise_mm"]) > float(r1["rise_bound_mm"]))
+
+
+def test_a_run_made_before_the_new_keys_still_resumes():
+    # a run folder's scene.toml written before these keys existed lacks them;
+    # it ran with their defaults, so it matches a resolved scene that has
+    # them at their defaults, and only then
+    import tomllib
+
+    from ftlab.sim.scene import scene_from_dict
+
+    sc = scene_from_dict(tomllib.loads(SCENE.format(n=10)))
+    new = FT.resolved_toml(sc, FT.FreezeThawConfig())
+    old = "\n".join(line for line in new.splitlines() if line.split(" = ")[0] not in FT._NEW_KEYS)
+    assert old != new
+    assert FT._same_but_cycles(old) == FT._same_but_cycles(new)
+    changed = FT.resolved_toml(sc, FT.FreezeThawConfig(void_growth="water"))
+    assert FT._same_but_cycles(old) != FT._same_but_cycles(changed)
