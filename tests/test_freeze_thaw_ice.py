@@ -263,25 +263,6 @@ def test_switches_off_reproduce_today_bit_for_bit(pile_dir):
     assert float(r1["overlap_freeze_d"]) <= float(r1["overlap_hold_d"])  # grain-grain only vs walls too
 
 
-def test_heave_limited_growth_stops_at_the_bound(pile_dir):
-    # void_growth = "heave": the radii grow toward the "pore" factor
-    # (1 + alpha/phi)^(1/3) but stop once the top has risen by the bound; at
-    # alpha = 0.09 the "pore" factor (1.047 here) would lift this pile by
-    # more than its bound (0.48 mm), so the growth stops before the ramp's end
-    # and the factor used lies below the "pore" one (which it equals, to the
-    # last bit, when the growth runs to the end: 1 + (F - 1) is exact)
-    run = pile_dir / "run_heave"
-    FT.run_protocol(_scene(pile_dir, "heave", cycles=1, void_growth="heave", freeze_steps=8000),
-                    run, quiet=True)  # a ramp slow enough for the top to follow (drag)
-    r1 = _rows(run)[1]
-    f_pore = (1 + 0.09 / float(r1["void_pore_fraction"])) ** (1 / 3)
-    F = float(r1["dilation_used"])
-    assert 1.0 < F < f_pore - 1e-6
-    # it stopped because the top had risen by the bound (the top may go on
-    # rising a little under the drag after the growth stops)
-    assert float(r1["rise_ramp_mm"]) >= float(r1["rise_bound_mm"])
-
-
 @pytest.mark.slow
 def test_physical_ice_with_peer_void_rules_end_to_end(pile_dir):
     # one cycle with every switch on: the count reached is within 5 % of the

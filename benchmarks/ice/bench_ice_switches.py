@@ -30,7 +30,6 @@ SETTINGS = {
     "default (dilation 1.10)": {},
     "void_growth water": {"void_growth": "water"},
     "void_growth pore": {"void_growth": "pore"},
-    "void_growth heave": {"void_growth": "heave"},
     "void_void_contact": {"void_void_contact": True},
     "voids_per_grain 4.3": {"voids_per_grain": 4.3},
 }

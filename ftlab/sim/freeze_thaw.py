@@ -97,7 +97,7 @@ class FreezeThawConfig:
     threads: int = 0                    # numba threads (0 = numba's default); results depend on it
     # ice and void rules (issue 16); the defaults reproduce the runs made before them bit for bit
     water_expansion: float = 0.09       # volumetric expansion of water on freezing, alpha (heave bound; void_growth "water"/"pore")
-    void_growth: str = "dilation"       # "dilation": radii x dilation; "water": each void's volume x (1 + alpha); "pore": the voids add alpha x all the pore water; "heave": "pore", stopped when the top has risen by the bound
+    void_growth: str = "dilation"       # "dilation": radii x dilation; "water": each void's volume x (1 + alpha); "pore": the voids add alpha x all the pore water
     void_void_contact: bool = False     # unlinked void pairs touch by contact (the LAMMPS peer's rule); linked pairs never (bonded only)
     voids_per_grain: float = 0.0        # > 0: merge voids toward this count per grain (bisected merge distance; replaces void_merge)
 
@@ -159,7 +159,7 @@ class FreezeThawConfig:
         return asdict(self)
 
 
-VOID_GROWTH = ("dilation", "water", "pore", "heave")
+VOID_GROWTH = ("dilation", "water", "pore")
 # keys added after runs were made: a resumed run's scene.toml that lacks them
 # holds their defaults (see _same_but_cycles)
 _NEW_KEYS = ("water_expansion", "void_growth", "void_void_contact", "voids_per_grain")
@@ -221,11 +221,7 @@ def ice_dilation(cfg, fraction):
       pushes on nothing in this model;
     - ``"pore"``: the voids carry the expansion of all the pore water below
       the top: sum (F^3 - 1) V_void = alpha V_pore, F = (1 + alpha /
-      fraction)^(1/3);
-    - ``"heave"``: the ``"pore"`` factor as the most, the growth stopped
-      (in `run_cycle`) once the pile top has risen by `heave_bound`: the
-      pile gains no more volume than the water's expansion (the ice fills
-      the pore space it opens).
+      fraction)^(1/3).
     """
     a = cfg.water_expansion
     if cfg.void_growth == "dilation":
@@ -234,7 +230,7 @@ def ice_dilation(cfg, fraction):
         return float((1.0 + a) ** (1.0 / 3.0))
     F = float((1.0 + a / fraction) ** (1.0 / 3.0)) if fraction > 0 else math.inf
     if not F <= 2.0:
-        raise NumericalError(f"freeze_thaw: void_growth = '{cfg.void_growth}' needs a growth factor {F:.3g} > 2 (the voids "
+        raise NumericalError(f"freeze_thaw: void_growth = 'pore' needs a growth factor {F:.3g} > 2 (the voids "
                              f"stand for only {fraction:.3g} of the pore water): use void_growth = 'water' "
                              "or larger voids (void_radius_fraction)")
     return F
@@ -377,37 +373,19 @@ def run_cycle(state, scene, cfg, *, threads=None):
         if cfg.link_rest == "grow" and len(rest0):
             eng.bonds_r0[:] = rest0 * f
 
-    def ramp(f_from, f_to, nsteps, stop=None):
-        """Radii from f_from to f_to in chunks; ``stop()`` true before a
-        chunk: the growth ends there (the factor is held). Returns the
-        factor reached."""
+    def ramp(f_from, f_to, nsteps):
         nch = max(1, int(math.ceil(nsteps / cfg.ramp_chunk)))
         done = 0
-        f = f_from
         for c in range(nch):
             k = min(cfg.ramp_chunk, nsteps - done)
-            if stop is None or not stop():
-                f = f_from + (f_to - f_from) * (c + 1) / nch
-                set_factor(f)
-            else:
-                stop = None  # held from here on
-                f_to = f
+            set_factor(f_from + (f_to - f_from) * (c + 1) / nch)
             eng.run(k)
             done += k
-        return f
-
-    bound = heave_bound(vg_grains, R, H0, cfg.water_expansion)
-    # "heave": the ice fills the pore space it makes, so the pile may gain
-    # no more volume than the water's expansion: growth stops once the top
-    # has risen by the bound
-    stop = (lambda: top_height(eng.state, R) - H0 >= bound) if cfg.void_growth == "heave" else None
 
     t1 = _time.perf_counter()
     phase = "freeze"
     try:
-        F_held = ramp(1.0, F, cfg.freeze_steps, stop)
-        if stop is not None:
-            F = F_held  # the factor the growth stopped at
+        ramp(1.0, F, cfg.freeze_steps)
         H_ramp = top_height(eng.state, R)
         if cfg.hold_steps:
             eng.run(cfg.hold_steps)
@@ -447,7 +425,7 @@ def run_cycle(state, scene, cfg, *, threads=None):
         raise NumericalError(f"freeze_thaw: {ng - out.n} grains lost during the cycle")
     info = {
         "rise_mm": 1e3 * (H_hold - H0), "rise_ramp_mm": 1e3 * (H_ramp - H0),
-        "rise_bound_mm": 1e3 * bound,
+        "rise_bound_mm": 1e3 * heave_bound(vg_grains, R, H0, cfg.water_expansion),
         "void_pore_fraction": phi_v, "dilation_used": F, "overlap_freeze_d": ov_freeze,
         "void_merge_d": vd.merge_distance / d,
         "H_thaw_mm": 1e3 * H_thaw, "voids_per_grain": nv / ng, "links_per_grain": len(rest0) / ng,
