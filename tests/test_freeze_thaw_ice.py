@@ -263,7 +263,6 @@ def test_switches_off_reproduce_today_bit_for_bit(pile_dir):
     assert float(r1["overlap_freeze_d"]) <= float(r1["overlap_hold_d"])  # grain-grain only vs walls too
 
 
-@pytest.mark.slow
 def test_physical_ice_with_peer_void_rules_end_to_end(pile_dir):
     # one cycle with every switch on: the count reached is within 5 % of the
     # target, the growth is (1 + alpha)^(1/3), and the manifest counts the
