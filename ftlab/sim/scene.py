@@ -170,14 +170,14 @@ class Scene:
 
     def wall_collision_time(self) -> float:
         """t_c of a mean grain hitting a wall (s), with ``contact.wall_kn``
-        (``kn`` when < 0) and ``wall_restitution``; inf without walls."""
+        (``kn`` when left out, None) and ``wall_restitution``; inf without walls."""
         from ftlab.sim.engine import collision_time
 
         c, k = self.contact, self.container
         if k.kind == "box" and all(k.periodic[:2]) and not k.bottom and not k.lid_height > 0:
             return math.inf
-        kn = c.wall_kn if c.wall_kn > 0 else c.kn
-        e = c.wall_restitution if c.wall_restitution >= 0 else c.restitution
+        kn = c.kn if c.wall_kn is None else c.wall_kn
+        e = c.restitution if c.wall_restitution is None else c.wall_restitution
         if c.model == "hertz":
             r = self.grains.diameter / 2.0
             kn = 1.5 * kn * math.sqrt(r * 0.01 * self.grains.diameter)
