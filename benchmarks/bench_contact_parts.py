@@ -132,8 +132,8 @@ def main(argv=None):
 
     def kick(first, drift):
         # dt = 0: the state does not move, however often it is called
-        KI.kick_drift(first, drift, True, 0.0, e._use_drag, parts, e._nl, inner, walls, e._law,
-                      e._bufs)
+        KI.kick_drift(first, drift, True, 0.0, e._use_drag, e._use_fluid, parts, e._nl, inner,
+                      walls, e._law, e._bufs)
 
     out["kick (reduce + kick + drift)"] = median_ns(lambda: kick(False, True), n)
     out["kick, launch only"] = median_ns(lambda: kick(True, False), n)

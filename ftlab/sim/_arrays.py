@@ -28,8 +28,9 @@ Walls = namedtuple("Walls", "planes cyl_r box periodic whist")
 # harmonic bonds: ij (B, 2), k (B,) N/m, r0 (B,) m, chunk (T+1,)
 Bonds = namedtuple("Bonds", "ij k r0 chunk")
 # the contact tables (`Params.pair_table` / `wall_table`), the kinds that
-# collide, gravity per kind (K, 3) and drag per particle (N,) 1/s
-Law = namedtuple("Law", "ptab wtab cmask gkind drag")
+# collide, gravity per kind (K, 3), drag per particle (N,) 1/s, and the
+# water's drag per kind (K, 3) (`ftlab.sim.params.Params.fluid`; zeros: off)
+Law = namedtuple("Law", "ptab wtab cmask gkind drag fluid")
 # per-thread force buffers (T, N, 3), the rows each wrote (T, 2), the
 # largest overlap ratio and the elastic energy per thread (T,), counters (5,)
 Buffers = namedtuple("Buffers", "fbuf tbuf rows ovmax energy counters")

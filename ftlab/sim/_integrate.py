@@ -18,26 +18,30 @@ import numpy as np
 from numba import njit, prange
 
 from ftlab.sim._contacts import BLK, build_inner, force_pass, write_back
+from ftlab.sim._law import fluid_drag_rate
 from ftlab.sim._neighbours import rebuild
 
 
 @njit(cache=True, error_model="numpy")
-def kick_drift(first, drift, kick, dt, use_drag, parts, nl, inner, walls, law, bufs):
+def kick_drift(first, drift, kick, dt, use_drag, use_fluid, parts, nl, inner, walls, law, bufs):
     """`_kick_drift` on the engine's array groups, unpacked here, outside
     the parallel loop (numba 0.60 loses some writes to arrays taken from a
     namedtuple in a parallel function: the neighbour list's displacement
     check did)."""
-    _kick_drift(first, drift, kick, dt, use_drag, parts.pos, parts.vel, parts.omega, parts.force,
-                parts.torque, parts.inv_mass, parts.inv_inertia, parts.mass, parts.inertia,
-                parts.kind, bufs.fbuf, bufs.tbuf, bufs.rows, law.gkind, law.drag, nl.disp, nl.dmax,
-                inner.disp, inner.dmax, nl.chunk_b, walls.box, walls.periodic)
+    _kick_drift(first, drift, kick, dt, use_drag, use_fluid, parts.pos, parts.vel, parts.omega,
+                parts.force, parts.torque, parts.inv_mass, parts.inv_inertia, parts.mass,
+                parts.inertia, parts.radius, parts.kind, bufs.fbuf, bufs.tbuf, bufs.rows,
+                law.gkind, law.drag, law.fluid, nl.disp, nl.dmax, inner.disp, inner.dmax,
+                nl.chunk_b, walls.box, walls.periodic)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _kick_drift(first, drift, kick, dt, use_drag, pos, vel, omega, force, torque, inv_mass,
-                inv_inertia, mass, inertia, kind, fbuf, tbuf, rows, gkind, drag, disp, dmax, disp_in,
-                dmax_in, chunk_b, box, periodic):
-    """Unless ``first``: gravity and drag into force/torque, the force
+def _kick_drift(first, drift, kick, dt, use_drag, use_fluid, pos, vel, omega, force, torque,
+                inv_mass, inv_inertia, mass, inertia, radius, kind, fbuf, tbuf, rows, gkind, drag,
+                fluid, disp, dmax, disp_in, dmax_in, chunk_b, box, periodic):
+    """Unless ``first``: gravity and drag (``use_drag``: linear, per
+    particle; ``use_fluid``: the water's, per kind, `fluid_drag_rate` on the
+    half-step velocity and the Stokes torque) into force/torque, the force
     buffers added in and zeroed (buffer b only over the rows the pass
     wrote, rows[b, 0] to rows[b, 1]: with the rows in cell order each
     thread's buffer covers about its own chunk, so no thread reads the
@@ -72,6 +76,19 @@ def _kick_drift(first, drift, kick, dt, use_drag, pos, vel, omega, force, torque
                             c = np.uint64(c_)
                             force[i, c] -= cd * mi * vel[i, c]
                             torque[i, c] -= cd * inertia[i] * omega[i, c]
+                if use_fluid:
+                    lin = fluid[ki, 0]
+                    rot = fluid[ki, 2] * radius[i] ** 3
+                    if lin != 0.0:
+                        sp = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
+                        cf = fluid_drag_rate(lin, fluid[ki, 1], 2.0 * radius[i], sp)
+                        for c_ in range(3):
+                            c = np.uint64(c_)
+                            force[i, c] -= cf * vel[i, c]
+                    if rot != 0.0:
+                        for c_ in range(3):
+                            c = np.uint64(c_)
+                            torque[i, c] -= rot * omega[i, c]
             for b_ in range(nb):
                 b = np.uint64(b_)
                 fb = fbuf[b]
@@ -143,8 +160,8 @@ def draw_inner(model, use_t, inner_skin, parts, nl, inner, walls, law, counters)
 
 
 @njit(cache=True, error_model="numpy")
-def advance(nsteps, first, pending, dt, skin, inner_skin, model, use_t, use_r, use_drag, parts,
-            nl, inner, walls, bonds, law, bufs):
+def advance(nsteps, first, pending, dt, skin, inner_skin, model, use_t, use_r, use_drag, use_fluid,
+            parts, nl, inner, walls, bonds, law, bufs):
     """Take up to ``nsteps`` velocity-Verlet steps.
 
     ``first``: force/torque are current and the buffers empty (start of a
@@ -165,8 +182,8 @@ def advance(nsteps, first, pending, dt, skin, inner_skin, model, use_t, use_r, u
     counters = bufs.counters
     while s < nsteps:
         if not pending:
-            kick_drift(first and s == 0, True, True, dt, use_drag, parts, nl, inner, walls, law,
-                       bufs)
+            kick_drift(first and s == 0, True, True, dt, use_drag, use_fluid, parts, nl, inner,
+                       walls, law, bufs)
         pending = False
         outer = 2.0 * math.sqrt(nl.dmax.max()) + 2.0 * nl.scal[0] > skin
         if outer or not built or 2.0 * math.sqrt(inner.dmax.max()) > inner_skin:
@@ -196,7 +213,7 @@ def advance(nsteps, first, pending, dt, skin, inner_skin, model, use_t, use_r, u
             break
     # finish the last step: its forces into force/torque, the second half kick
     if built:
-        kick_drift(False, False, True, dt, use_drag, parts, nl, inner, walls, law, bufs)
+        kick_drift(False, False, True, dt, use_drag, use_fluid, parts, nl, inner, walls, law, bufs)
     if built and use_t:
         write_back(npair, nwall, inner.pw, inner.pi, inner.ww, inner.wi, nl.shear, walls.whist)
     return s, code

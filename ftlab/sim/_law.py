@@ -183,3 +183,17 @@ def bond_force(k, r0, r):
     F = -k (r - r0) along del."""
     ext = r - r0
     return -k * ext / r, 0.5 * k * ext * ext
+
+
+@njit(cache=True, inline="always")
+def fluid_drag_rate(lin, re_per, d, speed):
+    """Schiller–Naumann drag per unit velocity (N s/m) on a sphere of
+    diameter d (m) at ``speed`` (m/s) through water at rest: lin d (1 +
+    0.15 Re^0.687), Re = re_per d speed (lin = 3 pi mu f_h, re_per =
+    rho_w / mu); Newton's C_d = 0.44, lin d 0.44 Re / 24, from Re = 1000
+    (continuous there within 0.1 %). Schiller & Naumann, Z. Ver. Dtsch.
+    Ing. 77 (1933) 318; `ftlab.sim.water` has the frame and its limits."""
+    re = re_per * d * speed
+    if re < 1000.0:
+        return lin * d * (1.0 + 0.15 * re**0.687)
+    return lin * d * (0.44 / 24.0) * re

@@ -175,8 +175,14 @@ class Engine:
         else:
             drag = np.zeros(1)
             self._use_drag = False
+        if p.fluid is not None:
+            fluid = np.array(p.fluid, np.float64)
+            self._use_fluid = bool((fluid != 0).any())
+        else:
+            fluid = np.zeros((p.n_kinds, 3))
+            self._use_fluid = False
         self._law = Law(ptab=p.pair_table(), wtab=p.wall_table(), cmask=p.collide_mask(),
-                        gkind=p.gravity, drag=drag)
+                        gkind=p.gravity, drag=drag, fluid=fluid)
         self._set_bonds(p.bonds)
         self._check_dt()
         self._g_ref = float(np.abs(p.gravity).max()) if p.gravity.size else 0.0
@@ -190,6 +196,19 @@ class Engine:
                 f"time.dt = {p.dt:.4g} s is above the stability limit {dtmax:.4g} s "
                 f"(collision time t_c = {tc:.4g} s of the stiffest contact, walls and links "
                 f"included); safe value: time.dt = {tc / 50:.4g} s (t_c/50)")
+        self._check_drag()
+
+    def _check_drag(self) -> None:
+        """The water's drag (`Params.fluid`) at the particles' speeds now
+        must be soft enough for dt (`ftlab.sim.water.check_drag_dt`)."""
+        s = self._s
+        if self._use_fluid and s.n:
+            from ftlab.sim.water import check_drag_dt, drag_rate_max
+
+            with np.errstate(under="ignore"):
+                sp = np.sqrt((s.vel**2).sum(1))
+            rate = drag_rate_max(self._law.fluid, s.kind, s.radius, s.mass, s.inertia, sp)
+            check_drag_dt(rate, self.params.dt, f"at step {s.step}")
 
     def _set_bonds(self, bonds):
         n = self._s.n
@@ -310,8 +329,8 @@ class Engine:
 
     # ------------------------------------------------------------ histories
     def _rebuild_now(self):
-        nl = self._nl
         while True:
+            nl = self._nl  # a new tuple after _grow
             with self._threads_set():
                 need = KN.rebuild(self._s.pos, self._s.radius, self._s.kind, self._law.cmask,
                                   self.params.skin, self._walls.periodic, self._walls.box, nl.nbr,
@@ -432,8 +451,8 @@ class Engine:
             KC.force_pass(self._model, self._use_t, self._use_r, True, 0.0, npair, nwall,
                           self._inner, parts, self._walls, self._bonds, bufs)
             if collect:
-                KI.kick_drift(False, False, False, 0.0, self._use_drag, parts, self._nl,
-                              self._inner, self._walls, self._law, bufs)
+                KI.kick_drift(False, False, False, 0.0, self._use_drag, self._use_fluid, parts,
+                              self._nl, self._inner, self._walls, self._law, bufs)
         if not collect:
             bufs.fbuf[:] = 0.0
             bufs.tbuf[:] = 0.0
@@ -474,7 +493,7 @@ class Engine:
                 self._bufs.ovmax[:] = 0
                 k, code = KI.advance(nsteps - done, True, pending, p.dt, p.skin, self.inner_skin,
                                      self._model, self._use_t, self._use_r, self._use_drag,
-                                     self._parts(), self._nl, self._inner, self._walls,
+                                     self._use_fluid, self._parts(), self._nl, self._inner, self._walls,
                                      self._bonds, self._law, self._bufs)
                 done += k
                 c = self._bufs.counters
@@ -566,6 +585,7 @@ class Engine:
             raise NumericalError(
                 f"non-finite positions or velocities at step {s.step}: the run went unstable; "
                 f"use time.dt <= {self.t_collision / 50:.4g} s (t_c/50)")
+        self._check_drag()
         if initial and self._bufs.ovmax.max() > 1.0:
             ov, what = self._overlap_detail()
             raise NumericalError(

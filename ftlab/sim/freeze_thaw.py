@@ -311,6 +311,12 @@ def run_cycle(state, scene, cfg, *, threads=None):
     pg = scene.engine_params()
     if cfg.settle_drag_time > 0:
         pg = pg.with_(drag=np.full(grains.n, 1.0 / cfg.settle_drag_time))
+    if scene.water is not None and scene.water.on:
+        # the water: buoyancy and drag, hindered by the bed's solid fraction now
+        from ftlab.sim.measure import eta_height
+        from ftlab.sim.water import wet_params
+
+        pg = wet_params(pg, scene, scene.water, phi=eta_height(grains, R))
     eng2 = Engine(grains, pg, threads=threads)
     nset, static, ke = settle(eng2, scene, cfg, ng)
     out = eng2.state

@@ -168,6 +168,11 @@ class Params:
         ice network are held by bonds, not contacts), and out of the
         time-step limit.
     drag : (N,) 1/s viscous drag per particle, F = -c m v, M = -c I w (None: off).
+    fluid : (K, 3) per-kind water drag (`ftlab.sim.water`: columns F_LIN =
+        3 pi mu f_h, F_RE = rho_w / mu, F_ROT = 8 pi mu), F = -F_LIN d v (1 +
+        0.15 Re^0.687) (Schiller–Naumann; Newton's C_d = 0.44 beyond Re =
+        1000), Re = F_RE d |v|, M = -F_ROT r^3 w; a kind's zero row: no drag
+        (None: off).
     bonds : (i, j, k, r0) harmonic springs F = -k (r - r0) between rows i, j
         (k in N/m, r0 in m); None: off.
     dt : time step (s). skin : Verlet skin (m).
@@ -197,6 +202,7 @@ class Params:
     model: str = "linear"
     collide: np.ndarray | None = None
     drag: np.ndarray | None = None
+    fluid: np.ndarray | None = None
     bonds: tuple | None = None
     check_energy: bool = True
     check_every: int = 200
@@ -212,7 +218,7 @@ class Params:
              mu_roll=0.0, overlap_limit=0.1, wall_kn=None, wall_restitution=None,
              wall_kt_ratio=None, wall_damping_t_ratio=None, wall_mu=None, wall_mu_roll=None,
              wall_overlap_limit=None, gravity=(0.0, 0.0, -9.81), model="linear", collide=None,
-             drag=None, bonds=None, check_energy=True, check_every=200,
+             drag=None, fluid=None, bonds=None, check_energy=True, check_every=200,
              energy_tol=0.05) -> "Params":
         """Build and validate parameters; scalars fill every kind pair; the
         wall values default to the kind's self-contact values (diagonal)."""
@@ -238,6 +244,7 @@ class Params:
         p = cls(container=container, dt=float(dt), skin=float(skin), **t, **w, gravity=g,
                 model=model, collide=None if collide is None else np.asarray(collide, bool),
                 drag=None if drag is None else np.asarray(drag, np.float64),
+                fluid=None if fluid is None else np.asarray(fluid, np.float64),
                 bonds=bonds, check_energy=bool(check_energy), check_every=int(check_every),
                 energy_tol=float(energy_tol))
         p.validate()
@@ -256,6 +263,8 @@ class Params:
             kw["gravity"] = np.broadcast_to(np.asarray(kw["gravity"], np.float64), (Kk, 3)).copy()
         if kw.get("collide") is not None:
             kw["collide"] = np.asarray(kw["collide"], bool)
+        if kw.get("fluid") is not None:
+            kw["fluid"] = np.asarray(kw["fluid"], np.float64)
         p = replace(self, **kw)
         p.validate()
         return p
@@ -282,6 +291,13 @@ class Params:
             if c.shape != self.kn.shape or not (c == c.T).all():
                 raise InputError(f"engine params: collide must be a symmetric {self.kn.shape} table "
                                  f"of booleans, got shape {c.shape}")
+        if self.fluid is not None:
+            f = self.fluid
+            if f.shape != (self.n_kinds, 3):
+                raise InputError(f"engine params: fluid has shape {f.shape}, expected "
+                                 f"({self.n_kinds}, 3) (per kind: 3 pi mu f_h, rho_w / mu, 8 pi mu)")
+            if not (np.isfinite(f).all() and (f >= 0).all()):
+                raise InputError("engine params: fluid must be finite and >= 0")
         if not (self.dt > 0 and math.isfinite(self.dt)):
             raise InputError(f"engine params: dt = {self.dt}, expected a positive time step in s")
         if not self.skin > 0:

@@ -214,6 +214,12 @@ def _pour(scene: Scene, ckpt: Path | None, resume: bool, quiet: bool) -> dict:
     mu, muw, mur = prep_friction(scene)
     prep_params = scene.engine_params(friction=mu, wall_friction=muw, rolling_friction=mur)
     final_params = scene.engine_params()
+    if scene.water is not None and scene.water.pour:
+        # poured into water (docs/freeze_thaw.md, "Water"): single-grain drag, not hindered
+        from ftlab.sim.water import wet_params
+
+        prep_params = wet_params(prep_params, scene, scene.water)
+        final_params = wet_params(final_params, scene, scene.water)
     same = (mu == scene.contact.friction and muw == final_params.wall_mu[0]
             and mur == scene.contact.rolling_friction)
     phase, wall_before, dep = "deposit", 0.0, {}

@@ -124,6 +124,7 @@ class Scene:
     output: OutputCfg = field(default_factory=OutputCfg)
     prep: PrepCfg = field(default_factory=PrepCfg)
     freeze_thaw: object = None       # ftlab.sim.freeze_thaw.FreezeThawConfig, None: no [freeze_thaw]
+    water: object = None             # ftlab.sim.water.WaterCfg, None: no [water] (dry grains)
     source: str = ""
 
     def to_toml(self) -> str:
@@ -135,6 +136,8 @@ class Scene:
             d[name] = table_dict(getattr(self, name))
         if self.freeze_thaw is not None:
             d["freeze_thaw"] = table_dict(self.freeze_thaw)
+        if self.water is not None:
+            d["water"] = table_dict(self.water)
         return tomli_w.dumps(d)
 
     def prep_friction(self) -> tuple[float, float, float]:
@@ -240,6 +243,7 @@ TOP_KEYS = {"name": "str", "seed": "int"}
 def scene_from_dict(data: dict, source: str = "<dict>") -> Scene:
     """Build and validate a Scene from a parsed TOML dict."""
     from ftlab.sim.freeze_thaw import FreezeThawConfig
+    from ftlab.sim.water import WaterCfg
 
     kw = {}
     for key, value in data.items():
@@ -247,11 +251,13 @@ def scene_from_dict(data: dict, source: str = "<dict>") -> Scene:
             kw[key] = check_value(f"{source}", key, TOP_KEYS[key], None, value)
         elif key == "freeze_thaw":
             kw[key] = FreezeThawConfig.from_table(value, source)
+        elif key == "water":
+            kw[key] = WaterCfg.from_table(value, source)
         elif key in TABLES:
             kw[key] = read_table(TABLES[key], value, f"{source}: table [{key}]")
         else:
             raise InputError(f"{source}: unknown table or key '{key}'; known: "
-                             + ", ".join(sorted([*TOP_KEYS, *TABLES, "freeze_thaw"])))
+                             + ", ".join(sorted([*TOP_KEYS, *TABLES, "freeze_thaw", "water"])))
     sc = Scene(**kw, source=source)
     _validate(sc, source)
     return sc
@@ -349,6 +355,10 @@ def _validate(sc: Scene, src: str):
         bad("prep", "column_fraction", "must be in (0, 0.5)")
     if sc.output.snapshot_every < 0:
         bad("output", "snapshot_every", "must be >= 0")
+    if sc.water is not None:
+        from ftlab.sim.water import check_grains
+
+        check_grains(sc.water, g.density, src)
 
 
 def check_pourable(scene: Scene) -> None:
