@@ -188,12 +188,8 @@ def _claim_out(out: Path, toml: str, resume: bool) -> State | None:
 
 def prep_friction(scene: Scene) -> tuple[float, float, float]:
     """The preparation's (friction, wall friction, rolling friction): the
-    ``[prep]`` values, negative ones meaning "the scene's"."""
-    p = scene.prep
-    mu = p.friction if p.friction >= 0 else scene.contact.friction
-    muw = p.wall_friction if p.wall_friction >= 0 else mu
-    mur = p.rolling_friction if p.rolling_friction >= 0 else scene.contact.rolling_friction
-    return mu, muw, mur
+    ``[prep]`` values, left-out (None) ones inherited (`Scene.prep_friction`)."""
+    return scene.prep_friction()
 
 
 def _pour(scene: Scene, ckpt: Path | None, resume: bool, quiet: bool) -> dict:
