@@ -17,7 +17,8 @@ Each cycle, on the current pile (``docs/freeze_thaw.md`` has every key):
    ``freeze_steps`` (radius updates every ``ramp_chunk`` steps), then hold for
    ``hold_steps``; viscous drag of time ``drag_time`` acts on every particle.
 4. **Thaw**: the radii shrink back over ``thaw_steps`` (drag on or off,
-   ``thaw_drag``), the voids are removed, and the grains settle (no drag)
+   ``thaw_drag``), the voids are removed, and the grains settle (no drag;
+   with a ``[water]`` table its buoyancy and drag, `ftlab.sim.water`)
    until KE/(N m g d) < ``settle_ke`` or ``settle_max_steps``.
 5. **Measure**: ``eta_bulk`` and ``sigma_v`` (bulk Voronoi cells,
    :mod:`ftlab.structure`), ``eta_height``, the rise during the freeze, voids
