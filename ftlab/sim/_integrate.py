@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit, prange
 
 from ftlab.sim._contacts import BLK, build_inner, force_pass, write_back
-from ftlab.sim._law import fluid_drag_rate
+from ftlab.sim._law import FAST, fluid_drag_rate
 from ftlab.sim._neighbours import rebuild
 
 
@@ -76,19 +76,8 @@ def _kick_drift(first, drift, kick, dt, use_drag, use_fluid, pos, vel, omega, fo
                             c = np.uint64(c_)
                             force[i, c] -= cd * mi * vel[i, c]
                             torque[i, c] -= cd * inertia[i] * omega[i, c]
-                if use_fluid:
-                    lin = fluid[ki, 0]
-                    rot = fluid[ki, 2] * radius[i] ** 3
-                    if lin != 0.0:
-                        sp = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
-                        cf = fluid_drag_rate(lin, fluid[ki, 1], 2.0 * radius[i], sp)
-                        for c_ in range(3):
-                            c = np.uint64(c_)
-                            force[i, c] -= cf * vel[i, c]
-                    if rot != 0.0:
-                        for c_ in range(3):
-                            c = np.uint64(c_)
-                            torque[i, c] -= rot * omega[i, c]
+            if use_fluid:
+                _fluid_drag(lo, hi, vel, omega, radius, kind, fluid, force, torque)
             for b_ in range(nb):
                 b = np.uint64(b_)
                 fb = fbuf[b]
@@ -138,6 +127,30 @@ def _kick_drift(first, drift, kick, dt, use_drag, use_fluid, pos, vel, omega, fo
                 dmi = max(dmi, d2)
             dmax[t] = dm
             dmax_in[t] = dmi
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST)
+def _fluid_drag(lo, hi, vel, omega, radius, kind, fluid, force, torque):
+    """The water's drag on rows lo..hi-1 (`fluid_drag_rate` on the half-step
+    velocity, the Stokes torque), subtracted from force/torque. Its own
+    loop, not a branch in the gravity loop of `_kick_drift`: that loop stays
+    as it was for dry runs, and this one, with its square root and power per
+    particle, is compiled with the force pass's fast-math flags."""
+    for i_ in range(lo, hi):
+        i = np.uint64(i_)
+        ki = np.uint64(kind[i])
+        lin = fluid[ki, 0]
+        r = radius[i]
+        if lin != 0.0:
+            sp = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
+            cf = fluid_drag_rate(lin, fluid[ki, 1], 2.0 * r, sp)
+            force[i, 0] -= cf * vel[i, 0]
+            force[i, 1] -= cf * vel[i, 1]
+            force[i, 2] -= cf * vel[i, 2]
+        rot = fluid[ki, 2] * r * r * r
+        torque[i, 0] -= rot * omega[i, 0]
+        torque[i, 1] -= rot * omega[i, 1]
+        torque[i, 2] -= rot * omega[i, 2]
 
 
 @njit(cache=True, error_model="numpy")
