@@ -17,7 +17,8 @@ Each cycle, on the current pile (``docs/freeze_thaw.md`` has every key):
    ``freeze_steps`` (radius updates every ``ramp_chunk`` steps), then hold for
    ``hold_steps``; viscous drag of time ``drag_time`` acts on every particle.
 4. **Thaw**: the radii shrink back over ``thaw_steps`` (drag on or off,
-   ``thaw_drag``), the voids are removed, and the grains settle (no drag)
+   ``thaw_drag``), the voids are removed, and the grains settle (no drag;
+   with a ``[water]`` table its buoyancy and drag, `ftlab.sim.water`)
    until KE/(N m g d) < ``settle_ke`` or ``settle_max_steps``.
 5. **Measure**: ``eta_bulk`` and ``sigma_v`` (bulk Voronoi cells,
    :mod:`ftlab.structure`), ``eta_height``, the rise during the freeze, voids
@@ -483,6 +484,12 @@ def run_cycle(state, scene, cfg, *, threads=None):
     pg = scene.engine_params()
     if cfg.settle_drag_time > 0:
         pg = pg.with_(drag=np.full(grains.n, 1.0 / cfg.settle_drag_time))
+    if scene.water is not None and scene.water.on:
+        # the water: buoyancy and drag, hindered by the bed's solid fraction now
+        from ftlab.sim.measure import eta_height
+        from ftlab.sim.water import wet_params
+
+        pg = wet_params(pg, scene, scene.water, phi=eta_height(grains, R))
     fs = cfg.settle_dt_factor
     eng2 = _engine(grains, pg, fs, "settle_dt_factor", threads)
     cfg_s = cfg if fs == 1.0 else replace(cfg, settle_chunk=_steps(cfg.settle_chunk, fs, 1),
