@@ -27,7 +27,9 @@ def _raise_on_fp():
 N_SMALL = 250
 STEPS_SHORT = dict(freeze_steps=2000, hold_steps=400, thaw_steps=1600, settle_chunk=2500,
                    settle_max_steps=10000, settle_ke=1e-4, ramp_chunk=100)
-TIMING = ("wall_s", "cpu_s", "t_voids_s", "t_freeze_s", "t_thaw_s", "t_settle_s", "t_measure_s")
+def _timing(col: str) -> bool:
+    """The columns that hold seconds of this run (wall, CPU, per phase)."""
+    return col in ("wall_s", "cpu_s") or (col.startswith("t_") and col.endswith("_s"))
 
 SCENE = """
 name = "ft_ice"
@@ -251,8 +253,8 @@ def test_switches_off_reproduce_today_bit_for_bit(pile_dir):
     ra, rb = _rows(pile_dir / "run_absent"), _rows(pile_dir / "run_off")
     assert ra[0].keys() == rb[0].keys()
     for x, y in zip(ra, rb):
-        assert {k: v for k, v in x.items() if k not in TIMING} == \
-               {k: v for k, v in y.items() if k not in TIMING}
+        assert {k: v for k, v in x.items() if not _timing(k)} == \
+               {k: v for k, v in y.items() if not _timing(k)}
     r1 = ra[1]
     # the recorded bound is (1 - eta_height) alpha H of the pile before the
     # freeze: cycle 0's own columns, an independent record of eta and H
