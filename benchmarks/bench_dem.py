@@ -180,7 +180,7 @@ def accuracy() -> dict:
     pos = np.array(np.meshgrid(g, g, g)).reshape(3, -1).T
     vel0 = 0.2 * rng.standard_normal(pos.shape)
     vel0 -= vel0.mean(0)
-    box = Container(kind="box", size=(3.9 * d,) * 3, periodic=(True, True, True))
+    box = Container.box((0, 0, 0), (3.9 * d,) * 3, periodic=(True, True, True))
     for div in (10, 20, 40, 80):
         st = State.spheres(pos, d / 2, rho, vel=vel0)
         tc = float(collision_time(5000.0, m / 2, 1.0))

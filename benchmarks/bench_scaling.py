@@ -57,7 +57,7 @@ def time_one(scene, pos, rad, tube_radius, steps, repeats):
     from ftlab.sim.state import State
 
     st = State.spheres(pos, rad, scene.grains.density, seed=1)
-    sc = replace(scene, container=replace(scene.container, diameter=2 * tube_radius))
+    sc = replace(scene, container=replace(scene.container, radius=tube_radius))
     eng = Engine(st, sc.engine_params(), threads=1, sort_every=1000)
     eng.run(200)
     cpu, wall = [], []

@@ -68,7 +68,7 @@ def _case(name):
     elif name == "periodic_box":
         L = 5 * D
         pos = pos - pos.min(0) + 0.1 * D
-        kw.update(container=Container(kind="box", size=(L, L, L), periodic=(True, True, True)),
+        kw.update(container=Container.box((0, 0, 0), (L, L, L), periodic=(True, True, True)),
                   mu=0.5, gravity=(0, 0, 0))
     elif name == "two_kinds":
         kind = np.arange(n) % 2

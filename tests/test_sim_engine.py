@@ -44,7 +44,7 @@ def _gas(n_side=3, spacing=1.3, vscale=0.2, seed=0):
     return pos, vel, om
 
 
-FLOOR = Container(kind="box", size=(0.05, 0.05, 0.05), periodic=(True, True, False))
+FLOOR = Container.box((0, 0, 0), (0.05, 0.05, 0.05), periodic=(True, True, False))
 # the engines the analytic tests run against: the numba engine and its plain
 # NumPy twin (tests/dem_reference.py); long runs of the slow twin are marked slow
 ENGINES = {"numba": Engine, "reference": ReferenceEngine}
@@ -100,7 +100,7 @@ class TestAnalytic:
         # shrinks ~4x per halving of dt at coarse steps (measured 5.0x from
         # t_c/10 to t_c/20; below t_c/40 single contact onsets dominate and the
         # fall is slower, ~2.5x per halving: docs/sim.md).
-        box = Container(kind="box", size=(3.9 * D,) * 3, periodic=(True, True, True))
+        box = Container.box((0, 0, 0), (3.9 * D,) * 3, periodic=(True, True, True))
         errs = []
         for div in (10, 20, 40):
             pos, vel, _ = _gas()
@@ -287,7 +287,7 @@ def test_periodic_collision_across_the_boundary():
     # Reference: restitution and momentum conservation hold for a pair that
     # touches through a periodic face (minimum image).
     L = 6 * D
-    box = Container(kind="box", size=(L, L, L), periodic=(True, True, True))
+    box = Container.box((0, 0, 0), (L, L, L), periodic=(True, True, True))
     st = State.spheres([[0.2 * D, L / 2, L / 2], [L - 0.80001 * D, L / 2, L / 2]], D / 2, RHO,
                        vel=[[-0.1, 0, 0], [0.1, 0, 0]])
     eng = Engine(st, params(200, 0.5, container=box))

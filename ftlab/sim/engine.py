@@ -1,8 +1,8 @@
 """The DEM engine: a `State` advanced under `Params` by the numba kernels.
 
 `Engine(state, params)` advances a `State` in place with `run(nsteps)`.
-Where each part lives: parameters, container and time step in
-`ftlab.sim.params`; the neighbour search in `ftlab.sim._neighbours`; the
+Where each part lives: parameters and time step in `ftlab.sim.params`,
+the container in `ftlab.containers`; the neighbour search in `ftlab.sim._neighbours`; the
 contact law in `ftlab.sim._law`; the force pass over the inner contact list
 in `ftlab.sim._contacts`; the integrator in `ftlab.sim._integrate`. The
 engine owns the arrays (a few named groups, `ftlab.sim._arrays`), validates,

@@ -3,6 +3,8 @@
 Frozen dataclasses the engine validates once (`Params.make`) and turns into
 the plain tables the kernels read (`Params.pair_table`, `Params.wall_table`);
 `stable_dt` gives the time step the contacts allow. SI units throughout.
+``Container`` is `ftlab.containers.Container` (the scene's and the
+structure's type too), re-exported here and from `ftlab.sim.engine`.
 """
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ftlab.containers import Container
 from ftlab.errors import InputError
 from ftlab.sim.state import State
 
@@ -65,65 +68,6 @@ def verlet_dt_limit(kn, meff, e):
     z = zeta_from_restitution(e)
     w0 = np.sqrt(kn / meff)
     return 2.0 * (np.sqrt(1.0 + z * z) - z) / w0
-
-
-@dataclass(frozen=True)
-class Container:
-    """Where the particles live.
-
-    ``kind="cylinder"``: a vertical tube of ``radius`` (m) about the z axis,
-    a flat bottom at z = ``bottom`` (None: open) and an optional lid at
-    z = ``lid``. ``kind="box"``: the box [0, size) with ``periodic`` axes;
-    each non-periodic axis has flat walls at 0 and size (for z: ``bottom`` /
-    ``lid`` replace them when given; None keeps the face).
-    ``kind="none"``: no walls at all (free space).
-    """
-
-    kind: str = "cylinder"
-    radius: float = 0.005
-    bottom: float | None = 0.0
-    lid: float | None = None
-    size: tuple = (0.0, 0.0, 0.0)
-    periodic: tuple = (False, False, False)
-
-    def planes(self) -> np.ndarray:
-        """(P, 4) inward unit normals and offsets: inside is n.x >= c."""
-        pl = []
-        if self.kind == "cylinder":
-            if self.bottom is not None:
-                pl.append((0, 0, 1, self.bottom))
-            if self.lid is not None:
-                pl.append((0, 0, -1, -self.lid))
-        elif self.kind == "box":
-            for c in range(3):
-                if self.periodic[c]:
-                    continue
-                lo, hi = 0.0, float(self.size[c])
-                if c == 2:
-                    lo = self.bottom if self.bottom is not None else lo
-                    hi = self.lid if self.lid is not None else hi
-                n = [0.0, 0.0, 0.0]
-                n[c] = 1.0
-                pl.append((*n, lo))
-                n = [0.0, 0.0, 0.0]
-                n[c] = -1.0
-                pl.append((*n, -hi))
-        return np.array(pl, np.float64).reshape(-1, 4)
-
-    @property
-    def n_walls(self) -> int:
-        """Wall history slots: planes, then the cylinder (always one slot)."""
-        return len(self.planes()) + 1
-
-    @property
-    def cyl_r(self) -> float:
-        return float(self.radius) if self.kind == "cylinder" else 0.0
-
-    def box_array(self) -> np.ndarray:
-        return np.asarray(self.size if self.kind == "box" else (0, 0, 0), np.float64)
-
-    def periodic_array(self) -> np.ndarray:
-        return np.asarray(self.periodic if self.kind == "box" else (0, 0, 0), np.int64)
 
 
 def _table(x, K, name):
@@ -303,12 +247,15 @@ class Params:
         if not self.skin > 0:
             raise InputError(f"engine params: skin = {self.skin}, expected > 0 (m)")
         c = self.container
-        if c.kind not in ("cylinder", "box", "none"):
-            raise InputError(f"container: kind {c.kind!r}, expected 'cylinder', 'box' or 'none'")
-        if c.kind == "cylinder" and not c.radius > 0:
-            raise InputError("container: cylinder radius must be > 0")
-        if c.kind == "box" and not all(s > 0 for s in c.size):
-            raise InputError("container: box size must be > 0 on every axis")
+        if not isinstance(c, Container):
+            raise InputError(f"engine params: container must be a ftlab.containers.Container, got {type(c).__name__}")
+        # the kernels take the tube's axis as the z axis and the box from the origin
+        if c.kind == "cylinder" and c.center != (0.0, 0.0):
+            raise InputError(f"container: center = {c.center}: the engine's tube axis is the z axis; "
+                             "give center=(0, 0) and shift the positions")
+        if c.kind == "box" and c.lo != (0.0, 0.0, 0.0):
+            raise InputError(f"container: lo = {c.lo}: the engine's box starts at the origin; "
+                             "give lo=(0, 0, 0) and shift the positions")
 
     def pair_table(self) -> np.ndarray:
         Kk = self.n_kinds

@@ -35,7 +35,7 @@ def insertion_column_height(scene: Scene) -> float:
         return p.column_height
     d = g.diameter
     rc = scene.tube_radius - 0.55 * d if scene.container.kind == "cylinder" else None
-    area = math.pi * rc**2 if rc is not None else scene.container.size[0] * scene.container.size[1]
+    area = math.pi * rc**2 if rc is not None else float(np.prod(scene.container.lengths[:2]))
     vol = g.count * math.pi / 6 * d**3 * (1 + 3 * g.size_spread**2 / 3)
     return 0.55 * d + vol / (p.column_fraction * area)
 
@@ -66,7 +66,7 @@ def random_column(scene: Scene, rng: np.random.Generator) -> tuple[np.ndarray, n
                 a = 2 * math.pi * rng.random()
                 q = np.array([rr * math.cos(a), rr * math.sin(a), 1.1 * ri + (ztop - 1.1 * ri) * rng.random()])
             else:
-                L = np.asarray(c.size, float)
+                L = c.lengths
                 q = rng.random(3) * L
                 q[2] = 1.1 * ri + (ztop - 1.1 * ri) * rng.random()
                 for ax in range(2):

@@ -6,23 +6,28 @@ goes through one validator (`ftlab.sim.config.read_table`), which rejects
 unknown keys and wrong types naming file, table and key. ``None`` means
 "inherit" (the key named in the field's comment); in TOML it is spelled by
 leaving the key out. `Scene.to_toml` writes every resolved default out;
-runs record it as ``RUN/scene.toml``.
+runs record it as ``RUN/scene.toml``. The ``[container]`` table becomes the
+one container type, `ftlab.containers.Container` (``Scene.container``), and is
+written back from it.
 """
 from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from ftlab.containers import Container
 from ftlab.errors import InputError
 from ftlab.sim.config import check_value, read_table, table_dict
 
 
 @dataclass(frozen=True)
-class ContainerCfg:
-    """``[container]``. kind: "cylinder" (diameter, bottom, lid) or "box"
-    (size, periodic; walls on non-periodic faces)."""
+class _ContainerTable:
+    """The keys of ``[container]``, as the validator reads them; the scene
+    holds the `Container` they describe (`container_from_table`). kind:
+    "cylinder" (diameter, bottom, lid) or "box" (size, periodic; walls on
+    non-periodic faces)."""
 
     kind: str = "cylinder"
     diameter: float = 0.010          # m, inner diameter of the tube
@@ -30,6 +35,29 @@ class ContainerCfg:
     lid_height: float = 0.0          # m; 0 = no lid
     size: tuple = (0.010, 0.010, 0.010)   # m, box [0, size)
     periodic: tuple = (True, True, False)
+
+
+def container_from_table(t: _ContainerTable) -> Container:
+    """The `Container` a checked ``[container]`` table describes."""
+    bottom = 0.0 if t.bottom else None
+    lid = t.lid_height if t.lid_height > 0 else None
+    if t.kind == "cylinder":
+        return Container.cylinder(t.diameter / 2.0, bottom=bottom, lid=lid)
+    return Container.box((0.0, 0.0, 0.0), t.size, periodic=t.periodic, bottom=bottom, lid=lid)
+
+
+def container_table(c: Container) -> dict:
+    """``c`` as the ``[container]`` table of a scene TOML (the inverse of
+    `container_from_table`; keys its kind does not use keep their defaults)."""
+    if c.kind == "none" or c.bottom not in (None, 0.0) or c.center != (0.0, 0.0) or c.lo != (0.0, 0.0, 0.0):
+        raise InputError(f"scene: {c!r} has no [container] table form (a tube about the z axis or a box "
+                         "from the origin, with the floor at z = 0 or none)")
+    kw = dict(kind=c.kind, bottom=c.bottom is not None, lid_height=0.0 if c.lid is None else c.lid)
+    if c.kind == "cylinder":
+        kw["diameter"] = 2.0 * c.radius
+    else:
+        kw.update(size=c.hi, periodic=c.periodic)
+    return table_dict(_ContainerTable(**kw))
 
 
 @dataclass(frozen=True)
@@ -115,7 +143,7 @@ class Scene:
 
     name: str = "scene"
     seed: int = 1
-    container: ContainerCfg = field(default_factory=ContainerCfg)
+    container: Container = field(default_factory=lambda: container_from_table(_ContainerTable()))
     grains: GrainsCfg = field(default_factory=GrainsCfg)
     contact: ContactCfg = field(default_factory=ContactCfg)
     gravity: GravityCfg = field(default_factory=GravityCfg)
@@ -133,7 +161,7 @@ class Scene:
 
         d = {"name": self.name, "seed": self.seed}
         for name in TABLES:
-            d[name] = table_dict(getattr(self, name))
+            d[name] = container_table(self.container) if name == "container" else table_dict(getattr(self, name))
         if self.freeze_thaw is not None:
             d["freeze_thaw"] = table_dict(self.freeze_thaw)
         if self.water is not None:
@@ -157,7 +185,8 @@ class Scene:
 
     @property
     def tube_radius(self) -> float:
-        return self.container.diameter / 2.0
+        """The tube's radius (m): ``container.radius`` (0 for a box)."""
+        return self.container.cyl_r
 
     def collision_time(self) -> float:
         """t_c of a grain-grain collision of two mean grains (s)."""
@@ -177,7 +206,7 @@ class Scene:
         from ftlab.sim.engine import collision_time
 
         c, k = self.contact, self.container
-        if k.kind == "box" and all(k.periodic[:2]) and not k.bottom and not k.lid_height > 0:
+        if k.kind == "box" and all(k.periodic[:2]) and k.bottom is None and k.lid is None:
             return math.inf
         kn = c.kn if c.wall_kn is None else c.wall_kn
         e = c.restitution if c.wall_restitution is None else c.wall_restitution
@@ -208,7 +237,7 @@ class Scene:
         murw = mur if c.wall_rolling_friction is None else c.wall_rolling_friction
         st = self.stability
         return Params.make(
-            container=self.engine_container(), dt=self.resolved_dt(),
+            container=self.container, dt=self.resolved_dt(),
             skin=self.time.skin * self.grains.diameter, n_kinds=n_kinds, kn=c.kn,
             restitution=c.restitution, kt_ratio=c.kt_ratio, damping_t_ratio=c.damping_t_ratio,
             mu=mu, mu_roll=mur, overlap_limit=st.max_overlap,
@@ -217,24 +246,11 @@ class Scene:
             wall_mu=muw, wall_mu_roll=murw, gravity=(0.0, 0.0, -self.gravity.g), model=c.model,
             check_energy=st.check_energy, check_every=st.check_every, energy_tol=st.energy_tol)
 
-    def engine_container(self):
-        from ftlab.sim.engine import Container
-
-        k = self.container
-        if k.kind == "cylinder":
-            return Container(kind="cylinder", radius=k.diameter / 2.0,
-                             bottom=0.0 if k.bottom else None,
-                             lid=k.lid_height if k.lid_height > 0 else None)
-        return Container(kind="box", size=tuple(float(x) for x in k.size),
-                         periodic=tuple(bool(x) for x in k.periodic),
-                         bottom=0.0 if k.bottom else None,
-                         lid=k.lid_height if k.lid_height > 0 else None)
-
 
 #: the most grains a scene may ask for (``grains.count``)
 MAX_GRAINS = 1_000_000
 
-TABLES = {"container": ContainerCfg, "grains": GrainsCfg, "contact": ContactCfg,
+TABLES = {"container": _ContainerTable, "grains": GrainsCfg, "contact": ContactCfg,
           "gravity": GravityCfg, "time": TimeCfg, "stability": StabilityCfg,
           "output": OutputCfg, "prep": PrepCfg}
 TOP_KEYS = {"name": "str", "seed": "int"}
@@ -258,9 +274,10 @@ def scene_from_dict(data: dict, source: str = "<dict>") -> Scene:
         else:
             raise InputError(f"{source}: unknown table or key '{key}'; known: "
                              + ", ".join(sorted([*TOP_KEYS, *TABLES, "freeze_thaw", "water"])))
+    table = kw.pop("container", _ContainerTable())
     sc = Scene(**kw, source=source)
-    _validate(sc, source)
-    return sc
+    _validate(sc, table, source)
+    return replace(sc, container=container_from_table(table))
 
 
 def load_scene(path, overrides: dict | None = None) -> Scene:
@@ -285,13 +302,12 @@ def load_scene(path, overrides: dict | None = None) -> Scene:
     return scene_from_dict(data, str(path))
 
 
-def _validate(sc: Scene, src: str):
+def _validate(sc: Scene, c: _ContainerTable, src: str):
     def bad(table, key, msg):
         raise InputError(f"{src}: table [{table}]: key '{key}' {msg}")
 
     if not 0 <= sc.seed < 2**63:
         raise InputError(f"{src}: key 'seed' is {sc.seed}; expected an integer in [0, 2**63)")
-    c = sc.container
     if c.kind not in ("cylinder", "box"):
         bad("container", "kind", f"is {c.kind!r}, expected 'cylinder' or 'box'")
     if c.kind == "cylinder" and not c.diameter > 0:
@@ -373,6 +389,6 @@ def check_pourable(scene: Scene) -> None:
     if scene.container.kind == "cylinder" and scene.tube_radius < (0.5 * math.sqrt(2) + 1) * d_max:
         # measure.top_height reads the surface in d x d cells within R - d of
         # the axis; the nearest cell centre lies sqrt(2)/2 d from it
-        raise InputError(f"{src}: [container] diameter = {scene.container.diameter:g} m "
+        raise InputError(f"{src}: [container] diameter = {2 * scene.tube_radius:g} m "
                          f"is too narrow for grains of {d_max:g} m: the pile height (eta_height) needs "
                          f"diameter >= {2 * (0.5 * math.sqrt(2) + 1) * d_max:.4g} m")
