@@ -319,7 +319,7 @@ def test_sim_snapshot_roundtrip(tmp_path, pile):
     sio.save_snapshot(tmp_path / "snap.npz", st, extra={"container": {"kind": "cylinder", "radius": 5.0,
                                                                      "bottom": 0.0, "lid": None}})
     pk = read_packing(tmp_path / "snap.npz")
-    assert len(pk.ids) == n - 3 and pk.container.radius == 5.0 and pk.container.z_bottom == 0.0
+    assert len(pk.ids) == n - 3 and pk.container.radius == 5.0 and pk.container.bottom == 0.0
 
 
 def test_csv_reader(tmp_path, pile):
@@ -328,7 +328,7 @@ def test_csv_reader(tmp_path, pile):
                   "diameter": 2 * r}).to_csv(tmp_path / "p.csv", index=False)
     pk = read_packing(tmp_path / "p.csv", cylinder_radius=5.0, z_range=(1.0, 7.0))
     assert (pk.positions[:, 2] >= 1.0).all() and (pk.positions[:, 2] <= 7.0).all()
-    assert pk.container.z_bottom == 1.0 and pk.container.z_top == 7.0 and (pk.radii == r).all()
+    assert pk.container.bottom == 1.0 and pk.container.lid == 7.0 and (pk.radii == r).all()
 
 
 # ---- bad input: one clear line -------------------------------------------------------
@@ -455,7 +455,7 @@ def test_snapshot_container_from_scene(tmp_path, pile):
     np.savez(tmp_path / "snapshots" / "cycle_000.npz", pos=P, radius=np.full(len(P), r),
              kind=np.zeros(len(P), int), id=np.arange(len(P)))
     pk = read_packing(tmp_path / "snapshots" / "cycle_000.npz")
-    assert pk.container.radius == 5.0 and pk.container.z_bottom == 0.0 and pk.container.z_top is None
+    assert pk.container.radius == 5.0 and pk.container.bottom == 0.0 and pk.container.lid is None
 
 
 @pytest.mark.parametrize("engine", ["qhull", "clip", "voro++"])

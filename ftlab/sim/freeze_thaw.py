@@ -533,7 +533,8 @@ def measure(state, scene, cfg):
     None where not defined: an empty cell in cycles.csv, never NaN.
     """
     from ftlab.sim.measure import eta_height, eta_region, top_height
-    from ftlab.structure import Cylinder, bulk_summary, voronoi_cells
+    from ftlab.containers import Container
+    from ftlab.structure import bulk_summary, voronoi_cells
 
     R = scene.tube_radius
     d = scene.grains.diameter
@@ -543,7 +544,8 @@ def measure(state, scene, cfg):
     # not defined (slab or core empty: tube or pile too small) -> None, an
     # empty cell in cycles.csv, never NaN (DESIGN.md "Errors")
     row["eta_core"] = eta_region(state, za, zb, R - 2 * d) if zb > za and R > 2 * d else None
-    cells = voronoi_cells(state.pos, state.radius, Cylinder(R, 0.0), ids=state.id,
+    # floor at z = 0, open top (the pile's free surface closes the cells)
+    cells = voronoi_cells(state.pos, state.radius, Container.cylinder(R), ids=state.id,
                           bulk_margin=cfg.bulk_margin)
     try:
         bs = bulk_summary(cells)

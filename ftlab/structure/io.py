@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ftlab.errors import InputError
-from ftlab.structure.containers import Cylinder, PeriodicBox
+from ftlab.containers import Container
 
 
 @dataclass(frozen=True)
@@ -21,14 +21,14 @@ class Packing:
     """Grains of one packing and the container they are in.
 
     ``ids (N,)``, ``positions (N, 3)``, ``radii (N,)`` in the file's length
-    units; ``container`` a Cylinder or PeriodicBox; ``source`` the path;
+    units; ``container`` the tube or box (`ftlab.containers.Container`); ``source`` the path;
     ``box`` the file's box bounds ((lo, hi) per axis) when it has one.
     """
 
     ids: np.ndarray
     positions: np.ndarray
     radii: np.ndarray
-    container: Cylinder | PeriodicBox
+    container: Container
     source: str = ""
     box: tuple | None = None
 
@@ -111,7 +111,7 @@ def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_
         if box is None:
             raise InputError(f"{path}: periodic needs a box; only LAMMPS dumps carry one")
         flags = pbc if any(pbc) else (True, True, True)
-        cont = PeriodicBox(tuple(b[0] for b in box), tuple(b[1] for b in box), periodic=flags)
+        cont = Container.box(tuple(b[0] for b in box), tuple(b[1] for b in box), periodic=flags)
         return Packing(ids, pos, rad, cont, str(path), box)
     R = cylinder_radius if cylinder_radius is not None else meta.get("cylinder_radius")
     if R is None:
@@ -136,7 +136,7 @@ def read_packing(path, *, cylinder_radius: float | None = None, z_range=None, z_
             z_top = float(z_range[1])
         elif meta.get("z_top") is not None:
             z_top = float(meta["z_top"])
-    cont = Cylinder(float(R), z_bottom=z_bottom, z_top=z_top, center=tuple(center))
+    cont = Container.cylinder(float(R), bottom=z_bottom, lid=z_top, center=tuple(center))
     return Packing(ids, pos, rad, cont, str(path), box)
 
 

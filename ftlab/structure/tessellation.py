@@ -12,7 +12,7 @@ Three engines compute the same cells:
     bisector plane, then by the walls), the way voro++ builds cells.
 ``"voro++"``
     the cells of the voro++ library (the optional ``pyvoro2`` binding) in the
-    container's bounding box (periodic for a ``PeriodicBox``); voro++ has no
+    container's bounding box (periodic for a box); voro++ has no
     curved wall in its Python bindings, so cells that reach the cylinder are
     clipped by the numba kernel as in ``"qhull"``.
 
@@ -37,7 +37,7 @@ import pandas as pd
 from scipy.spatial import Delaunay
 
 from ftlab.errors import InputError, NumericalError
-from ftlab.structure.containers import Cylinder, PeriodicBox
+from ftlab.containers import Container
 
 ENGINES = ("qhull", "clip", "voro++")
 WALLS = ("prism", "tangent")
@@ -121,8 +121,9 @@ def voronoi_cells(positions, radii, container, *, ids=None, bulk_margin: float =
         Grain centres, length units of the file.
     radii : array (N,) or float
         Grain radii, same units.
-    container : Cylinder or PeriodicBox
-        The tube (wall, flat bottom, lid or open top) or a periodic box.
+    container : Container
+        The tube (wall, flat bottom, lid or open top; `ftlab.structure.Cylinder`)
+        or a periodic box (`ftlab.structure.PeriodicBox`).
     ids : array (N,), optional
         Particle ids to carry into the table (default 0..N-1).
     bulk_margin : float
@@ -173,23 +174,29 @@ def voronoi_cells(positions, radii, container, *, ids=None, bulk_margin: float =
     if not (np.isfinite(bulk_margin) and bulk_margin >= 0):
         raise InputError(f"bulk_margin: expected a length >= 0 in grain diameters, got {bulk_margin!r}")
     d = 2.0 * float(np.median(r))
-    if isinstance(container, PeriodicBox):
+    if not isinstance(container, Container) or container.kind == "none":
+        raise InputError(f"container: expected a tube or a box (ftlab.structure.Cylinder or PeriodicBox), "
+                         f"got {container!r}")
+    if container.kind == "box":
+        if container.bottom is not None or container.lid is not None:
+            raise InputError(f"container: {container!r}: a box's cells are closed at lo and hi; "
+                             "give the floor and the lid as lo[2] and hi[2] (bottom=None, lid=None)")
         df = _periodic(P, r, ids, container, engine, bulk_margin)
         df.attrs.update(container=repr(container), engine=engine, wall="none", z_surface=None,
                         bulk_margin=float(bulk_margin), grain_diameter=d)
         return df
-    if not isinstance(container, Cylinder):
-        raise InputError(f"container: expected ftlab.structure.Cylinder or PeriodicBox, got {type(container).__name__}")
+    if container.bottom is None:
+        raise InputError(f"container: {container!r} has no floor (bottom=None); the cells need one: give bottom")
     return _cylinder(P, r, ids, container, d, bulk_margin, top, engine, wall, int(wall_facets), cells)
 
 
-def _cylinder(P, r, ids, cyl: Cylinder, d, bulk_margin, top, engine, wall, M, which="all"):
+def _cylinder(P, r, ids, cyl: Container, d, bulk_margin, top, engine, wall, M, which="all"):
     from ftlab.structure import _clip as K
 
     n = P.shape[0]
     cx, cy = cyl.center
     R = cyl.radius
-    z0 = cyl.z_bottom
+    z0 = cyl.bottom
     rho = np.hypot(P[:, 0] - cx, P[:, 1] - cy)
     tol = 1e-9 * max(R, 1.0)
     out = np.nonzero(rho > R + tol)[0]
@@ -203,7 +210,7 @@ def _cylinder(P, r, ids, cyl: Cylinder, d, bulk_margin, top, engine, wall, M, wh
         raise InputError(f"positions: grain {ids[i]} is below the bottom (z = {P[i, 2]:.6g} < z_bottom = {z0:g}); "
                          f"{below.size} grain(s) below")
     if top is None:
-        top = "exclude" if cyl.z_top is None else float(cyl.z_top)
+        top = "exclude" if cyl.lid is None else cyl.lid
     if isinstance(top, str):
         if top != "exclude":
             raise InputError(f"top: expected None, 'exclude' or a height, got {top!r}")
@@ -405,7 +412,7 @@ def _voro_box(P, box, periodic=False):
     return vol, nf, flags
 
 
-def _periodic(P, r, ids, box: PeriodicBox, engine, bulk_margin=2.0):
+def _periodic(P, r, ids, box: Container, engine, bulk_margin=2.0):
     """Cells in a box periodic along the axes ``box.periodic``, with flat walls on
     the others. Periodic images fill a halo of width w around the box; a cell is
     kept when certified (its tetrahedra's circumspheres, or for a clipped cell the
