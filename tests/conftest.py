@@ -42,3 +42,16 @@ def collapsed_lattice_pile(scene, n, tube_radius):
         if eng.kinetic_energy() / (st.n * scene.grain_mass * 9.81 * 2 * a) < 1e-5:
             break
     return eng.state
+
+
+@pytest.fixture
+def raise_on_fp():
+    """Floating-point trouble (overflow, invalid, divide by zero) raises in the
+    test that uses it, and numpy's settings are restored after it: a module
+    that wants it says ``pytestmark = pytest.mark.usefixtures("raise_on_fp")``
+    (a module-level ``np.seterr`` would leak into every test that runs later)."""
+    import numpy as np
+
+    old = np.seterr(all="raise")
+    yield
+    np.seterr(**old)

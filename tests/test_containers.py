@@ -16,11 +16,7 @@ TABLE_DEFAULTS = {"kind": "cylinder", "diameter": 0.010, "bottom": True, "lid_he
                   "size": [0.01, 0.01, 0.01], "periodic": [True, True, False]}
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 def test_shipped_scenes_write_their_container_table_back(repo_dir):

@@ -22,12 +22,7 @@ from ftlab.ensemble.tables import STAT_COLUMNS, is_ensemble_folder, write_tables
 
 
 
-@pytest.fixture(autouse=True)
-def _fp_errors_raise():
-    """Floating-point trouble raises in this module's tests (restored after each)."""
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 # 100 grains of 1 mm in a 5 mm tube, short ramps, a gentle freeze (1.05) and a
 # water-drag settle: a pour and two cycles in about 4 CPU seconds once numba's

@@ -16,12 +16,7 @@ from ftlab.errors import InputError, NumericalError
 
 
 
-@pytest.fixture(autouse=True)
-def _fp_errors_raise():
-    """Floating-point trouble raises in this module's tests (restored after each)."""
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 ETA_INF, DELTA, TAU = 0.595, 0.02, 5.0
 

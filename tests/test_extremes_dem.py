@@ -25,11 +25,7 @@ KN = 5000.0  # N/m, the reference scene's contact
 FREE = Container(kind="none")
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 

@@ -17,11 +17,7 @@ from ftlab.errors import InputError
 
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 def test_tau_far_beyond_the_record_is_not_identifiable():

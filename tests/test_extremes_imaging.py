@@ -18,11 +18,7 @@ from ftlab.errors import InputError
 SIZE = (320, 256)  # small frames: fast, and the detector's flags still work
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 def _measure(**kw):

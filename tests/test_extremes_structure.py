@@ -18,11 +18,7 @@ from ftlab.errors import InputError
 D = 1e-3  # grain diameter, m
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 def test_too_few_points_for_a_tessellation_are_refused():

@@ -12,11 +12,7 @@ from ftlab.errors import InputError
 from ftlab.fit import mehta, read_series
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp_errors():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 def _write(path, text):

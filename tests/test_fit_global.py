@@ -14,11 +14,7 @@ N = np.arange(21.0)
 SIG = 0.001
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp_errors():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 def _make(eta_inf, delta_eta, tau, seed):

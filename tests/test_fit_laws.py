@@ -11,11 +11,7 @@ from ftlab.errors import InputError
 from ftlab.fit import LAWS, compare_laws, fit_law, kww, mehta, nowak
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp_errors():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 N21 = np.arange(21.0)

@@ -11,11 +11,7 @@ from ftlab.cli import main
 from ftlab.fit import fit_global, fit_law, read_series
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp_errors():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 @pytest.fixture(scope="module")

@@ -16,13 +16,7 @@ from ftlab.errors import InputError
 from ftlab.sim import freeze_thaw as FT
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp():
-    """Floating-point trouble raises in these tests (restored after each:
-    a module-level np.seterr would leak into every test that runs later)."""
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 N_SMALL = 250
 STEPS_SHORT = dict(freeze_steps=2500, hold_steps=500, thaw_steps=2000, settle_chunk=2500,

@@ -17,11 +17,7 @@ from ftlab.errors import InputError
 from ftlab.sim import freeze_thaw as FT
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 N_SMALL = 250

@@ -21,7 +21,7 @@ import pytest
 from ftlab.errors import InputError, NumericalError
 from ftlab.sim import freeze_thaw as FT
 
-np.seterr(all="raise")
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 N_SMALL = 250
 CFG = dict(freeze_steps=2500, hold_steps=500, thaw_steps=2000, settle_chunk=2500,

@@ -11,13 +11,7 @@ from ftlab.errors import InputError
 from ftlab.sim.voids import find_links, find_voids, pile_top
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp():
-    """Floating-point trouble raises in these tests (restored after each:
-    a module-level np.seterr would leak into every test that runs later)."""
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 A = 0.5e-3          # grain radius, m
 D = 2 * A

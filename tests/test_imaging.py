@@ -24,11 +24,7 @@ SIZE = (640, 512)  # small frames keep the default run fast; full size is in the
 SHIFTS = [(0.37 * k, 0.23 * k) for k in range(6)]  # (grain, water) upward shifts, px
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp_trouble():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 def _measure_series(seed=3, **kw):

@@ -23,11 +23,7 @@ SIZE = (640, 512)
 MPP = 0.05  # beads 10 px across, as in the demo frames
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp_trouble():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 def _hard_series(n, seed, drift=0.3, **kw):

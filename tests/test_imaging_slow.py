@@ -16,14 +16,9 @@ from ftlab.imaging.interfaces import measure_interfaces
 from ftlab.imaging.io import decode
 from ftlab.imaging.tube import detect_tube
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("raise_on_fp")]  # conftest: FP trouble raises, per test
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp_trouble():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
 
 
 @pytest.mark.parametrize("noise", [0.005, 0.01, 0.02])

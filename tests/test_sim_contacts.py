@@ -23,11 +23,7 @@ M = RHO * math.pi / 6 * D**3
 STEPS = 2000     # steps of each trajectory comparison (64 grains)
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 def _grains(n_side=4, seed=3, spacing=1.04, vscale=0.3, lift=0.6 * D):

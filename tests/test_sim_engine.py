@@ -21,11 +21,7 @@ KN = 5000.0
 FREE = Container(kind="none")
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 def params(dt_div=50, e=0.5, container=FREE, meff=M / 2, g=(0, 0, 0), **kw):

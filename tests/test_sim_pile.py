@@ -18,11 +18,10 @@ TINY = {
 }
 
 
-def test_small_pile_is_static_contained_and_recorded(tmp_path):
+def test_small_pile_is_static_contained_and_recorded(tmp_path, raise_on_fp):
     # References: static by the stated criterion (KE per grain < threshold
     # m g d); no grain outside the container; mean overlap of a pile under its
     # own weight ~ m g H / kn << 0.1 % d for kn = 5000 N/m; outputs as documented.
-    np.seterr(all="raise")
     sc = scene_from_dict(TINY, "tiny")
     st = make_pile(sc, out_dir=tmp_path / "run", quiet=True)
     man = json.loads((tmp_path / "run" / "manifest.json").read_text())

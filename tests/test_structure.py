@@ -12,11 +12,7 @@ from ftlab.structure import (Cylinder, PeriodicBox, analyze, aste_guide, bulk_su
 from ftlab.structure.stats import DODECAHEDRON_D3
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 def lattice(kind, n, a=1.0):

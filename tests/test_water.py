@@ -23,11 +23,7 @@ from ftlab.sim.state import State
 from ftlab.sim import water as W
 
 
-@pytest.fixture(autouse=True)
-def _raise_on_fp():
-    old = np.seterr(all="raise")
-    yield
-    np.seterr(**old)
+pytestmark = pytest.mark.usefixtures("raise_on_fp")  # conftest: FP trouble raises, per test
 
 
 D = 1e-3

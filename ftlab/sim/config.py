@@ -69,6 +69,28 @@ def read_table(cls, table: dict | None, where: str):
     return cls(**kw)
 
 
+class FromTable:
+    """A frozen dataclass that is one TOML table (its name: ``TABLE``), read by
+    `read_table` and then checked by the class's own ``_validate(where)``."""
+
+    TABLE = ""
+
+    @classmethod
+    def from_table(cls, table, source: str = "<scene>"):
+        """Validate a raw table (None: all defaults; an instance: itself):
+        unknown keys and wrong types raise InputError naming the key, then
+        ``_validate`` checks the values."""
+        if isinstance(table, cls):
+            return table
+        where = f"{source}: table [{cls.TABLE}]"
+        cfg = read_table(cls, table, where)
+        cfg._validate(where)
+        return cfg
+
+    def _validate(self, where: str) -> None:
+        """Range checks beyond the types (none by default)."""
+
+
 def table_dict(obj) -> dict:
     """A config dataclass as a TOML table: tuples as lists, inheriting (None) keys left out."""
     out = {}

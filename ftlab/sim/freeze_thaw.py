@@ -48,7 +48,7 @@ import numpy as np
 
 from ftlab.errors import InputError, NumericalError
 from ftlab.provenance import atomic_write_text, host, versions, write_json
-from ftlab.sim.config import read_table
+from ftlab.sim.config import FromTable
 
 __all__ = ["FreezeThawConfig", "run_protocol", "run_cycle", "void_params", "CYCLE_COLUMNS",
            "heave_bound", "pore_volume", "void_pore_fraction", "ice_dilation"]
@@ -62,7 +62,7 @@ CYCLE_COLUMNS = ("cycle", "eta_bulk", "eta_height", "eta_core", "sigma_v", "mu_v
 
 
 @dataclass(frozen=True)
-class FreezeThawConfig:
+class FreezeThawConfig(FromTable):
     """The ``[freeze_thaw]`` table of a scene (SI units; "d" = grain diameter).
 
     See ``docs/freeze_thaw.md`` for each key's effect and the measurements
@@ -105,18 +105,7 @@ class FreezeThawConfig:
     void_void_contact: bool = False     # unlinked void pairs touch by contact (the LAMMPS peer's rule); linked pairs never (bonded only)
     voids_per_grain: float = 0.0        # > 0: merge voids toward this count per grain (bisected merge distance; replaces void_merge)
 
-    @classmethod
-    def from_table(cls, table, source: str = "<scene>") -> "FreezeThawConfig":
-        """Validate a raw ``[freeze_thaw]`` table (None: all defaults; a
-        FreezeThawConfig: itself) with the scene's validator
-        (`ftlab.sim.config.read_table`): unknown keys and wrong types raise
-        InputError naming the key."""
-        if isinstance(table, cls):
-            return table
-        where = f"{source}: table [freeze_thaw]"
-        cfg = read_table(cls, table, where)
-        cfg._validate(where)
-        return cfg
+    TABLE = "freeze_thaw"
 
     def _validate(self, where):
         def bad(key, msg):

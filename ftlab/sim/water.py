@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftlab.errors import InputError, NumericalError
-from ftlab.sim.config import read_table
+from ftlab.sim.config import FromTable
 
 DRAG_MODELS = ("none", "schiller_naumann")
 RE_NEWTON = 1000.0        # Schiller–Naumann up to here, C_d = 0.44 beyond
@@ -57,7 +57,7 @@ F_ROT = 2   # 8 pi mu (Pa s): M = -F_ROT r^3 w
 
 
 @dataclass(frozen=True)
-class WaterCfg:
+class WaterCfg(FromTable):
     """``[water]`` (SI). Everything off by default: a scene without the
     table, or with it and every switch off, runs exactly as a dry scene."""
 
@@ -68,14 +68,7 @@ class WaterCfg:
     hindered: bool = False           # Richardson–Zaki factor on the drag (n: Garside & Al-Dibouni)
     pour: bool = False               # also while the pile is poured (else: only the settles after the thaws)
 
-    @classmethod
-    def from_table(cls, table, source: str = "<scene>") -> "WaterCfg":
-        if isinstance(table, cls):
-            return table
-        where = f"{source}: table [water]"
-        cfg = read_table(cls, table, where)
-        cfg._validate(where)
-        return cfg
+    TABLE = "water"
 
     def _validate(self, where):
         def bad(key, msg):
