@@ -116,6 +116,7 @@ def main() -> int:
     ap.add_argument("--jitter", type=float, default=1e-9, help="jitter of the start positions, d (default 1e-9)")
     ap.add_argument("--only", choices=("loose", "dense"), help="run one start only (two processes, one each)")
     ap.add_argument("--table-only", action="store_true")
+    ap.add_argument("--markdown", action="store_true", help="print the envelope as a markdown table")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     if not a.table_only:
@@ -125,7 +126,16 @@ def main() -> int:
                 if dump is None or (a.only and start != a.only):
                     continue
                 run_one(start, k, dump, a)
-    for r in table(a.out):
+    rows = table(a.out)
+    if a.markdown:
+        print("| start | cycle | n | ftlab eta_bulk min-max (mean) | peer eta_vor | peer - ftlab mean | inside |")
+        print("|---|---|---|---|---|---|---|")
+        for r in rows:
+            print(f"| {r['start']} | {r['cycle']} | {r['n']} | {r['eta_bulk_min']:.4f}-{r['eta_bulk_max']:.4f} "
+                  f"({r['eta_bulk_mean']:.4f}) | {r['peer_eta_vor']:.4f} | {r['peer_minus_mean_eta_bulk']:+.4f} | "
+                  f"{'yes' if r['peer_inside_eta_bulk'] else 'no'} |")
+        return 0
+    for r in rows:
         print(f"{r['start']:5s} {r['cycle']:2d}  n={r['n']}  ftlab eta_bulk {r['eta_bulk_min']:.4f}-{r['eta_bulk_max']:.4f}"
               f"  peer eta_vor {r['peer_eta_vor']:.4f}  inside={r['peer_inside_eta_bulk']}")
     return 0
