@@ -21,8 +21,10 @@ Rerun the same command to go on after an interruption (every run is
 the starts side by side (a run folder another process holds is refused by
 its lock and left to that process). Writes DIR/<start>_jK/ (run folders), DIR/piles/ and
 DIR/envelope.csv (per start and cycle: ftlab's n, min, max, mean, sd of
-eta_bulk and eta_core beside the peer's eta_vor and phi_core, and whether
-the peer lies inside ftlab's min-max envelope).
+eta_bulk and eta_core, and of eta_vor, the peer's own bulk Voronoi measure
+(its measure.py, imported from the shared folder) applied to ftlab's
+snapshots, beside the peer's eta_vor and phi_core, and whether the peer lies
+inside ftlab's min-max envelope).
 """
 from __future__ import annotations
 
@@ -78,24 +80,57 @@ def _read(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def peer_measures(run: Path) -> dict[int, dict]:
+    """The peer's own bulk Voronoi measure (its ``measure.py``: eta_vor, n_vor, ...)
+    of every snapshot of an ftlab run, so that both codes' piles are measured
+    by one definition; cached in RUN/peer_measures.csv."""
+    cache = run / "peer_measures.csv"
+    done = {int(float(r["cycle"])): r for r in _read(cache)} if cache.exists() else {}
+    sys.path.insert(0, str(PEER.parent))
+    import measure as peer  # shared/bench/freeze_thaw_lammps/measure.py, the peer's
+
+    from ftlab.sim.io import load_snapshot
+
+    snaps = sorted((run / "snapshots").glob("cycle_*.npz"))
+    for sp in snaps:
+        c = int(sp.stem.split("_")[1])
+        if c in done:
+            continue
+        st, _ = load_snapshot(sp)
+        g = st.kind == 0
+        x, y, z = st.pos[g].T
+        m = peer.voronoi_eta(x, y, z, st.radius[g], 0.005)  # its phi_* Monte Carlo costs ~1 min a pile
+        done[c] = {"cycle": c, **{k: float(v) for k, v in m.items()}}
+    if done:
+        with open(cache, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(next(iter(done.values()))))
+            w.writeheader()
+            w.writerows(done[c] for c in sorted(done))
+    return {c: {k: float(v) for k, v in r.items()} for c, r in done.items()}
+
+
 def table(out: Path, starts=("loose", "dense")) -> list[dict]:
     rows = []
     for start in starts:
         peer = {int(float(r["cycle"])): r for r in _read(PEER / start / "cycles.csv")}
         runs = sorted(out.glob(f"{start}_j*/cycles.csv"))
         ours = [{int(float(r["cycle"])): r for r in _read(p)} for p in runs]
+        same = [peer_measures(p.parent) for p in runs]
         for c in sorted(peer):
             vb = np.array([float(o[c]["eta_bulk"]) for o in ours if c in o])
             vc = np.array([float(o[c]["eta_core"]) for o in ours if c in o and o[c]["eta_core"] not in ("", "nan")])
+            vv = np.array([m[c]["eta_vor"] for m in same if c in m])
             pv, pc = float(peer[c]["eta_vor"]), float(peer[c]["phi_core"])
             row = {"start": start, "cycle": c, "n": vb.size, "peer_eta_vor": pv, "peer_phi_core": pc}
-            for name, v in (("eta_bulk", vb), ("eta_core", vc)):
+            for name, v in (("eta_bulk", vb), ("eta_core", vc), ("eta_vor", vv)):
                 row.update({f"{name}_min": v.min() if v.size else math.nan,
                             f"{name}_max": v.max() if v.size else math.nan,
                             f"{name}_mean": v.mean() if v.size else math.nan,
                             f"{name}_sd": v.std(ddof=1) if v.size > 1 else math.nan})
             row["peer_inside_eta_bulk"] = bool(vb.size) and bool(vb.min() <= pv <= vb.max())
             row["peer_minus_mean_eta_bulk"] = pv - row["eta_bulk_mean"]
+            row["peer_inside_eta_vor"] = bool(vv.size) and bool(vv.min() <= pv <= vv.max())
+            row["peer_minus_mean_eta_vor"] = pv - row["eta_vor_mean"]
             rows.append(row)
     with open(out / "envelope.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -128,12 +163,14 @@ def main() -> int:
                 run_one(start, k, dump, a)
     rows = table(a.out)
     if a.markdown:
-        print("| start | cycle | n | ftlab eta_bulk min-max (mean) | peer eta_vor | peer - ftlab mean | inside |")
-        print("|---|---|---|---|---|---|---|")
+        print("| start | cycle | n | ftlab eta_bulk min-max (mean) | ftlab piles, the peer's eta_vor: min-max (mean, sd) "
+              "| peer eta_vor | peer - ftlab mean (eta_vor) | inside |")
+        print("|---|---|---|---|---|---|---|---|")
         for r in rows:
             print(f"| {r['start']} | {r['cycle']} | {r['n']} | {r['eta_bulk_min']:.4f}-{r['eta_bulk_max']:.4f} "
-                  f"({r['eta_bulk_mean']:.4f}) | {r['peer_eta_vor']:.4f} | {r['peer_minus_mean_eta_bulk']:+.4f} | "
-                  f"{'yes' if r['peer_inside_eta_bulk'] else 'no'} |")
+                  f"({r['eta_bulk_mean']:.4f}) | {r['eta_vor_min']:.4f}-{r['eta_vor_max']:.4f} ({r['eta_vor_mean']:.4f}, "
+                  f"{r['eta_vor_sd']:.4f}) | {r['peer_eta_vor']:.4f} | {r['peer_minus_mean_eta_vor']:+.4f} | "
+                  f"{'yes' if r['peer_inside_eta_vor'] else 'no'} |")
         return 0
     for r in rows:
         print(f"{r['start']:5s} {r['cycle']:2d}  n={r['n']}  ftlab eta_bulk {r['eta_bulk_min']:.4f}-{r['eta_bulk_max']:.4f}"
