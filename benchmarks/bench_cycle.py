@@ -50,10 +50,9 @@ PHASES = ("voids", "links", "freeze", "hold", "thaw", "settle", "measure")
 
 
 def cpu_model() -> str:
-    for line in open("/proc/cpuinfo"):
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return "unknown"
+    from ftlab.provenance import cpu_model as model  # ftlab is on the path once main() set it up
+
+    return model()
 
 
 def load1() -> float:

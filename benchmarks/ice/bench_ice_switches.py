@@ -26,6 +26,13 @@ import sys
 import time
 from dataclasses import replace
 
+
+def cpu_model() -> str:
+    from ftlab.provenance import cpu_model as model  # ftlab is on the path once main() set it up
+
+    return model()
+
+
 SETTINGS = {
     "default (dilation 1.10)": {},
     "void_growth water": {"void_growth": "water"},
@@ -33,16 +40,6 @@ SETTINGS = {
     "void_void_contact": {"void_void_contact": True},
     "voids_per_grain 4.3": {"voids_per_grain": 4.3},
 }
-
-
-def cpu_model():
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def main(argv=None):

@@ -10,7 +10,6 @@ cycle, per settle and per settle step; medians written as CSV.
 """
 import argparse
 import csv
-import platform
 import statistics
 import time
 from dataclasses import replace
@@ -18,19 +17,10 @@ from dataclasses import replace
 from ftlab.sim.freeze_thaw import FreezeThawConfig, run_cycle
 from ftlab.sim.io import load_snapshot
 from ftlab.sim.scene import load_scene
+from ftlab.provenance import cpu_model
 from ftlab.sim.water import WaterCfg
 
 WET = WaterCfg(buoyancy=True, drag="schiller_naumann", hindered=True)
-
-
-def cpu_model():
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
 
 
 def one(scene, cfg, pile):
