@@ -8,7 +8,16 @@ Each ``--pile SCENE=PILE`` is one pile of ``scenes/SCENE.toml`` (e.g. made by
 ``ftlab sim pile`` with another seed); every setting runs ``--cycles``
 cycles from every pile (``ftlab.sim.freeze_thaw.run_protocol`` with
 ``freeze_thaw.pile`` set), so the pile-to-pile scatter cancels in the
-difference.  The first setting is the reference.  Printed and written to
+difference.  The first setting is the reference.
+
+With ``--reference ENSEMBLE_DIR`` (a folder of ``ftlab ensemble``) the piles
+are that ensemble's realisations (``runs/SCENE/rNNN/out/pile/pile.npz``, each
+with its own realisation scene) and the reference arm is the ensemble's own
+run from that pile (its ``cycles.csv``, first ``--cycles`` cycles), so only
+the other settings are run; a realisation whose reference has not reached
+``--cycles`` yet has its other settings run but is left out of the
+statistics.  ``--scene`` picks the ensemble's scenes (default: all).
+Printed and written to
 ``DIR/paired.csv`` / ``DIR/summary.json``: per scene and setting, CPU
 seconds of the cycles per run (median), eta_bulk after the last cycle, and
 the paired mean difference from the reference with its 95 % interval
@@ -38,11 +47,12 @@ def parse_setting(text):
     return name, out
 
 
-def scene_text(scene, pile, cycles, keys):
-    """The scene's TOML with [freeze_thaw] pile, cycles and ``keys`` set."""
+def scene_text(scene, pile, cycles, keys, path=None):
+    """The scene's TOML (``scenes/SCENE.toml`` or ``path``) with [freeze_thaw]
+    pile, cycles and ``keys`` set."""
     import tomli_w
 
-    d = tomllib.loads((REPO / "scenes" / f"{scene}.toml").read_text())
+    d = tomllib.loads(Path(path or REPO / "scenes" / f"{scene}.toml").read_text())
     ft = d.setdefault("freeze_thaw", {})
     ft.update(keys, pile=str(Path(pile).resolve()), cycles=int(cycles), write_cells=False)
     return tomli_w.dumps(d)
@@ -72,30 +82,66 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True)
     ap.add_argument("--cycles", type=int, default=4)
-    ap.add_argument("--pile", action="append", required=True, help="SCENE=PILE.npz")
+    ap.add_argument("--pile", action="append", default=[], help="SCENE=PILE.npz")
+    ap.add_argument("--reference", help="an ftlab ensemble folder: its piles, and its runs as the reference arm")
+    ap.add_argument("--scene", action="append", help="with --reference: the ensemble's scenes to use")
     ap.add_argument("--setting", action="append", required=True, help='NAME="KEY=V KEY=V" (first = reference)')
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args(argv)
     out = Path(a.out)
     settings = [parse_setting(s) for s in a.setting]
     piles = [p.split("=", 1) for p in a.pile]
-    jobs, keys = [], []
-    for k, (scene, pile) in enumerate(piles):
-        for name, kv in settings:
-            # named by the pile's folder (or file), so that a later call with more piles reuses it
-            tag = Path(pile).parent.name if Path(pile).name == "pile.npz" else Path(pile).stem
-            run = out / f"{scene}_{tag}_{name}"
-            jobs.append((str(run), scene_text(scene, pile, a.cycles, kv)))
-            keys.append((scene, k, name))
+    if not piles and not a.reference:
+        ap.error("give --pile SCENE=PILE (one or more) or --reference ENSEMBLE_DIR")
+    jobs, keys, given = [], [], {}
+    if a.reference:
+        # the ensemble's realisations: pile, realisation scene, and reference run
+        for rdir in sorted(Path(a.reference).glob("runs/*/r[0-9][0-9][0-9]")):
+            scene = rdir.parent.name
+            pile = rdir / "out" / "pile" / "pile.npz"
+            if (a.scene and scene not in a.scene) or not pile.exists():
+                continue
+            k = len(piles)
+            piles.append([scene, str(pile)])
+            rows = list(csv.DictReader(open(rdir / "out" / "cycles.csv"))) if (rdir / "out" / "cycles.csv").exists() else []
+            given[(scene, k, settings[0][0])] = [(int(r["cycle"]), float(r["eta_bulk"]), float(r["cpu_s"] or 0))
+                                                 for r in rows if int(r["cycle"]) <= a.cycles]
+            for name, kv in settings[1:]:
+                run = out / f"{scene}_{rdir.name}_{name}"
+                jobs.append((str(run), scene_text(scene, pile, a.cycles, kv, path=rdir / "scene.toml")))
+                keys.append((scene, k, name))
+        keys_all = list(given) + keys
+    else:
+        for k, (scene, pile) in enumerate(piles):
+            for name, kv in settings:
+                # named by the pile's folder (or file), so that a later call with more piles reuses it
+                tag = Path(pile).parent.name if Path(pile).name == "pile.npz" else Path(pile).stem
+                run = out / f"{scene}_{tag}_{name}"
+                jobs.append((str(run), scene_text(scene, pile, a.cycles, kv)))
+                keys.append((scene, k, name))
+        keys_all = keys
     with ProcessPoolExecutor(a.workers) as ex:
         res = dict(ex.map(run_one, jobs))
-    eta = {key: np.array([e for c, e, _ in res[j[0]]]) for key, j in zip(keys, jobs)}
-    cpu = {key: sum(x for c, _, x in res[j[0]] if c > 0) for key, j in zip(keys, jobs)}
+    series = dict(given)
+    series.update({key: res[j[0]] for key, j in zip(keys, jobs)})
+    # a pile counts only where every setting has all its cycles (the reference may still be running)
+    done = {k for s, k, _ in keys_all
+            if all(len(series[(s, k, name)]) == a.cycles + 1 for name, _ in settings)}
+    if len(done) < len(piles):
+        print(f"# {len(piles) - len(done)} of {len(piles)} piles left out: a setting has not reached "
+              f"cycle {a.cycles} yet", file=sys.stderr)
+    keys = [key for key in keys_all if key[1] in done]
+    jobs = [(str(key), None) for key in keys]
+    res = {str(key): series[key] for key in keys}
+    eta = {key: np.array([e for c, e, _ in series[key]]) for key in keys}
+    cpu = {key: sum(x for c, _, x in series[key] if c > 0) for key in keys}
     ref = settings[0][0]
     summary, lines = [], []
     per_cycle = []
     for scene in dict.fromkeys(s for s, _ in piles):
         ks = sorted({k for s, k, _ in keys if s == scene})
+        if not ks:
+            continue
         for name, kv in settings:
             e = np.array([eta[(scene, k, name)][-1] for k in ks])
             r = np.array([eta[(scene, k, ref)][-1] for k in ks])
