@@ -206,3 +206,27 @@ def test_too_large_factor_names_the_key(small):
     # t_c/5 limit; the error names the key to lower
     with pytest.raises(NumericalError, match="void_dt_factor"):
         _cycle(small, void_dt_factor=20.0)
+
+
+def test_drag_law_rates():
+    # "mass": every particle at 1/drag_time on both; "uniform": gamma =
+    # m_grain / drag_time on every particle (LAMMPS fix viscous): a void of
+    # 0.2 m_grain at 5 / drag_time, a grain at 1 / drag_time, no torque
+    with pytest.raises(InputError, match="drag_law"):
+        FT.FreezeThawConfig.from_table({"drag_law": "stokes"})
+    mg = 1e-6
+    m = np.array([mg, 0.2 * mg, 0.5 * mg])
+    cfg = FT.FreezeThawConfig(drag_time=1e-3)
+    assert np.array_equal(FT.void_phase_drag(cfg, m, mg), np.full(3, 1e3))
+    u = FT.void_phase_drag(replace(cfg, drag_law="uniform"), m, mg)
+    assert u.shape == (3, 2) and np.allclose(u[:, 0], [1e3, 5e3, 2e3], rtol=1e-14) and not u[:, 1].any()
+
+
+def test_drag_law_uniform_takes_effect(small, reference):
+    # the peer's drag damps the voids (mass floor 0.2) five times harder: a
+    # different trajectory, the same grains, and a valid end state
+    st, info, row = _cycle(small, drag_law="uniform")
+    st0, info0, row0 = reference
+    assert not np.array_equal(st.pos, st0.pos)
+    assert st.n == N_SMALL and sorted(st.id) == sorted(small[1].id)
+    assert 0.4 < row["eta_bulk"] < 0.7 and info["rise_mm"] > 0

@@ -233,6 +233,31 @@ def test_drag_and_bond_and_kind_gravity():
     assert st2.pos[1, 2] == 0.0 and st2.pos[0, 2] == pytest.approx(-0.5 * 9.81 * st2.time**2, rel=1e-6)
 
 
+def test_drag_split_translation_rotation():
+    # Reference: with (N, 2) drag, F = -c m v and M = -c_r I w separately:
+    # v(t) = v0 exp(-c t) and w(t) = w0 exp(-c_r t); c_r = 0 leaves the spin
+    # untouched (LAMMPS fix viscous). An (N, 2) array with equal columns is
+    # the (N,) array bit for bit.
+    def run(drag):
+        st = State.spheres([[0, 0, 0], [5 * D, 0, 0]], D / 2, RHO, vel=[[0.1, 0, 0], [0, 0.1, 0]])
+        st.omega[:] = [[0, 0, 30.0], [0, 0, 30.0]]
+        p = Params.make(container=FREE, dt=1e-6, skin=0.15 * D, mu=0.0, gravity=[[0, 0, 0]], drag=drag)
+        Engine(st, p).run(2000)
+        return st
+
+    c = 50.0
+    st = run(np.array([[c, 0.0], [c, 2 * c]]))
+    t = st.time
+    assert st.vel[0, 0] == pytest.approx(0.1 * math.exp(-c * t), rel=1e-5)
+    assert st.omega[0, 2] == 30.0                      # no rotational drag: exactly kept
+    assert st.vel[1, 1] == pytest.approx(0.1 * math.exp(-c * t), rel=1e-5)
+    assert st.omega[1, 2] == pytest.approx(30.0 * math.exp(-2 * c * t), rel=1e-5)
+    a, b = run(np.array([c, 2 * c])), run(np.array([[c, c], [2 * c, 2 * c]]))
+    assert np.array_equal(a.vel, b.vel) and np.array_equal(a.omega, b.omega) and np.array_equal(a.pos, b.pos)
+    with pytest.raises(InputError, match="drag has shape"):
+        run(np.zeros((2, 3)))
+
+
 def test_history_survives_list_rebuilds():
     # Reference: the same motion with a list rebuilt almost every step (tiny
     # skin) and rarely (large skin): the shear histories carried across

@@ -68,6 +68,8 @@ def run_one(start: str, k: int, dump: Path, args) -> Path:
     cmd = [sys.executable, "-m", "ftlab", "sim", "run", str(HERE / "peer_scene.toml"), "--out", str(run),
            "--quiet", "--set", f'freeze_thaw.pile="{pile.resolve()}"', "--set", f"freeze_thaw.cycles={args.cycles}",
            "--set", f'name="peer_{start}_j{k}"']
+    for kv in args.set or ():
+        cmd += ["--set", kv]
     if (run / "cycles.csv").exists():
         cmd.append("--resume")
     print(" ".join(cmd), flush=True)
@@ -150,6 +152,8 @@ def main() -> int:
     ap.add_argument("--cycles", type=int, default=10)
     ap.add_argument("--jitter", type=float, default=1e-9, help="jitter of the start positions, d (default 1e-9)")
     ap.add_argument("--only", choices=("loose", "dense"), help="run one start only (two processes, one each)")
+    ap.add_argument("--set", action="append", metavar="KEY=V",
+                    help="a scene key for every run (ftlab sim run --set), e.g. freeze_thaw.drag_law='\"uniform\"'")
     ap.add_argument("--table-only", action="store_true")
     ap.add_argument("--markdown", action="store_true", help="print the envelope as a markdown table")
     a = ap.parse_args()

@@ -70,12 +70,13 @@ def _kick_drift(first, drift, kick, dt, use_drag, use_fluid, pos, vel, omega, fo
                 torque[i, 1] = 0.0
                 torque[i, 2] = 0.0
                 if use_drag:
-                    cd = drag[i]
-                    if cd != 0.0:
+                    cd = drag[i, 0]
+                    cr = drag[i, 1]
+                    if cd != 0.0 or cr != 0.0:
                         for c_ in range(3):
                             c = np.uint64(c_)
                             force[i, c] -= cd * mi * vel[i, c]
-                            torque[i, c] -= cd * inertia[i] * omega[i, c]
+                            torque[i, c] -= cr * inertia[i] * omega[i, c]
             if use_fluid:
                 _fluid_drag(lo, hi, vel, omega, radius, kind, fluid, force, torque)
             for b_ in range(nb):

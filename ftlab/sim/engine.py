@@ -182,12 +182,14 @@ class Engine:
                                      f"shorter than 2 x (2 r_max + skin) = {cut:.4g} m")
         if p.drag is not None:
             d = np.asarray(p.drag, np.float64)
-            if d.shape != (n,):
-                raise InputError(f"engine params: drag has shape {d.shape}, expected ({n},)")
+            if d.shape == (n,):
+                d = np.repeat(d[:, None], 2, axis=1)  # the same rate on translation and rotation
+            if d.shape != (n, 2):
+                raise InputError(f"engine params: drag has shape {d.shape}, expected ({n},) or ({n}, 2)")
             drag = np.array(d, np.float64)  # writable copy: one compiled signature
             self._use_drag = bool((d != 0).any())
         else:
-            drag = np.zeros(1)
+            drag = np.zeros((1, 2))
             self._use_drag = False
         if p.fluid is not None:
             fluid = np.array(p.fluid, np.float64)

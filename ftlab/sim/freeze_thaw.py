@@ -88,6 +88,7 @@ class FreezeThawConfig(FromTable):
     ramp_chunk: int = 50                # time steps between radius (and rest length) updates
     drag_time: float = 1e-3             # s; viscous drag F = -m v / drag_time on all particles while voids exist (0 = off)
     thaw_drag: bool = True              # keep the drag on during the thaw ramp
+    drag_law: str = "mass"              # "mass": F = -m v / drag_time, M = -I w / drag_time on every particle; "uniform": F = -(m_grain / drag_time) v on every particle, no torque (LAMMPS fix viscous, the peer's)
     settle_drag_time: float = 0.0       # s; drag on the grains while they settle after the thaw (water), 0 = none
     settle_ke: float = 1e-4             # static when KE per grain < settle_ke m g d (measured trade: docs/speed_accuracy.md)
     settle_chunk: int = 5000            # time steps between static checks
@@ -145,6 +146,8 @@ class FreezeThawConfig(FromTable):
         if not 0.0 < self.water_expansion < 0.2:
             bad("water_expansion", f"is {self.water_expansion}; expected a volume fraction in (0, 0.2) "
                 "(water expands by about 0.09 on freezing)")
+        if self.drag_law not in DRAG_LAWS:
+            bad("drag_law", f"is {self.drag_law!r}; expected one of " + ", ".join(map(repr, DRAG_LAWS)))
         if self.void_growth not in VOID_GROWTH:
             bad("void_growth", f"is {self.void_growth!r}; expected one of " + ", ".join(map(repr, VOID_GROWTH)))
         if self.voids_per_grain < 0:
@@ -158,9 +161,28 @@ class FreezeThawConfig(FromTable):
 
 
 VOID_GROWTH = ("dilation", "water", "pore")
+DRAG_LAWS = ("mass", "uniform")
 # keys added after runs were made: a resumed run's scene.toml that lacks them
 # holds their defaults (see _same_but_cycles)
-_NEW_KEYS = ("water_expansion", "void_growth", "void_void_contact", "voids_per_grain")
+_NEW_KEYS = ("water_expansion", "void_growth", "void_void_contact", "voids_per_grain", "drag_law")
+
+
+def void_phase_drag(cfg, mass, m_grain):
+    """Per-particle drag rates (1/s) of the void phase (`Params.drag`).
+
+    ``drag_law = "mass"``: every particle at 1/drag_time on translation and
+    rotation, F = -m v / drag_time, M = -I w / drag_time (an (N,) array).
+    ``"uniform"``: one coefficient gamma = m_grain / drag_time on every
+    particle, F = -gamma v, and no torque, which is LAMMPS's
+    ``fix viscous gamma`` (the freeze-thaw peer's drag): a particle of mass m
+    is damped at the rate m_grain / (m drag_time), so a void at the mass
+    floor 0.2 m_grain five times faster than a grain ((N, 2) array:
+    translation, rotation).
+    """
+    c = 1.0 / cfg.drag_time
+    if cfg.drag_law == "mass":
+        return np.full(len(mass), c)
+    return np.column_stack([c * m_grain / np.asarray(mass, np.float64), np.zeros(len(mass))])
 
 
 # ----------------------------------------------------------------- ice accounting
@@ -402,7 +424,7 @@ def run_cycle(state, scene, cfg, *, threads=None):
     both.step, both.time = st.step, st.time
     vg = float(mw.sum() / mi.sum()) if cfg.void_weight else 0.0
     drag_c = 1.0 / cfg.drag_time if cfg.drag_time > 0 else 0.0
-    drag = np.full(both.n, drag_c) if drag_c > 0 else None
+    drag = void_phase_drag(cfg, both.mass, mg) if drag_c > 0 else None
     pv = void_params(scene, cfg, drag=drag, void_gravity=vg)
     fv = cfg.void_dt_factor
     eng = _engine(both, pv, fv, "void_dt_factor", threads)

@@ -111,7 +111,9 @@ class Params:
         do not are left out of the neighbour list altogether (voids of one
         ice network are held by bonds, not contacts), and out of the
         time-step limit.
-    drag : (N,) 1/s viscous drag per particle, F = -c m v, M = -c I w (None: off).
+    drag : (N,) 1/s viscous drag per particle, F = -c m v, M = -c I w (None: off);
+        or (N, 2): column 0 the translational rate c (F = -c m v), column 1
+        the rotational one c_r (M = -c_r I w).
     fluid : (K, 3) per-kind water drag (`ftlab.sim.water`: columns F_LIN =
         3 pi mu f_h, F_RE = rho_w / mu, F_ROT = 8 pi mu), F = -F_LIN d v (1 +
         0.15 Re^0.687) (Schiller–Naumann; Newton's C_d = 0.44 beyond Re =
