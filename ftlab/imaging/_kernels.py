@@ -93,3 +93,43 @@ def first_edges(resp, start, stop, step, tau, method, rows, curv, width, peak):
         curv[c] = k
         width[c] = w
         peak[c] = resp[i, c]
+
+
+@numba.njit(cache=True)
+def window_edges(resp, lo, hi, tau, kappa, method, rows, curv, width, peak):
+    """Per column c, within rows ``lo[c] <= i < hi[c]`` (skipped where
+    ``lo[c] < 0``): the local maxima of the response above ``tau``; the first
+    of them, from the top, whose value is at least ``kappa`` times the largest
+    one, refined to sub-pixel. A weaker maximum above it (the blurred flank of
+    a neighbouring column's grain) is passed over. Writes ``rows`` (NaN if
+    none), ``curv``, ``width`` and ``peak`` as :func:`first_edges`."""
+    n, m = resp.shape
+    for c in range(m):
+        rows[c] = np.nan
+        curv[c] = np.nan
+        width[c] = np.nan
+        peak[c] = np.nan
+        a = lo[c]
+        b = hi[c]
+        if a < 0:
+            continue
+        if a < 1:
+            a = 1
+        if b > n - 1:
+            b = n - 1
+        best = -np.inf
+        for i in range(a, b):
+            v = resp[i, c]
+            if v > tau and v >= resp[i - 1, c] and v >= resp[i + 1, c] and v > best:
+                best = v
+        if best == -np.inf:
+            continue
+        for i in range(a, b):
+            v = resp[i, c]
+            if v > tau and v >= resp[i - 1, c] and v >= resp[i + 1, c] and v >= kappa * best:
+                r, k, w = _refine(resp, i, c, method)
+                rows[c] = r
+                curv[c] = k
+                width[c] = w
+                peak[c] = v
+                break

@@ -122,21 +122,6 @@ def _run(resp, start, stop, step, tau, method):
     return rows, curv, width, peak
 
 
-def _robust(v, floor, upper_only=False):
-    """Columns to keep: finite and within 4 MAD-sigmas (+ floor px) of the
-    median; with ``upper_only`` only rows *above* (smaller than) the bulk are
-    rejected (a deep valley of the bed surface is real, an edge far above it
-    is a false detection)."""
-    ok = np.isfinite(v)
-    if ok.sum() < 3:
-        return ok
-    med = np.median(v[ok])
-    mad = 1.4826 * np.median(np.abs(v[ok] - med))
-    dev = (med - v) if upper_only else np.abs(v - med)
-    with np.errstate(invalid="ignore"):
-        return ok & (dev <= 4.0 * mad + floor)
-
-
 def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions = DetectOptions()) -> dict:
     """Measure ``grain_row_px`` and ``water_row_px`` in one grey frame.
 
@@ -217,6 +202,7 @@ class _Bed:
     y_clean: int | None  # last clear-water row above it
     g_p: int | None  # the darkness cue's bed top
     p_top: float
+    walk_capped: bool = False  # the texture went on above the bed top as far as the coarse walk looks
 
 
 @dataclass
@@ -254,11 +240,13 @@ def _profiles(img, geom, opts) -> _Profiles:
 
 
 # ---------------- bed: coarse --------------------------------------------------
-def _texture_top(pr: _Profiles, g: _Marks):
-    """Bed top from the texture profile (the bed is the only textured region)."""
+def _texture_top(pr: _Profiles):
+    """Bed top from the texture profile (the bed is the only textured region):
+    (half-texture row, last clear row above it, whether the walk up to that
+    clear row was cut short)."""
     Ss, n = pr.Ss, pr.Ss.size
     if not pr.s_bed > 1.5 * pr.s_clear + 0.002 * float(np.max(pr.Ps)):
-        return None, None
+        return None, None, False
     low = Ss < pr.s_clear + 0.5 * (pr.s_bed - pr.s_clear)
     g_c = None
     for y in range(n - 1, 3, -1):
@@ -266,15 +254,14 @@ def _texture_top(pr: _Profiles, g: _Marks):
             g_c = y + 1
             break
     if g_c is None or g_c >= n - 2:
-        return None, None
+        return None, None, False
     th15 = pr.s_clear + 0.15 * (pr.s_bed - pr.s_clear)
     y_clean = g_c
     lim_walk = max(g_c - int(0.08 * n) - 4, 0)
     while y_clean > lim_walk and Ss[y_clean] >= th15:
         y_clean -= 1
-    if y_clean == lim_walk and Ss[y_clean] >= th15:
-        g.notes.append("textured_water")  # texture goes on far above the bed top
-    return g_c, y_clean
+    # texture goes on far above the bed top: in the water, or the bed's own top grains (_bed_fine tells)
+    return g_c, y_clean, bool(y_clean == lim_walk and Ss[y_clean] >= th15)
 
 
 def _darkness_top(pr: _Profiles):
@@ -291,7 +278,7 @@ def _darkness_top(pr: _Profiles):
 
 
 def _bed_coarse(pr: _Profiles, g: _Marks) -> _Bed:
-    g_c, y_clean = _texture_top(pr, g)
+    g_c, y_clean, capped = _texture_top(pr)
     g_p = _darkness_top(pr)
     n = pr.Ps.size
     tol = max(10, 0.03 * n)
@@ -311,7 +298,7 @@ def _bed_coarse(pr: _Profiles, g: _Marks) -> _Bed:
         p_w = p_bed + 0.85 * (float(np.median(pr.Ps[max(g_p - int(0.1 * n), 0):max(g_p - 3, 1)])) - p_bed)
         while y_clean > 0 and pr.Ps[y_clean] < p_w:
             y_clean -= 1
-    return _Bed(g_c, y_clean, g_p, float(np.max(pr.Ps)))
+    return _Bed(g_c, y_clean, g_p, float(np.max(pr.Ps)), capped)
 
 
 # ---------------- meniscus: coarse ---------------------------------------------
@@ -361,22 +348,71 @@ def _noise_stats(resp):
     return sd, min(max(rho_v2, -0.9), 0.95), tau
 
 
+def _water_level(sm, rows):
+    """Water level per column from the clear rows ``rows`` of the smoothed
+    window: the 75th percentile over the rows (a grain standing into them in a
+    few rows does not move it), then a running median over a quarter of the
+    width (a grain covering a column's rows does not either; the light varies
+    slowly across the tube)."""
+    from scipy.ndimage import median_filter
+
+    W = np.percentile(sm[rows], 75, axis=0)
+    k = max(3, (W.size // 4) | 1)
+    return median_filter(W, size=k, mode="nearest")
+
+
+def _silhouette_tops(sm, W, contrast, noise_sd):
+    """Per column, the first row of the bed's silhouette in the window ``sm``.
+
+    A pixel belongs to a silhouette when it is darker than the column's water
+    level by a third of the bed's contrast (and by 5 noise sigmas); the bed is
+    the silhouette connected (8-neighbours) to the window's bottom rows, which
+    lie inside the bed. A grain standing high above its neighbours is part of
+    it (it rests on them: in projection it touches them); a bubble, a droplet
+    or a speck in the water is not.
+
+    Returns ``tops`` (the topmost bed row of each column, NaN where there is
+    none) and ``run_tops`` (the top of the bed's run that reaches up from the
+    window's bottom, once the bed's holes are filled: water enclosed by grains,
+    a bead's bright centre, a gap you see through between grains; a thin
+    object that only touches the bed, a crack or a fibre, leaves water open to
+    the clear water above between it and the bed)."""
+    import cv2
+
+    thr = W * (1.0 - contrast / 3.0)
+    thr = np.minimum(thr, W - 5.0 * noise_sd)
+    mask = (sm < thr[None, :]).astype(np.uint8)
+    _, lab = cv2.connectedComponents(mask, connectivity=8)
+    bottom = np.unique(lab[-3:])
+    bed = np.isin(lab, bottom[bottom > 0])
+    has = bed.any(axis=0)
+    tops = np.where(has, np.argmax(bed, axis=0).astype(np.float64), np.nan)
+    _, wl = cv2.connectedComponents((~bed).astype(np.uint8), connectivity=4)
+    top_w = np.unique(wl[0])
+    filled = ~np.isin(wl, top_w[top_w > 0])
+    # from the bottom up, the first row that is open water: the run above it reaches the bottom
+    rev = ~filled[::-1]
+    open_any = rev.any(axis=0)
+    run_tops = np.where(open_any, filled.shape[0] - np.argmax(rev, axis=0), 0).astype(np.float64)
+    run_tops[~has] = np.nan
+    return tops, run_tops
+
+
 def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Marks):
-    """Per column, the first darkening edge coming down from the water."""
+    """Per column, the top of the bed's silhouette: the darkening edge where
+    the column enters the silhouette connected to the bed (see
+    :func:`_silhouette_tops`), located as the first strong peak of the
+    darkening derivative around that row."""
+    from ftlab.imaging import _kernels as K
+
     if bed.g_c is None:
         g.flags.append("no_bed_interface")
         return
     H = img.shape[0]
-    ytop, P, n = pr.ytop, pr.P, pr.Ps.size
-    if bed.g_p is not None and bed.p_top > 0:
-        # water (or ice) just above the bed against the brightest rows (air): cloudy ice is dim
-        wl = float(np.median(pr.Ps[max(bed.y_clean - int(0.08 * n), 0):max(bed.y_clean - 3, 1)]))
-        if wl / bed.p_top < opts.cloudy_ratio:
-            g.flags.append("cloudy_ice")
+    ytop, P = pr.ytop, pr.P
     g_abs, yc_abs = bed.g_c + ytop, bed.y_clean + ytop
-    r0 = max(yc_abs - max(8, g_abs - yc_abs), ytop + 2)
-    if men.a_c is not None:
-        r0 = max(r0, men.a_c + ytop + 4)
+    # the window starts in the clear water above the bed and never reaches into the meniscus band
+    top_lim = max(men.a_c + ytop + 4 if men.a_c is not None else ytop + 1, ytop + 1)
     r1 = min(g_abs + max(4 * (g_abs - yc_abs), int(0.06 * H)) + 12, pr.ybot - 1)
     xl = float(geom.col("inner_left", g_abs)) + opts.wall_margin_px
     xr = float(geom.col("inner_right", g_abs)) - opts.wall_margin_px
@@ -385,40 +421,87 @@ def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Mar
     b_lvl = float(np.median(P[-pr.nb:]))
     contrast = (w_lvl - b_lvl) / max(w_lvl, 1e-9)
     out["grain_contrast"] = contrast
-    napr = min(12, r0 - max(r0 - 12, ytop + 1))
-    resp, _ = _deriv(img, r0 - napr, r1, x0, x1, opts.smooth_px, -1.0)
-    resp = resp[:, ::opts.col_step]
-    sd, rho_v2, tau_h = _noise_stats(resp[:napr]) if napr > 1 else (1e-12, 0.0, 1.0)
+    # rows of the edge's rise above and below the silhouette's first row (the third-contrast level lies
+    # within a pixel of the edge on a step; the blur and the smoothing spread the edge's peak below it)
+    s_tot = math.hypot(opts.smooth_px, 1.5)
+    a_up, b_dn = 3, 3 + int(math.ceil(2.0 * s_tot))
+    clear_need = 12 + a_up  # clear rows wanted above the highest grain (noise, clutter, water level)
+    r0 = max(yc_abs - max(8, g_abs - yc_abs) - 12, top_lim)
+    for _ in range(3):
+        resp, sm = _deriv(img, r0, r1, x0, x1, opts.smooth_px, -1.0)
+        resp, sm = resp[:, ::opts.col_step], sm[:, ::opts.col_step]
+        n_w = max(min(yc_abs - 2 - r0, 24), 3)  # rows above the coarse cues' clear-water row
+        W = _water_level(sm, slice(0, n_w))
+        nsd = 1.4826 * float(np.median(np.abs(sm[:n_w] - W[None, :]))) + 1e-12
+        tops, run_tops = _silhouette_tops(sm, W, max(contrast, 0.0), nsd)
+        env = float(np.nanmin(tops)) if np.isfinite(tops).any() else float("nan")
+        if not (np.isfinite(env) and env < clear_need and r0 > top_lim):
+            break
+        r0 = max(top_lim, r0 - int(clear_need - env) - 16)  # a grain stands higher: open the window upwards
+    if not np.isfinite(env):
+        g.flags.append("no_bed_interface")
+        if bed.walk_capped:
+            g.notes.append("textured_water")
+        return
+    env_i = int(env)
+    if env_i < 2:
+        # the bed's silhouette reaches the top of the window: no clear water between the bed and the meniscus
+        g.flags.append("no_clear_water")
+    # clear water just above the highest grain: noise statistics, water level, clutter
+    c_lo, c_hi = max(env_i - a_up - 12, 0), max(env_i - a_up, 0)
+    if c_hi - c_lo >= 3:
+        W = _water_level(sm, slice(c_lo, c_hi))
+        nsd = 1.4826 * float(np.median(np.abs(sm[c_lo:c_hi] - W[None, :]))) + 1e-12
+        tops, run_tops = _silhouette_tops(sm, W, max(contrast, 0.0), nsd)
+    noise = resp[c_lo:c_hi]
+    sd, rho_v2, tau_h = _noise_stats(noise) if noise.shape[0] > 1 else (1e-12, 0.0, 1.0)
     tau = max(opts.edge_frac * (w_lvl - b_lvl), opts.noise_k * sd)
-    rows, curv, width, peak = _run(resp, napr, resp.shape[0], 1, tau, method=SUBPIXEL[opts.subpixel])
-    # clutter in the clear water just above the window (specks, frost, droplets): the share of columns with
-    # an edge there says how often such an edge also sits on the bed's top, where no test can tell it apart
-    out["grain_clutter_frac"] = float((resp[:napr] > tau).any(axis=0).mean()) if napr > 1 else NAN
-    if out["grain_clutter_frac"] > opts.max_clutter_frac:
+    # clutter in the clear water above the bed (specks, frost, droplets, a band): the share of columns with an
+    # edge there says how often such an edge also sits on the bed's top, where no test can tell it apart
+    clutter = float((noise > tau).any(axis=0).mean()) if noise.shape[0] > 1 else NAN
+    out["grain_clutter_frac"] = clutter
+    if clutter > opts.max_clutter_frac:
         g.flags.append("cluttered")
-    ok = _robust(rows, floor=2.0, upper_only=True)
-    early_cols = np.isfinite(rows) & ~ok
-    early = float(early_cols.mean()) if ok.size else 0.0
-    if early_cols.any() and ok.sum() >= 3:
-        # a speck, droplet or bubble above the bed hid the bed's edge in these columns: look again below it,
-        # from the lowest row the robust test rejects, so the mean keeps the whole width
-        lim = float(np.min(rows[ok]))
-        sub = np.flatnonzero(early_cols)
-        r2, c2, w2, p2 = _run(resp[:, sub], int(max(napr, math.floor(lim))), resp.shape[0], 1, tau,
-                              method=SUBPIXEL[opts.subpixel])
-        rows[sub], curv[sub], width[sub] = r2, c2, w2
-        ok = _robust(rows, floor=2.0, upper_only=True)
-    frac = float(ok.mean()) if ok.size else 0.0
-    out["grain_cols_frac"] = frac
+    if clutter > opts.occluded_frac:
+        g.flags.append("occluded")  # something in front of the bed over much of the width
+    if float(np.median(W)) / max(bed.p_top, 1e-12) < opts.cloudy_ratio:
+        g.flags.append("cloudy_ice")  # the water (or ice) just above the bed against the brightest rows (air)
+    bed.y_clean = min(bed.y_clean, r0 + c_hi - ytop)  # for the clarity checks: above the highest grain
+    if bed.walk_capped:
+        # the coarse texture went on above the bed's half-texture row: texture in the water, unless it was the
+        # bed's own top grains (then the rows above the highest grain are clear)
+        ss = pr.Ss[max(r0 + c_lo - ytop, 0):max(r0 + c_hi - ytop, 1)]
+        if not ss.size or float(np.max(ss)) >= pr.s_clear + 0.15 * (pr.s_bed - pr.s_clear):
+            g.notes.append("textured_water")
+    # a column whose top stands far above the others (4 MAD + 2 px) and is not joined to the bed below it by
+    # silhouette (a crack, a fibre, a bubble touching the bed) is read where the bed's run from below begins
+    fin = np.isfinite(tops)
+    early_cols = np.zeros(tops.shape, bool)
+    if fin.sum() >= 3:
+        med = float(np.median(tops[fin]))
+        mad = 1.4826 * float(np.median(np.abs(tops[fin] - med)))
+        with np.errstate(invalid="ignore"):
+            early_cols = fin & (med - tops > 4.0 * mad + 2.0) & (run_tops > tops + 1.0)
+        tops = np.where(early_cols, run_tops, tops)
+    early = float(early_cols.mean()) if early_cols.size else 0.0
     if early > opts.occluded_frac:
-        # edges well above the bed in many columns: something in front of the bed (debris, a crack, a bubble)
-        g.flags.append("occluded")
+        g.flags.append("occluded")  # edges well above the bed in many columns: something in front of it
     elif early > 0.05:
         g.notes.append("textured_water")
+    m = resp.shape[1]
+    lo = np.where(np.isfinite(tops), np.nan_to_num(tops) - a_up, -1).astype(np.int64)
+    hi = np.where(np.isfinite(tops), np.nan_to_num(tops) + b_dn + 1, -1).astype(np.int64)
+    rows, curv, width, peak = (np.empty(m) for _ in range(4))
+    K.window_edges(np.ascontiguousarray(resp, dtype=np.float64), lo, hi, float(tau), 0.5, SUBPIXEL[opts.subpixel],
+                   rows, curv, width, peak)
+    rows[~(curv < 0)] = np.nan  # a peak cut by the window (no curvature) is not an edge we can locate
+    ok = np.isfinite(rows)
+    frac = float(ok.mean()) if ok.size else 0.0
+    out["grain_cols_frac"] = frac
     if ok.sum() < 3:
         g.flags.append("no_bed_interface")
     else:
-        r = rows[ok] + (r0 - napr)
+        r = rows[ok] + r0
         out["grain_row_px"] = float(r.mean())
         out["grain_roughness_px"] = float(r.std())
         # 3-point peak offset 0.5 (a - d) / curv: its noise is sd sqrt(2 (1 - rho_2)) / (2 |curv|) per column;
@@ -434,11 +517,16 @@ def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Mar
         wmed = float(np.nanmedian(width[ok])) if np.isfinite(width[ok]).any() else NAN
         if wmed > opts.max_edge_sigma_px:
             g.flags.append("blurred")
-        # the edge found must be the top of the bed: a few rows below it the frame is as dark as the bed,
-        # not back to the water's level (a dark band in front of the bed: debris, a crack, a bubble row)
-        rb = int(round(out["grain_row_px"])) - ytop
-        below = P[min(rb + 4, P.size - 1):min(rb + 12, P.size)]
-        if below.size and float(np.median(below)) - b_lvl > 0.75 * (w_lvl - b_lvl):
+        # the edge found must be the top of the bed: a few rows below each column's edge the frame is as dark as
+        # the bed, not back to the water's level (a dark band in front of the bed: debris, a crack, a bubble row)
+        cols = np.flatnonzero(ok)
+        below = []
+        for j in cols:
+            k0 = int(round(rows[j])) + 4
+            seg = sm[k0:k0 + 8, j]
+            if seg.size:
+                below.append((float(seg.mean()) - b_lvl * W[j] / max(w_lvl, 1e-9)) / max(W[j] * contrast, 1e-9))
+        if below and float(np.median(below)) > 0.75:
             g.flags.append("occluded")
     if frac < opts.min_cols_frac and "no_bed_interface" not in g.flags:
         g.flags.append("few_columns")
