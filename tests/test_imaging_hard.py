@@ -290,3 +290,78 @@ def test_first_peak_of_a_band_with_no_edge_of_that_sign():
     q = np.array([0.0, 1.0, 3.0, 2.0, 5.0, 4.0])
     assert _first_peak(q, 0, 6, 1) == 2
     assert _first_peak(q, 0, 6, -1) == 4
+
+
+# ---------------------------------------------------------------- rough bed tops
+def _window_edges_np(resp, lo, hi, tau, kappa):
+    """Plain twin of _kernels.window_edges (parabola refinement): per column, the first local maximum above
+    tau within [lo, hi) whose value is at least kappa times the largest such maximum."""
+    n, m = resp.shape
+    out = np.full(m, np.nan)
+    for c in range(m):
+        if lo[c] < 0:
+            continue
+        ii = [i for i in range(max(lo[c], 1), min(hi[c], n - 1))
+              if resp[i, c] > tau and resp[i, c] >= resp[i - 1, c] and resp[i, c] >= resp[i + 1, c]]
+        if not ii:
+            continue
+        best = max(resp[i, c] for i in ii)
+        i = next(i for i in ii if resp[i, c] >= kappa * best)
+        a, b, d = resp[i - 1, c], resp[i, c], resp[i + 1, c]
+        out[c] = i + np.clip(0.5 * (a - d) / (a - 2 * b + d), -0.5, 0.5)
+    return out
+
+
+def test_window_edges_passes_a_weak_flank_for_the_column_s_own_edge():
+    # constructed responses: Gaussian peaks (sigma 1 row) at known sub-pixel rows; the log-parabola of the
+    # kernel is exact for a Gaussian, so the rows come back to 1e-6 (the far peak adds < 1e-3 of overlap)
+    from ftlab.imaging import _kernels as K
+
+    y = np.arange(24.0)[:, None]
+    g = lambda c, a: a * np.exp(-0.5 * (y - c) ** 2)  # noqa: E731
+    resp = np.hstack([g(5.2, 0.3) + g(11.3, 1.0),  # weak flank above a strong edge: the edge
+                      g(5.2, 0.6) + g(11.3, 1.0),  # a peak over half the strongest: it is the first edge
+                      g(5.2, 1.0),  # skipped column (lo = -1)
+                      0.01 * g(11.3, 1.0)])  # nothing above tau
+    lo, hi = np.array([1, 1, -1, 1]), np.array([20, 20, 20, 20])
+    rows, curv, width, peak = (np.empty(4) for _ in range(4))
+    K.window_edges(resp, lo, hi, 0.05, 0.5, 1, rows, curv, width, peak)
+    assert rows[0] == pytest.approx(11.3, abs=1e-3)
+    assert rows[1] == pytest.approx(5.2, abs=1e-3)
+    assert np.isnan(rows[2]) and np.isnan(rows[3])
+    assert width[0] == pytest.approx(1.0, abs=1e-3)  # the Gaussian's sigma, from the same three samples
+    # against the plain twin on random responses (parabola refinement, method 0)
+    rng = np.random.default_rng(3)
+    r = rng.standard_normal((40, 60)).cumsum(axis=0) * 0.1 + rng.uniform(0, 1, (40, 60))
+    lo = rng.integers(-1, 20, 60)
+    hi = lo + rng.integers(2, 25, 60)
+    K.window_edges(r, lo, hi, 0.3, 0.5, 0, *(a := [np.empty(60) for _ in range(4)]))
+    np.testing.assert_allclose(a[0], _window_edges_np(r, lo, hi, 0.3, 0.5), rtol=0, atol=1e-12)
+
+
+def test_grains_standing_on_the_bed_are_read_not_rejected():
+    # three beads set on the 2-D bed's top, each resting on it (its centre 0.9 r above the local top, so its
+    # silhouette overlaps the bed's): they stand a bead diameter above their neighbours, are part of the
+    # drawn truth (the renderer's own top profile), and move the mean by ~0.6 px; the detector must follow
+    # them within the 0.3 px budget and call nothing texture in the water (the texture is the bed's own)
+    from ftlab.imaging import _synth_kernels as SK
+
+    cfg = synth.SceneConfig(image_size=SIZE, mm_per_px=MPP, noise=0.01, blur_px=0.8)
+    scene = synth.make_scene(cfg, seed=8, max_rise_px=2)
+    rb = 0.5 * cfg.bead_mm / MPP
+    prof = SK.bead_top_profile(scene.bead_x, scene.bead_y, scene.bead_r, SIZE[0])
+    for u in (-0.5, 0.1, 0.6):
+        xc = scene.xa0 + u * scene.r_in
+        top = float(np.min(prof[int(xc - rb):int(xc + rb) + 1]))
+        scene.bead_x = np.append(scene.bead_x, xc)
+        scene.bead_y = np.append(scene.bead_y, top - 0.9 * rb)
+        scene.bead_r = np.append(scene.bead_r, rb)
+    plain = synth.make_scene(cfg, seed=8, max_rise_px=2)
+    img, tr = synth.render_frame(scene, rng=np.random.default_rng(0))
+    _, tr0 = synth.render_frame(plain, rng=np.random.default_rng(0))
+    assert tr0["grain_row_px"] - tr["grain_row_px"] > 0.4  # the standing beads matter at this tolerance
+    g = decode(img)[0]
+    m = measure_interfaces(g, detect_tube(g))
+    assert m["grain_ok"], m["grain_flag"]
+    assert "textured_water" not in m["grain_note"]
+    assert m["grain_row_px"] == pytest.approx(tr["grain_row_px"], abs=0.3)

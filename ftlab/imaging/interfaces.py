@@ -83,7 +83,6 @@ class DetectOptions:
 
 
 NAN = float("nan")
-_DEBUG = False
 
 
 def _smooth1(v, n=5):
@@ -503,8 +502,6 @@ def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Mar
         g.flags.append("no_bed_interface")
     else:
         r = rows[ok] + r0
-        if _DEBUG:
-            out["_cols"] = (np.arange(x0, x1)[::opts.col_step][ok], r, tops[ok] + r0)
         out["grain_row_px"] = float(r.mean())
         out["grain_roughness_px"] = float(r.std())
         # 3-point peak offset 0.5 (a - d) / curv: its noise is sd sqrt(2 (1 - rho_2)) / (2 |curv|) per column;
