@@ -365,3 +365,53 @@ def test_grains_standing_on_the_bed_are_read_not_rejected():
     assert m["grain_ok"], m["grain_flag"]
     assert "textured_water" not in m["grain_note"]
     assert m["grain_row_px"] == pytest.approx(tr["grain_row_px"], abs=0.3)
+
+
+def _pile_frames(repo_dir, tmp, bead_px, blurs, monkeypatch):
+    """The DEM-settled pile of tests/data/camera (400 grains of 1 mm in an 8 mm tube) through the virtual
+    camera at beads `bead_px` across, one frame per blur; with each frame the renderer's drawn top profile
+    (its truth, independent of the detector)."""
+    from ftlab.imaging import _synth_kernels as SK
+    from ftlab.imaging.render_run import render_run
+    from ftlab.sim.io import save_snapshot
+    from ftlab.sim.state import State
+
+    run = tmp / "run"
+    (run / "snapshots").mkdir(parents=True)
+    (run / "scene.toml").write_text('[container]\nkind = "cylinder"\ndiameter = 0.008\n')
+    pos = np.loadtxt(repo_dir / "tests" / "data" / "camera" / "pile_8mm_pos.csv", delimiter=",", skiprows=1)
+    save_snapshot(run / "snapshots" / "cycle_000.npz", State.spheres(pos, 0.5e-3, 2500.0))
+    cap = []
+    orig = synth.render_frame
+
+    def keep_profile(scene, *a, **k):
+        img, tr = orig(scene, *a, **k)
+        bx, by = synth._to_image(scene.cfg, scene.bead_x, scene.bead_y, (0.0, 0.0))
+        cap.append((img, tr, SK.bead_top_profile(bx, by, scene.bead_r, scene.cfg.image_size[0])))
+        return img, tr
+
+    monkeypatch.setattr(synth, "render_frame", keep_profile)
+    out = []
+    for blur in blurs:
+        cap.clear()
+        render_run(run, tmp / f"frames_{blur}", mm_per_px=1.0 / bead_px, frames_per_cycle=1, noise=0.015,
+                   blur_px=blur, seed=1)
+        out.append(cap[0])
+    return out
+
+
+def test_small_blurred_grains_on_a_3d_bed_are_read_not_rejected(repo_dir, tmp_path, monkeypatch):
+    # beads 8 px across on the DEM pile, blur 0.5-1.5 px: a lone grain standing at the wall is lighter than a
+    # third of the bed's (many-grain) contrast once blurred; it must join the bed's silhouette (not be read
+    # as clutter in the water: `cluttered`, a false reject) and the mean over the columns the detector reads
+    # must match the drawn profile's mean over the same columns within the 0.3 px budget (the silhouette
+    # search at one third of the contrast read these frames +0.4 / +0.8 px low at blur 1.0 / 1.5)
+    from ftlab.imaging.interfaces import DetectOptions
+
+    margin = DetectOptions().wall_margin_px
+    for img, tr, prof in _pile_frames(repo_dir, tmp_path, 8, (0.5, 1.0, 1.5), monkeypatch):
+        g = decode(img)[0]
+        m = measure_interfaces(g, detect_tube(g))
+        assert m["grain_ok"], m["grain_flag"]
+        cols = np.arange(int(math.floor(tr["inner_left_px"] + margin)) + 1, int(math.ceil(tr["inner_right_px"] - margin)))
+        assert m["grain_row_px"] == pytest.approx(float(prof[cols].mean()), abs=0.3)

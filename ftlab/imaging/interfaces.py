@@ -69,6 +69,8 @@ class DetectOptions:
     cloudy_ratio: float = 0.75  #: flag ice when water level / air level is below this
     max_saturated_frac: float = 0.02  #: flag an interface when more of its band than this sits at the frame's top value (clipped)
     max_edge_sigma_px: float = 4.0  #: flag an edge blurred wider than this
+    silhouette_frac: float = 1.0 / 3.0  #: a column's silhouette top: darker than the water by this share of the bed contrast
+    join_frac: float = 0.15  #: ... and the bed's silhouette joins pixels darker than the water by this share (a lone small grain)
     roi_rows: tuple[int, int] | None = None  #: restrict the search to these rows
 
     def __post_init__(self):
@@ -361,32 +363,47 @@ def _water_level(sm, rows):
     return median_filter(W, size=k, mode="nearest")
 
 
-def _silhouette_tops(sm, W, contrast, noise_sd):
+def _silhouette_tops(sm, W, contrast, noise_sd, frac=1.0 / 3.0, join_frac=0.15, reach=3):
     """Per column, the first row of the bed's silhouette in the window ``sm``.
 
     A pixel belongs to a silhouette when it is darker than the column's water
-    level by a third of the bed's contrast (and by 5 noise sigmas); the bed is
-    the silhouette connected (8-neighbours) to the window's bottom rows, which
-    lie inside the bed. A grain standing high above its neighbours is part of
-    it (it rests on them: in projection it touches them); a bubble, a droplet
-    or a speck in the water is not.
+    level by ``join_frac`` of the bed's contrast (and by 5 noise sigmas); the
+    bed is the silhouette connected (8-neighbours) to the window's bottom
+    rows, which lie inside the bed. A grain standing high above its
+    neighbours is part of it (it rests on them: in projection it touches
+    them); a bubble, a droplet or a speck in the water is not. The bed's
+    contrast is that of many grains seen one behind another: a lone small
+    grain standing on the bed, blurred, can stay lighter than a third of it,
+    so the joining level is low. A column's top is where it first reaches
+    ``frac`` of the contrast within ``reach`` rows below its first bed pixel
+    (the level the window around the edge is placed on), else that first
+    pixel (a grain that never gets darker).
 
-    Returns ``tops`` (the topmost bed row of each column, NaN where there is
-    none) and ``run_tops`` (the top of the bed's run that reaches up from the
+    Returns ``tops`` (the top of each column, NaN where there is none),
+    ``run_tops`` (the top of the bed's run that reaches up from the
     window's bottom, once the bed's holes are filled: water enclosed by grains,
     a bead's bright centre, a gap you see through between grains; a thin
     object that only touches the bed, a crack or a fibre, leaves water open to
-    the clear water above between it and the bed)."""
+    the clear water above between it and the bed), ``firsts`` (each
+    column's first bed pixel, where the clear water ends) and ``deep`` (its
+    first bed pixel at the ``frac`` level, wherever it lies)."""
     import cv2
 
-    thr = W * (1.0 - contrast / 3.0)
-    thr = np.minimum(thr, W - 5.0 * noise_sd)
-    mask = (sm < thr[None, :]).astype(np.uint8)
+    cap = W - 5.0 * noise_sd
+    thr = np.minimum(W * (1.0 - frac * contrast), cap)
+    thr_j = np.minimum(W * (1.0 - min(join_frac, frac) * contrast), cap)
+    mask = (sm < thr_j[None, :]).astype(np.uint8)
     _, lab = cv2.connectedComponents(mask, connectivity=8)
     bottom = np.unique(lab[-3:])
     bed = np.isin(lab, bottom[bottom > 0])
     has = bed.any(axis=0)
-    tops = np.where(has, np.argmax(bed, axis=0).astype(np.float64), np.nan)
+    first = np.argmax(bed, axis=0)
+    strong = sm < thr[None, :]
+    cols, n = np.arange(sm.shape[1]), sm.shape[0]
+    off = np.zeros(sm.shape[1], np.int64)
+    for k in range(reach, -1, -1):  # the nearest strong row within `reach` rows below the first bed row
+        off = np.where(strong[np.minimum(first + k, n - 1), cols], k, off)
+    tops = np.where(has, np.minimum(first + off, n - 1), np.nan).astype(np.float64)
     _, wl = cv2.connectedComponents((~bed).astype(np.uint8), connectivity=4)
     top_w = np.unique(wl[0])
     filled = ~np.isin(wl, top_w[top_w > 0])
@@ -395,7 +412,9 @@ def _silhouette_tops(sm, W, contrast, noise_sd):
     open_any = rev.any(axis=0)
     run_tops = np.where(open_any, filled.shape[0] - np.argmax(rev, axis=0), 0).astype(np.float64)
     run_tops[~has] = np.nan
-    return tops, run_tops
+    bs = bed & strong
+    deep = np.where(bs.any(axis=0), np.argmax(bs, axis=0), np.nan).astype(np.float64)
+    return tops, run_tops, np.where(has, first, np.nan).astype(np.float64), deep
 
 
 def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Marks):
@@ -433,8 +452,8 @@ def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Mar
         n_w = max(min(yc_abs - 2 - r0, 24), 3)  # rows above the coarse cues' clear-water row
         W = _water_level(sm, slice(0, n_w))
         nsd = 1.4826 * float(np.median(np.abs(sm[:n_w] - W[None, :]))) + 1e-12
-        tops, run_tops = _silhouette_tops(sm, W, max(contrast, 0.0), nsd)
-        env = float(np.nanmin(tops)) if np.isfinite(tops).any() else float("nan")
+        tops, run_tops, firsts, deep = _silhouette_tops(sm, W, max(contrast, 0.0), nsd, opts.silhouette_frac, opts.join_frac)
+        env = float(np.nanmin(firsts)) if np.isfinite(firsts).any() else float("nan")
         if not (np.isfinite(env) and env < clear_need and r0 > top_lim):
             break
         r0 = max(top_lim, r0 - int(clear_need - env) - 16)  # a grain stands higher: open the window upwards
@@ -452,7 +471,7 @@ def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Mar
     if c_hi - c_lo >= 3:
         W = _water_level(sm, slice(c_lo, c_hi))
         nsd = 1.4826 * float(np.median(np.abs(sm[c_lo:c_hi] - W[None, :]))) + 1e-12
-        tops, run_tops = _silhouette_tops(sm, W, max(contrast, 0.0), nsd)
+        tops, run_tops, firsts, deep = _silhouette_tops(sm, W, max(contrast, 0.0), nsd, opts.silhouette_frac, opts.join_frac)
     noise = resp[c_lo:c_hi]
     sd, rho_v2, tau_h = _noise_stats(noise) if noise.shape[0] > 1 else (1e-12, 0.0, 1.0)
     tau = max(opts.edge_frac * (w_lvl - b_lvl), opts.noise_k * sd)
@@ -495,6 +514,17 @@ def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Mar
     K.window_edges(np.ascontiguousarray(resp, dtype=np.float64), lo, hi, float(tau), 0.5, SUBPIXEL[opts.subpixel],
                    rows, curv, width, peak)
     rows[~(curv < 0)] = np.nan  # a peak cut by the window (no curvature) is not an edge we can locate
+    # a column whose first bed pixel was only at the joining level (a lone faint grain, or a notch the blur of
+    # its neighbours darkens) and no edge around it: the edge where the column reaches the silhouette level
+    redo = ~np.isfinite(rows) & np.isfinite(tops) & np.isfinite(deep) & (deep > tops) & ~early_cols
+    if redo.any():
+        lo2 = np.where(redo, np.nan_to_num(deep) - a_up, -1).astype(np.int64)
+        hi2 = np.where(redo, np.nan_to_num(deep) + b_dn + 1, -1).astype(np.int64)
+        r2, c2, w2, p2 = (np.empty(m) for _ in range(4))
+        K.window_edges(np.ascontiguousarray(resp, dtype=np.float64), lo2, hi2, float(tau), 0.5,
+                       SUBPIXEL[opts.subpixel], r2, c2, w2, p2)
+        use = redo & (c2 < 0) & np.isfinite(r2)
+        rows, curv, width, peak = (np.where(use, b, a) for a, b in ((rows, r2), (curv, c2), (width, w2), (peak, p2)))
     ok = np.isfinite(rows)
     frac = float(ok.mean()) if ok.size else 0.0
     out["grain_cols_frac"] = frac
