@@ -415,3 +415,51 @@ def test_small_blurred_grains_on_a_3d_bed_are_read_not_rejected(repo_dir, tmp_pa
         assert m["grain_ok"], m["grain_flag"]
         cols = np.arange(int(math.floor(tr["inner_left_px"] + margin)) + 1, int(math.ceil(tr["inner_right_px"] - margin)))
         assert m["grain_row_px"] == pytest.approx(float(prof[cols].mean()), abs=0.3)
+
+
+def test_bedtop_tables_interpolate_as_stated():
+    # the correction's pieces against hand computation from the tables themselves: a wall column at a table
+    # node of distance has that node's depth (in d, times d px), summed over the columns and divided by all
+    # the inner columns; the edge term at a table node is the node's value, and with no blur the mean over
+    # the blurs; the inner columns are the integers strictly inside the edges, the kept ones more than the
+    # margin inside (those the detector reads)
+    from ftlab.imaging import _bedtop_table as T
+    from ftlab.imaging.bedtop import edge_term, inner_columns, top_correction, wall_term
+
+    d = T.BEAD_PX[2]
+    s = np.array([T.WALL_S_D[1], T.WALL_S_D[4]]) * d
+    assert wall_term(d, 100, s) == pytest.approx((T.WALL_DEPTH_D[1] + T.WALL_DEPTH_D[4]) * d / 100, rel=1e-12)
+    assert edge_term(d, T.BLUR_PX[1]) == pytest.approx(T.EDGE_PX[2][1], rel=1e-12)
+    assert edge_term(d, None) == pytest.approx(np.mean(T.EDGE_PX[2]), rel=1e-12)
+    assert top_correction(d, T.BLUR_PX[1], 100, 98, s) == pytest.approx(wall_term(d, 100, s) - T.EDGE_PX[2][1])
+    allc, kept, ws = inner_columns(10.5, 20.2, 3.0)
+    assert list(allc) == list(range(11, 21)) and list(kept) == list(range(14, 18))
+    np.testing.assert_allclose(ws, [0.5, 1.5, 2.5, 2.2, 1.2, 0.2], atol=1e-12)
+
+
+@pytest.mark.parametrize("bead_px", [8, 16])
+def test_grain_top_is_the_bed_top_over_the_whole_width(repo_dir, tmp_path, monkeypatch, bead_px):
+    # the DEM pile seen from azimuth 0 (the bedtop tables come from its views at 30-150 degrees, not this
+    # one): grain_row_px (the columns more than 3 px from the walls) reads 0.5-1.4 px above the definition
+    # (the mean over every inner column, the renderer's grain_row_px); grain_top_px, given the bead size and
+    # the blur track_tube measures at the wall, within the 0.3 px budget. Beads 30 px across are still
+    # outside it at this view (-0.5 px, docs/imaging.md)
+    from ftlab.imaging.interfaces import DetectOptions
+
+    for img, tr, _ in _pile_frames(repo_dir, tmp_path, bead_px, (0.5, 1.5), monkeypatch):
+        g = decode(img)[0]
+        geo = detect_tube(g)
+        _, info = track_tube(g, geo)
+        m = measure_interfaces(g, geo, DetectOptions(bead_px=float(bead_px)), blur_px=info["blur_px"])
+        assert m["grain_ok"], m["grain_flag"]
+        assert tr["grain_row_px"] - m["grain_row_px"] > 0.2  # the correction is needed
+        assert m["grain_top_px"] == pytest.approx(tr["grain_row_px"], abs=0.3)
+    assert np.isnan(measure_interfaces(g, geo)["grain_top_px"])  # no bead size, no correction
+
+
+def test_bead_px_must_be_positive():
+    from ftlab.errors import InputError
+    from ftlab.imaging.interfaces import DetectOptions
+
+    with pytest.raises(InputError, match="bead_px"):
+        DetectOptions(bead_px=0.0)

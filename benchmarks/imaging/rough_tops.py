@@ -13,7 +13,11 @@ detector's `grain_row_px` against the drawn truth:
 * offset (kept columns): against the same mean over the columns the
   detector reads (the inner width less `wall_margin_px` at each wall), i.e.
   the silhouette estimate alone; the difference of the two is what the
-  columns next to the walls, which the detector does not read, hold.
+  columns next to the walls, which the detector does not read, hold;
+* `grain_top_px` (definition): the corrected top (`ftlab.imaging.bedtop`,
+  given the bead size in px and the blur `track_tube` measures at the wall
+  edge) against the definition. Its tables come from other views of the same
+  pile (`bedtop_calibration.py`, azimuths 30-150 degrees); this is azimuth 0.
 
 Positive offsets: the estimate lies below the truth (rows grow downwards).
 
@@ -36,7 +40,7 @@ import ftlab.imaging.synth as S
 from ftlab.imaging import _synth_kernels as SK
 from ftlab.imaging.interfaces import DetectOptions, measure_interfaces
 from ftlab.imaging.io import decode
-from ftlab.imaging.tube import detect_tube
+from ftlab.imaging.tube import detect_tube, track_tube
 
 REPO = Path(__file__).resolve().parents[2]
 PILE = REPO / "tests" / "data" / "camera" / "pile_8mm_pos.csv"
@@ -49,13 +53,16 @@ def _kept_truth(prof, tr, margin):
     return float(prof[cols].mean())
 
 
-def _measure(frames, margin):
+def _measure(frames, margin, bead_px):
     geo, rows = None, []
+    opts = DetectOptions(bead_px=float(bead_px))
     for img, tr, prof in frames:
         g = decode(img)[0]
         geo = geo or detect_tube(g)
-        m = measure_interfaces(g, geo)
-        rows.append(dict(err_def=m["grain_row_px"] - tr["grain_row_px"],
+        _, info = track_tube(g, geo)  # the blur measured at the wall edge, as `images process` does
+        m = measure_interfaces(g, geo, opts, blur_px=info["blur_px"])
+        rows.append(dict(err_def=m["grain_row_px"] - tr["grain_row_px"], err_top=m["grain_top_px"] - tr["grain_row_px"],
+                         blur_meas=info["blur_px"],
                          err_kept=m["grain_row_px"] - _kept_truth(prof, tr, margin),
                          rough=tr["grain_roughness_px"], ok=m["grain_ok"], flag=m["grain_flag"]))
     return pd.DataFrame(rows)
@@ -117,20 +124,22 @@ def main(argv=None):
             for px in [int(v) for v in args.beads.split(",")]:
                 for blur in [float(v) for v in args.blurs.split(",")]:
                     frames = synth_bed(cap, px, blur) if bed.startswith("2") else dem_bed(cap, px, blur, Path(tmp))
-                    df = _measure(frames, margin)
+                    df = _measure(frames, margin, px)
                     res.append(dict(bed=bed, bead_px=px, blur_px=blur, roughness_d=df.rough.mean() / px,
                                     offset_def_px=df.err_def.mean(), offset_kept_px=df.err_kept.mean(),
+                                    offset_top_px=df.err_top.mean(), blur_meas_px=df.blur_meas.mean(),
                                     spread_px=df.err_def.std(), rejected=f"{(~df.ok).sum()}/{len(df)}",
                                     flags=";".join(sorted(set(";".join(df.flag).split(";")) - {""})) or "none"))
                     print(res[-1], file=sys.stderr, flush=True)
     t = pd.DataFrame(res)
     if args.out:
         t.to_csv(args.out, index=False, float_format="%.3f")
-    print("| bed | beads px | blur px | roughness (d) | offset, definition px | offset, kept columns px | spread px | rejected |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| bed | beads px | blur px (measured) | roughness (d) | grain_row_px − definition | grain_row_px − kept columns "
+          "| grain_top_px − definition | spread px | rejected |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in t.itertuples():
-        print(f"| {r.bed} | {r.bead_px} | {r.blur_px:.1f} | {r.roughness_d:.2f} | {r.offset_def_px:+.2f} | "
-              f"{r.offset_kept_px:+.2f} | {r.spread_px:.3f} | {r.rejected} |")
+        print(f"| {r.bed} | {r.bead_px} | {r.blur_px:.1f} ({r.blur_meas_px:.2f}) | {r.roughness_d:.2f} | {r.offset_def_px:+.2f} | "
+              f"{r.offset_kept_px:+.2f} | {r.offset_top_px:+.2f} | {r.spread_px:.3f} | {r.rejected} |")
 
 
 if __name__ == "__main__":

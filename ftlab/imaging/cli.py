@@ -41,6 +41,9 @@ def register(subparsers) -> None:
     q.add_argument("--subpixel", choices=("gauss", "parabola", "centroid"), default="gauss",
                    help="sub-pixel edge estimator (docs/imaging.md compares them)")
     q.add_argument("--smooth-px", type=float, default=1.0, help="Gaussian smoothing (px) before the derivative")
+    q.add_argument("--bead-px", type=float,
+                   help="bead diameter (px): also report grain_top_px, the bed top over the whole inner width with "
+                        "the wall columns and the edge bias corrected (docs/imaging.md, 'Rough bed tops')")
     q.add_argument("--roi-rows", type=int, nargs=2, metavar=("TOP", "BOTTOM"),
                    help="search only these rows (default: the whole frame)")
     q.add_argument("--no-track", action="store_true",
@@ -138,7 +141,7 @@ def _process(args) -> int:
                             inner_cols=args.inner_cols, axis_col=args.axis_col,
                             vertical_scale=args.vertical_scale, h_grain0_mm=args.h_grain0_mm,
                             h_water0_mm=args.h_water0_mm, col_step=args.col_step, subpixel=args.subpixel,
-                            smooth_px=args.smooth_px, roi_rows=tuple(args.roi_rows) if args.roi_rows else None,
+                            smooth_px=args.smooth_px, bead_px=args.bead_px, roi_rows=tuple(args.roi_rows) if args.roi_rows else None,
                             workers=args.workers, progress=not args.quiet, track=not args.no_track)
     for w in caught:
         print(f"ftlab: warning: {w.message}", file=sys.stderr)

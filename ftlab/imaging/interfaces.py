@@ -72,6 +72,7 @@ class DetectOptions:
     silhouette_frac: float = 1.0 / 3.0  #: a column's silhouette top: darker than the water by this share of the bed contrast
     join_frac: float = 0.15  #: ... and the bed's silhouette joins pixels darker than the water by this share (a lone small grain)
     roi_rows: tuple[int, int] | None = None  #: restrict the search to these rows
+    bead_px: float | None = None  #: bead diameter (px); when given, ``grain_top_px`` (ftlab.imaging.bedtop) is reported
 
     def __post_init__(self):
         from ftlab.errors import InputError
@@ -80,6 +81,8 @@ class DetectOptions:
             raise InputError(f"subpixel={self.subpixel!r}: expected one of {', '.join(SUBPIXEL)}")
         if self.col_step < 1:
             raise InputError(f"col_step={self.col_step}: expected >= 1")
+        if self.bead_px is not None and not (math.isfinite(self.bead_px) and self.bead_px > 0):
+            raise InputError(f"bead_px={self.bead_px}: expected a bead diameter in px > 0")
         if self.roi_rows is not None and not (len(self.roi_rows) == 2 and 0 <= self.roi_rows[0] < self.roi_rows[1]):
             raise InputError(f"roi_rows={tuple(self.roi_rows)}: expected (top, bottom) rows with 0 <= top < bottom")
 
@@ -124,7 +127,8 @@ def _run(resp, start, stop, step, tau, method):
     return rows, curv, width, peak
 
 
-def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions = DetectOptions()) -> dict:
+def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions = DetectOptions(),
+                       blur_px: float | None = None) -> dict:
     """Measure ``grain_row_px`` and ``water_row_px`` in one grey frame.
 
     Parameters
@@ -135,6 +139,9 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
         From :func:`ftlab.imaging.tube.detect_tube` or ``manual_tube`` (or
         :func:`ftlab.imaging.tube.track_tube` for this frame).
     opts : DetectOptions
+    blur_px : float, optional
+        The frame's optical blur (px; :func:`ftlab.imaging.tube.track_tube`
+        measures it at the wall edge), for ``grain_top_px``.
 
     Returns
     -------
@@ -143,7 +150,10 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
         ``grain_cols_frac``, ``grain_contrast``, ``grain_ok``, ``grain_flag``,
         ``grain_note``, ``water_row_px``, ``water_err_px``, ``water_curvature``,
         ``water_contact_left_px``, ``water_contact_right_px``, ``water_contrast``,
-        ``water_ok``, ``water_flag``, ``water_note``, ``axis_col_px``. A flagged
+        ``water_ok``, ``water_flag``, ``water_note``, ``axis_col_px``,
+        ``grain_top_px`` (with ``opts.bead_px``: the bed top over the whole
+        inner width, wall columns included, edge bias removed; see
+        :mod:`ftlab.imaging.bedtop`; NaN without it). A flagged
         interface (the value cannot be trusted) keeps its estimate where one
         exists (NaN where none) with ``*_ok`` False and the reasons,
         ';'-separated, in ``*_flag``; ``*_note`` says what made the frame hard
@@ -152,7 +162,8 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
     img = np.asarray(img, dtype=np.float32)
     out = dict(grain_row_px=NAN, grain_roughness_px=NAN, grain_err_px=NAN, grain_cols_frac=0.0,
                grain_contrast=NAN, water_row_px=NAN, water_err_px=NAN, water_curvature=NAN,
-               water_contact_left_px=NAN, water_contact_right_px=NAN, water_contrast=NAN, axis_col_px=NAN)
+               water_contact_left_px=NAN, water_contact_right_px=NAN, water_contrast=NAN, axis_col_px=NAN,
+               grain_top_px=NAN)
     g = _Marks()
     w = _Marks()
     pr = _profiles(img, geom, opts)
@@ -164,6 +175,13 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
         _contact_lines(img, geom, opts, pr, men, tau, out)
     _clarity(pr, bed, men, opts, g)
     _saturation(img, pr, opts, out, g, w)
+    if opts.bead_px is not None and np.isfinite(out["grain_row_px"]):
+        from ftlab.imaging.bedtop import inner_columns, top_correction
+
+        y = out["grain_row_px"]
+        allc, kept, wall_s = inner_columns(float(geom.col("inner_left", y)), float(geom.col("inner_right", y)),
+                                           opts.wall_margin_px)
+        out["grain_top_px"] = y + top_correction(opts.bead_px, blur_px, allc.size, kept.size, wall_s)
     for key, m in (("grain", g), ("water", w)):
         flags = list(dict.fromkeys(m.flags))
         out[f"{key}_ok"] = not flags

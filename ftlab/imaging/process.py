@@ -36,7 +36,8 @@ COLUMNS = ["frame", "file", "time_s", "grain_row_px", "water_row_px", "h_grain_m
            "grain_roughness_px", "grain_err_px", "grain_cols_frac", "grain_contrast",
            "water_err_px", "water_curvature", "water_contact_left_px", "water_contact_right_px",
            "water_contrast", "axis_col_px", "grain_note", "water_note",
-           "tube_tracked", "tube_shift_px", "tube_tilt_deg", "blur_px", "grain_err_mm", "water_err_mm", "grain_clutter_frac"]
+           "tube_tracked", "tube_shift_px", "tube_tilt_deg", "blur_px", "grain_err_mm", "water_err_mm", "grain_clutter_frac",
+           "grain_top_px"]
 
 
 def _worker(args):
@@ -52,7 +53,7 @@ def _worker(args):
             geom, info = track_tube(img, geom)
         else:
             info = dict(tube_tracked=False, tube_shift_px=0.0, tube_tilt_deg=geom.tilt_deg, blur_px=float("nan"))
-        return {**measure_interfaces(img, geom, opts), **info}, ""
+        return {**measure_interfaces(img, geom, opts, blur_px=info["blur_px"]), **info}, ""
     except (ValueError, IndexError, ArithmeticError, np.linalg.LinAlgError) as exc:
         # one odd frame must not stop the series: it becomes a flagged row
         return None, f"detector error: {type(exc).__name__}: {exc}"
