@@ -411,9 +411,11 @@ def _silhouette_tops(sm, W, contrast, noise_sd, frac=1.0 / 3.0, join_frac=0.15, 
     thr = np.minimum(W * (1.0 - frac * contrast), cap)
     thr_j = np.minimum(W * (1.0 - min(join_frac, frac) * contrast), cap)
     mask = (sm < thr_j[None, :]).astype(np.uint8)
-    _, lab = cv2.connectedComponents(mask, connectivity=8)
-    bottom = np.unique(lab[-3:])
-    bed = np.isin(lab, bottom[bottom > 0])
+    n_lab, lab = cv2.connectedComponents(mask, connectivity=8)
+    pick = np.zeros(n_lab, bool)
+    pick[lab[-3:].ravel()] = True  # the components in the bottom rows (label 0: the background)
+    pick[0] = False
+    bed = pick[lab]
     has = bed.any(axis=0)
     first = np.argmax(bed, axis=0)
     strong = sm < thr[None, :]
@@ -422,9 +424,11 @@ def _silhouette_tops(sm, W, contrast, noise_sd, frac=1.0 / 3.0, join_frac=0.15, 
     for k in range(reach, -1, -1):  # the nearest strong row within `reach` rows below the first bed row
         off = np.where(strong[np.minimum(first + k, n - 1), cols], k, off)
     tops = np.where(has, np.minimum(first + off, n - 1), np.nan).astype(np.float64)
-    _, wl = cv2.connectedComponents((~bed).astype(np.uint8), connectivity=4)
-    top_w = np.unique(wl[0])
-    filled = ~np.isin(wl, top_w[top_w > 0])
+    n_w, wl = cv2.connectedComponents((~bed).astype(np.uint8), connectivity=4)
+    open_w = np.zeros(n_w, bool)
+    open_w[wl[0]] = True  # water components reaching the window's top row
+    open_w[0] = False
+    filled = ~open_w[wl]
     # from the bottom up, the first row that is open water: the run above it reaches the bottom
     rev = ~filled[::-1]
     open_any = rev.any(axis=0)
@@ -568,13 +572,15 @@ def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Mar
         # the edge found must be the top of the bed: a few rows below each column's edge the frame is as dark as
         # the bed, not back to the water's level (a dark band in front of the bed: debris, a crack, a bubble row)
         cols = np.flatnonzero(ok)
-        below = []
-        for j in cols:
-            k0 = int(round(rows[j])) + 4
-            seg = sm[k0:k0 + 8, j]
-            if seg.size:
-                below.append((float(seg.mean()) - b_lvl * W[j] / max(w_lvl, 1e-9)) / max(W[j] * contrast, 1e-9))
-        if below and float(np.median(below)) > 0.75:
+        k = np.rint(rows[cols]).astype(np.int64)[:, None] + 4 + np.arange(8)[None, :]  # rows 4-11 below the edge
+        inside = k < sm.shape[0]
+        vals = np.where(inside, sm[np.minimum(k, sm.shape[0] - 1), cols[:, None]], 0.0)
+        cnt = inside.sum(axis=1)
+        has_seg = cnt > 0
+        seg_mean = vals.sum(axis=1)[has_seg] / cnt[has_seg]
+        Wc = W[cols[has_seg]]
+        below = (seg_mean - b_lvl * Wc / max(w_lvl, 1e-9)) / np.maximum(Wc * contrast, 1e-9)
+        if below.size and float(np.median(below)) > 0.75:
             g.flags.append("occluded")
     if frac < opts.min_cols_frac and "no_bed_interface" not in g.flags:
         g.flags.append("few_columns")
