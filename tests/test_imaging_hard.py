@@ -290,3 +290,176 @@ def test_first_peak_of_a_band_with_no_edge_of_that_sign():
     q = np.array([0.0, 1.0, 3.0, 2.0, 5.0, 4.0])
     assert _first_peak(q, 0, 6, 1) == 2
     assert _first_peak(q, 0, 6, -1) == 4
+
+
+# ---------------------------------------------------------------- rough bed tops
+def _window_edges_np(resp, lo, hi, tau, kappa):
+    """Plain twin of _kernels.window_edges (parabola refinement): per column, the first local maximum above
+    tau within [lo, hi) whose value is at least kappa times the largest such maximum."""
+    n, m = resp.shape
+    out = np.full(m, np.nan)
+    for c in range(m):
+        if lo[c] < 0:
+            continue
+        ii = [i for i in range(max(lo[c], 1), min(hi[c], n - 1))
+              if resp[i, c] > tau and resp[i, c] >= resp[i - 1, c] and resp[i, c] >= resp[i + 1, c]]
+        if not ii:
+            continue
+        best = max(resp[i, c] for i in ii)
+        i = next(i for i in ii if resp[i, c] >= kappa * best)
+        a, b, d = resp[i - 1, c], resp[i, c], resp[i + 1, c]
+        out[c] = i + np.clip(0.5 * (a - d) / (a - 2 * b + d), -0.5, 0.5)
+    return out
+
+
+def test_window_edges_passes_a_weak_flank_for_the_column_s_own_edge():
+    # constructed responses: Gaussian peaks (sigma 1 row) at known sub-pixel rows; the log-parabola of the
+    # kernel is exact for a Gaussian, so the rows come back to 1e-6 (the far peak adds < 1e-3 of overlap)
+    from ftlab.imaging import _kernels as K
+
+    y = np.arange(24.0)[:, None]
+    g = lambda c, a: a * np.exp(-0.5 * (y - c) ** 2)  # noqa: E731
+    resp = np.hstack([g(5.2, 0.3) + g(11.3, 1.0),  # weak flank above a strong edge: the edge
+                      g(5.2, 0.6) + g(11.3, 1.0),  # a peak over half the strongest: it is the first edge
+                      g(5.2, 1.0),  # skipped column (lo = -1)
+                      0.01 * g(11.3, 1.0)])  # nothing above tau
+    lo, hi = np.array([1, 1, -1, 1]), np.array([20, 20, 20, 20])
+    rows, curv, width, peak = (np.empty(4) for _ in range(4))
+    K.window_edges(resp, lo, hi, 0.05, 0.5, 1, rows, curv, width, peak)
+    assert rows[0] == pytest.approx(11.3, abs=1e-3)
+    assert rows[1] == pytest.approx(5.2, abs=1e-3)
+    assert np.isnan(rows[2]) and np.isnan(rows[3])
+    assert width[0] == pytest.approx(1.0, abs=1e-3)  # the Gaussian's sigma, from the same three samples
+    # against the plain twin on random responses (parabola refinement, method 0)
+    rng = np.random.default_rng(3)
+    r = rng.standard_normal((40, 60)).cumsum(axis=0) * 0.1 + rng.uniform(0, 1, (40, 60))
+    lo = rng.integers(-1, 20, 60)
+    hi = lo + rng.integers(2, 25, 60)
+    K.window_edges(r, lo, hi, 0.3, 0.5, 0, *(a := [np.empty(60) for _ in range(4)]))
+    np.testing.assert_allclose(a[0], _window_edges_np(r, lo, hi, 0.3, 0.5), rtol=0, atol=1e-12)
+
+
+def test_grains_standing_on_the_bed_are_read_not_rejected():
+    # three beads set on the 2-D bed's top, each resting on it (its centre 0.9 r above the local top, so its
+    # silhouette overlaps the bed's): they stand a bead diameter above their neighbours, are part of the
+    # drawn truth (the renderer's own top profile), and move the mean by ~0.6 px; the detector must follow
+    # them within the 0.3 px budget and call nothing texture in the water (the texture is the bed's own)
+    from ftlab.imaging import _synth_kernels as SK
+
+    cfg = synth.SceneConfig(image_size=SIZE, mm_per_px=MPP, noise=0.01, blur_px=0.8)
+    scene = synth.make_scene(cfg, seed=8, max_rise_px=2)
+    rb = 0.5 * cfg.bead_mm / MPP
+    prof = SK.bead_top_profile(scene.bead_x, scene.bead_y, scene.bead_r, SIZE[0])
+    for u in (-0.5, 0.1, 0.6):
+        xc = scene.xa0 + u * scene.r_in
+        top = float(np.min(prof[int(xc - rb):int(xc + rb) + 1]))
+        scene.bead_x = np.append(scene.bead_x, xc)
+        scene.bead_y = np.append(scene.bead_y, top - 0.9 * rb)
+        scene.bead_r = np.append(scene.bead_r, rb)
+    plain = synth.make_scene(cfg, seed=8, max_rise_px=2)
+    img, tr = synth.render_frame(scene, rng=np.random.default_rng(0))
+    _, tr0 = synth.render_frame(plain, rng=np.random.default_rng(0))
+    assert tr0["grain_row_px"] - tr["grain_row_px"] > 0.4  # the standing beads matter at this tolerance
+    g = decode(img)[0]
+    m = measure_interfaces(g, detect_tube(g))
+    assert m["grain_ok"], m["grain_flag"]
+    assert "textured_water" not in m["grain_note"]
+    assert m["grain_row_px"] == pytest.approx(tr["grain_row_px"], abs=0.3)
+
+
+def _pile_frames(repo_dir, tmp, bead_px, blurs, monkeypatch):
+    """The DEM-settled pile of tests/data/camera (400 grains of 1 mm in an 8 mm tube) through the virtual
+    camera at beads `bead_px` across, one frame per blur; with each frame the renderer's drawn top profile
+    (its truth, independent of the detector)."""
+    from ftlab.imaging import _synth_kernels as SK
+    from ftlab.imaging.render_run import render_run
+    from ftlab.sim.io import save_snapshot
+    from ftlab.sim.state import State
+
+    run = tmp / "run"
+    (run / "snapshots").mkdir(parents=True)
+    (run / "scene.toml").write_text('[container]\nkind = "cylinder"\ndiameter = 0.008\n')
+    pos = np.loadtxt(repo_dir / "tests" / "data" / "camera" / "pile_8mm_pos.csv", delimiter=",", skiprows=1)
+    save_snapshot(run / "snapshots" / "cycle_000.npz", State.spheres(pos, 0.5e-3, 2500.0))
+    cap = []
+    orig = synth.render_frame
+
+    def keep_profile(scene, *a, **k):
+        img, tr = orig(scene, *a, **k)
+        bx, by = synth._to_image(scene.cfg, scene.bead_x, scene.bead_y, (0.0, 0.0))
+        cap.append((img, tr, SK.bead_top_profile(bx, by, scene.bead_r, scene.cfg.image_size[0])))
+        return img, tr
+
+    monkeypatch.setattr(synth, "render_frame", keep_profile)
+    out = []
+    for blur in blurs:
+        cap.clear()
+        render_run(run, tmp / f"frames_{blur}", mm_per_px=1.0 / bead_px, frames_per_cycle=1, noise=0.015,
+                   blur_px=blur, seed=1)
+        out.append(cap[0])
+    return out
+
+
+def test_small_blurred_grains_on_a_3d_bed_are_read_not_rejected(repo_dir, tmp_path, monkeypatch):
+    # beads 8 px across on the DEM pile, blur 0.5-1.5 px: a lone grain standing at the wall is lighter than a
+    # third of the bed's (many-grain) contrast once blurred; it must join the bed's silhouette (not be read
+    # as clutter in the water: `cluttered`, a false reject) and the mean over the columns the detector reads
+    # must match the drawn profile's mean over the same columns within the 0.3 px budget (the silhouette
+    # search at one third of the contrast read these frames +0.4 / +0.8 px low at blur 1.0 / 1.5)
+    from ftlab.imaging.interfaces import DetectOptions
+
+    margin = DetectOptions().wall_margin_px
+    for img, tr, prof in _pile_frames(repo_dir, tmp_path, 8, (0.5, 1.0, 1.5), monkeypatch):
+        g = decode(img)[0]
+        m = measure_interfaces(g, detect_tube(g))
+        assert m["grain_ok"], m["grain_flag"]
+        cols = np.arange(int(math.floor(tr["inner_left_px"] + margin)) + 1, int(math.ceil(tr["inner_right_px"] - margin)))
+        assert m["grain_row_px"] == pytest.approx(float(prof[cols].mean()), abs=0.3)
+
+
+def test_bedtop_tables_interpolate_as_stated():
+    # the correction's pieces against hand computation from the tables themselves: a wall column at a table
+    # node of distance has that node's depth (in d, times d px), summed over the columns and divided by all
+    # the inner columns; the edge term at a table node is the node's value, and with no blur the mean over
+    # the blurs; the inner columns are the integers strictly inside the edges, the kept ones more than the
+    # margin inside (those the detector reads)
+    from ftlab.imaging import _bedtop_table as T
+    from ftlab.imaging.bedtop import edge_term, inner_columns, top_correction, wall_term
+
+    d = T.BEAD_PX[2]
+    s = np.array([T.WALL_S_D[1], T.WALL_S_D[4]]) * d
+    assert wall_term(d, 100, s) == pytest.approx((T.WALL_DEPTH_D[1] + T.WALL_DEPTH_D[4]) * d / 100, rel=1e-12)
+    assert edge_term(d, T.BLUR_PX[1]) == pytest.approx(T.EDGE_PX[2][1], rel=1e-12)
+    assert edge_term(d, None) == pytest.approx(np.mean(T.EDGE_PX[2]), rel=1e-12)
+    assert top_correction(d, T.BLUR_PX[1], 100, 98, s) == pytest.approx(wall_term(d, 100, s) - T.EDGE_PX[2][1])
+    allc, kept, ws = inner_columns(10.5, 20.2, 3.0)
+    assert list(allc) == list(range(11, 21)) and list(kept) == list(range(14, 18))
+    np.testing.assert_allclose(ws, [0.5, 1.5, 2.5, 2.2, 1.2, 0.2], atol=1e-12)
+
+
+@pytest.mark.parametrize("bead_px", [8, 16])
+def test_grain_top_is_the_bed_top_over_the_whole_width(repo_dir, tmp_path, monkeypatch, bead_px):
+    # the DEM pile seen from azimuth 0 (the bedtop tables come from its views at 30-150 degrees, not this
+    # one): grain_row_px (the columns more than 3 px from the walls) reads 0.5-1.4 px above the definition
+    # (the mean over every inner column, the renderer's grain_row_px); grain_top_px, given the bead size and
+    # the blur track_tube measures at the wall, within the 0.3 px budget. Beads 30 px across are still
+    # outside it at this view (-0.5 px, docs/imaging.md)
+    from ftlab.imaging.interfaces import DetectOptions
+
+    for img, tr, _ in _pile_frames(repo_dir, tmp_path, bead_px, (0.5, 1.5), monkeypatch):
+        g = decode(img)[0]
+        geo = detect_tube(g)
+        _, info = track_tube(g, geo)
+        m = measure_interfaces(g, geo, DetectOptions(bead_px=float(bead_px)), blur_px=info["blur_px"])
+        assert m["grain_ok"], m["grain_flag"]
+        assert tr["grain_row_px"] - m["grain_row_px"] > 0.2  # the correction is needed
+        assert m["grain_top_px"] == pytest.approx(tr["grain_row_px"], abs=0.3)
+    assert np.isnan(measure_interfaces(g, geo)["grain_top_px"])  # no bead size, no correction
+
+
+def test_bead_px_must_be_positive():
+    from ftlab.errors import InputError
+    from ftlab.imaging.interfaces import DetectOptions
+
+    with pytest.raises(InputError, match="bead_px"):
+        DetectOptions(bead_px=0.0)
