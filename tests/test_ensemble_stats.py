@@ -189,3 +189,60 @@ def test_bad_input_is_named():
         S.cycle_stats([[0.59, 0.6]])
     with pytest.raises(InputError, match="realisation 1, cycle 0"):
         S.cycle_stats([[0.59], [float("nan")]])
+
+
+def test_paired_difference_covers_the_setting_effect_at_95_percent():
+    # Constructed truth: R piles with a large pile-to-pile scatter (sd 0.01,
+    # common to both settings) and a setting effect delta = +0.001 plus its
+    # own per-pile scatter sd 0.0008. The paired interval must cover delta
+    # at the nominal rate (binomial tolerance, module docstring) although
+    # the piles scatter 12x more than the effect's own spread.
+    rng = np.random.default_rng(11)
+    delta, draws, r, hits = 0.001, 1500, 6, 0
+    for _ in range(draws):
+        a = mehta_ar1(rng, r, 4) + rng.normal(0, 0.01, (r, 1))
+        b = a + delta + rng.normal(0, 0.0008, (r, 4))
+        st = S.paired_difference(a, b)
+        hits += st["lo"][3] <= delta <= st["hi"][3]
+    tol = 3.5 * math.sqrt(0.95 * 0.05 / draws)
+    assert abs(hits / draws - 0.95) < tol
+
+
+def test_paired_difference_equivalence_call():
+    # a difference known exactly: b - a = 0.0005 +/- 0.0001 (constructed),
+    # inside +/-0.002; and 0.003, outside
+    rng = np.random.default_rng(3)
+    a = rng.normal(0.6, 0.01, (8, 3))
+    d = 0.0005 + 0.0001 * rng.standard_normal((8, 3))
+    st = S.paired_difference(a, a + d, margin=0.002)
+    assert np.allclose(st["mean"], d.mean(0), rtol=0, atol=1e-15) and st["equivalent"].all()
+    assert not S.paired_difference(a, a + d + 0.0025, margin=0.002)["equivalent"].any()
+    with pytest.raises(InputError, match="shapes"):
+        S.paired_difference(a, a[:, :2])
+    with pytest.raises(InputError, match="margin"):
+        S.paired_difference(a, a, margin=0.0)
+
+
+def test_paired_table_pairs_only_scenes_on_the_same_piles():
+    # scenes A and B share seeds and cycle-0 values (the same piles); C has
+    # the same seeds but other piles (another preparation): only A-B pairs,
+    # and its mean difference is the constructed one
+    import pandas as pd
+
+    from ftlab.ensemble.tables import paired_summary, paired_table
+
+    rng = np.random.default_rng(5)
+    r, k = 5, 11
+    a = mehta_ar1(rng, r, k)
+    b = a + 0.0004 * np.arange(k) / 10 + 0.0001 * rng.standard_normal((r, k))
+    b[:, 0] = a[:, 0]
+    c = a + 0.01
+    rows = [{"scene": s, "realisation": i, "seed": 100 + i, "cycle": j, "eta_bulk": m[i, j]}
+            for s, m in (("A", a), ("B", b), ("C", c)) for i in range(r) for j in range(k)]
+    t = pd.DataFrame(rows)
+    p = paired_table(t)
+    assert set(zip(p["a"], p["b"])) == {("A", "B")}
+    last = p[p["cycle"] == 10].iloc[0]
+    assert last["n"] == r and last["diff_mean"] == pytest.approx((b[:, 10] - a[:, 10]).mean(), abs=1e-15)
+    s = paired_summary(p)
+    assert s[0]["cycle_10"]["equivalent"] and s[0]["last"]["cycle"] == 10

@@ -340,3 +340,40 @@ def common_value_test(estimates: dict, level: float = LEVEL) -> dict:
                           "p_value": float(2 * _st.t.sf(abs(d) / sd, df))})
     return {"value": mean, "lo": mean - half, "hi": mean + half, "F": f, "df1": s - 1, "df2": float(df2),
             "p_value": p, "reject": bool(p < 1 - level), "level": level, "differences": diffs}
+
+
+# ------------------------------------------------------------------ paired settings
+
+def paired_difference(a, b, level: float = LEVEL, margin: float | None = None) -> dict:
+    """The paired difference b − a of two settings run from the same piles.
+
+    Parameters
+    ----------
+    a, b : array_like, shape (R, K)
+        The same R piles (row r of each from pile r) under two settings,
+        cycles 0 … K−1; R >= 2.
+    level : float
+        Confidence level of the interval of the mean difference.
+    margin : float, optional
+        An equivalence margin: the settings are called ``equivalent`` at a
+        cycle when the whole interval lies inside ±margin (the two
+        one-sided tests at (1 − level)/2 each).
+
+    Returns
+    -------
+    dict of arrays, shape (K,)
+        ``n``, ``mean``, ``sd``, ``sem``, ``lo``, ``hi`` of d_r = b_r − a_r
+        (Student t with R − 1 degrees of freedom: the pile-to-pile scatter
+        cancels in d, so the interval is as wide as the settings' own
+        effect on one pile varies), and with ``margin``, ``equivalent``.
+    """
+    a, b = _check(a, "paired a"), _check(b, "paired b")
+    if a.shape != b.shape:
+        raise InputError(f"paired difference: shapes {a.shape} and {b.shape} differ; "
+                         "the two settings need the same piles and cycles")
+    out = cycle_stats(b - a, level)
+    if margin is not None:
+        if not margin > 0:
+            raise InputError(f"paired difference: margin is {margin}; expected > 0")
+        out["equivalent"] = (out["lo"] > -margin) & (out["hi"] < margin)
+    return out

@@ -9,8 +9,13 @@ Column contract (``docs/ensembles.md``):
 - ``ensemble.csv``: one row per (scene, cycle): ``scene, cycle, n``, then for
   each of ``eta_bulk``, ``eta_height``, ``sigma_v``: ``<col>_mean, <col>_sd,
   <col>_sem, <col>_lo, <col>_hi`` (95 % interval of the mean).
-- ``summary.json``: per scene η∞ two ways and τ with intervals, and the
-  common-η∞ test across the scenes (:func:`summarise`).
+- ``summary.json``: per scene η∞ two ways and τ with intervals, the
+  common-η∞ test across the scenes, and ``paired``: scenes run from the same
+  piles compared pile by pile (:func:`summarise`).
+- ``paired.csv`` (only when two scenes share their piles: the same seed and
+  the same cycle-0 η_bulk, realisation by realisation): one row per (a, b,
+  cycle): ``n, diff_mean, diff_sd, diff_sem, diff_lo, diff_hi, equivalent``
+  for η_bulk of b − a (:func:`paired_table`).
 """
 from __future__ import annotations
 
@@ -121,6 +126,73 @@ def common_tests(scenes: dict) -> dict:
     return out
 
 
+EQUIVALENCE_MARGIN = 0.002  # |paired mean difference of eta_bulk| (95 % interval) for "equivalent" settings
+
+
+def paired_scenes(table: pd.DataFrame) -> list[tuple[str, str, list[int]]]:
+    """Pairs of scenes run from the same piles: (a, b, realisations) where
+    realisation i of both has the same seed and bit for bit the same
+    cycle-0 eta_bulk (the same pile measured the same way), for every
+    realisation the two scenes share (at least 2)."""
+    out = []
+    scenes = list(dict.fromkeys(table["scene"]))
+    c0 = table[table["cycle"] == 0].set_index(["scene", "realisation"])
+    for i, a in enumerate(scenes):
+        for b in scenes[i + 1:]:
+            ra = set(c0.loc[a].index) if a in c0.index.get_level_values(0) else set()
+            rb = set(c0.loc[b].index) if b in c0.index.get_level_values(0) else set()
+            both = sorted(ra & rb)
+            if len(both) < 2:
+                continue
+            same = all(c0.loc[(a, r), "seed"] == c0.loc[(b, r), "seed"]
+                       and c0.loc[(a, r), "eta_bulk"] == c0.loc[(b, r), "eta_bulk"] for r in both)
+            if same:
+                out.append((a, b, both))
+    return out
+
+
+def paired_table(table: pd.DataFrame, margin: float = EQUIVALENCE_MARGIN) -> pd.DataFrame:
+    """Per pair of scenes on the same piles (`paired_scenes`) and cycle: the
+    paired difference b − a of eta_bulk (n, mean, sd, sem, lo, hi) and
+    whether its interval lies inside ±margin."""
+    rows = []
+    for a, b, reals in paired_scenes(table):
+        ea, eb = _matrix(table, a, "eta_bulk"), _matrix(table, b, "eta_bulk")
+        ia = {r: k for k, r in enumerate(sorted(table.loc[table["scene"] == a, "realisation"].unique()))}
+        ib = {r: k for k, r in enumerate(sorted(table.loc[table["scene"] == b, "realisation"].unique()))}
+        ea, eb = ea[[ia[r] for r in reals]], eb[[ib[r] for r in reals]]
+        k = min(ea.shape[1], eb.shape[1])
+        ea, eb = ea[:, :k], eb[:, :k]
+        ok = np.isfinite(ea).all(0) & np.isfinite(eb).all(0)
+        k = int(np.argmin(ok)) if not ok.all() else k  # the cycles every pair has
+        if k < 1:
+            continue
+        st = S.paired_difference(ea[:, :k], eb[:, :k], margin=margin)
+        for j in range(k):
+            rows.append({"a": a, "b": b, "cycle": j, "n": int(st["n"][j]), "diff_mean": st["mean"][j],
+                         "diff_sd": st["sd"][j], "diff_sem": st["sem"][j], "diff_lo": st["lo"][j],
+                         "diff_hi": st["hi"][j], "equivalent": bool(st["equivalent"][j])})
+    cols = ["a", "b", "cycle", "n", "diff_mean", "diff_sd", "diff_sem", "diff_lo", "diff_hi", "equivalent"]
+    return pd.DataFrame(rows, columns=cols)
+
+
+def paired_summary(paired: pd.DataFrame, margin: float = EQUIVALENCE_MARGIN) -> list[dict]:
+    """summary.json's ``paired``: per pair, the difference at cycle 10 (if run)
+    and at the last cycle, with the equivalence call."""
+    out = []
+    for (a, b), g in paired.groupby(["a", "b"], sort=False):
+        entry = {"a": a, "b": b, "realisations": int(g["n"].iloc[0]), "margin": margin,
+                 "what": "eta_bulk of b minus a, paired by pile; equivalent = the 95 % interval inside +/- margin"}
+        for label, cyc in (("cycle_10", 10), ("last", int(g["cycle"].max()))):
+            r = g[g["cycle"] == cyc]
+            if len(r):
+                r = r.iloc[0]
+                entry[label] = {"cycle": cyc, "mean": float(r["diff_mean"]), "lo": float(r["diff_lo"]),
+                                "hi": float(r["diff_hi"]), "equivalent": bool(r["equivalent"])}
+        out.append(entry)
+    return out
+
+
 def summarise(table: pd.DataFrame, *, n_boot: int = 400, failures=(), extra=None) -> dict:
     """summary.json: per scene η∞ (Mehta of the mean, fixed point of the map), τ,
     η at the first and last cycle, and the common-η∞ tests."""
@@ -132,6 +204,7 @@ def summarise(table: pd.DataFrame, *, n_boot: int = 400, failures=(), extra=None
     cpu = float(pd.to_numeric(table.get("cpu_s", pd.Series(dtype=float)), errors="coerce").sum())
     n_rc = int((table["cycle"] > 0).sum()) if len(table) else 0
     return {"scenes": scenes, "common_eta_inf": common_tests(scenes),
+            "paired": paired_summary(paired_table(table)) if len(table) else [],
             "bootstrap": {"replicates": n_boot, "seed": BOOT_SEED, "seed_rule": "BOOT_SEED + scene index",
                           "resamples": "realisations (whole trajectories), with replacement"},
             "interval": "value -/+ t_{0.975, R-1} * bootstrap sd * sqrt(R/(R-1))",
@@ -145,6 +218,9 @@ def write_tables(out, realisations, *, n_boot: int = 400, failures=(), extra=Non
     table = realisation_table(realisations)
     atomic_write_text(out / "realisations.csv", table.to_csv(index=False))
     atomic_write_text(out / "ensemble.csv", ensemble_table(table).to_csv(index=False))
+    paired = paired_table(table) if len(table) else pd.DataFrame()
+    if len(paired):
+        atomic_write_text(out / "paired.csv", paired.to_csv(index=False))
     summary = summarise(table, n_boot=n_boot, failures=failures, extra=extra)
     write_json(out / "summary.json", summary)
     return summary
