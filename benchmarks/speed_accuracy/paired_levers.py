@@ -87,6 +87,9 @@ def main(argv=None):
     ap.add_argument("--scene", action="append", help="with --reference: the ensemble's scenes to use")
     ap.add_argument("--setting", action="append", required=True, help='NAME="KEY=V KEY=V" (first = reference)')
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--table-only", action="store_true",
+                    help="run nothing: the statistics from the runs' cycles.csv as they are now")
+    ap.add_argument("--tables-out", help="write summary.json, per_cycle.csv, paired.csv here (default: --out)")
     a = ap.parse_args(argv)
     out = Path(a.out)
     settings = [parse_setting(s) for s in a.setting]
@@ -120,8 +123,15 @@ def main(argv=None):
                 jobs.append((str(run), scene_text(scene, pile, a.cycles, kv)))
                 keys.append((scene, k, name))
         keys_all = keys
-    with ProcessPoolExecutor(a.workers) as ex:
-        res = dict(ex.map(run_one, jobs))
+    if a.table_only:
+        res = {}
+        for run, _ in jobs:
+            f = Path(run) / "cycles.csv"
+            rows = list(csv.DictReader(open(f))) if f.exists() else []
+            res[run] = [(int(r["cycle"]), float(r["eta_bulk"]), float(r["cpu_s"] or 0)) for r in rows]
+    else:
+        with ProcessPoolExecutor(a.workers) as ex:
+            res = dict(ex.map(run_one, jobs))
     series = dict(given)
     series.update({key: res[j[0]] for key, j in zip(keys, jobs)})
     # a pile counts only where every setting has all its cycles (the reference may still be running)
@@ -167,6 +177,7 @@ def main(argv=None):
         lines.append(f"| {s['scene']} | {s['setting']} | {s['piles']} | {s['cpu_s_per_run']:.0f} | "
                      f"{s['cost_vs_ref']:.2f} | {s['eta_last_mean']:.4f} ± {s['eta_last_sd']:.4f} | "
                      f"{s['diff_mean']:+.4f} ± {s['diff_ci95_half']:.4f} |")
+    out = Path(a.tables_out) if a.tables_out else out
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     with open(out / "per_cycle.csv", "w", newline="") as f:
