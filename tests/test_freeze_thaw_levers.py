@@ -230,3 +230,12 @@ def test_drag_law_uniform_takes_effect(small, reference):
     assert not np.array_equal(st.pos, st0.pos)
     assert st.n == N_SMALL and sorted(st.id) == sorted(small[1].id)
     assert 0.4 < row["eta_bulk"] < 0.7 and info["rise_mm"] > 0
+
+
+def test_void_weight_own_takes_effect(small, reference):
+    # each void its own m_w g instead of an equal share: another trajectory
+    # (the total weight is the same, its spread differs), same grains
+    st, info, row = _cycle(small, void_weight_own=True)
+    st0, info0, row0 = reference
+    assert not np.array_equal(st.pos, st0.pos)
+    assert st.n == N_SMALL and 0.4 < row["eta_bulk"] < 0.7

@@ -258,6 +258,27 @@ def test_drag_split_translation_rotation():
         run(np.zeros((2, 3)))
 
 
+def test_gravity_scale_per_particle():
+    # Reference: free fall z = -s g t^2 / 2 for a particle whose weight is
+    # scaled by s (the LAMMPS peer's per-void weight m_w g); s = 1 for all
+    # is the unscaled engine bit for bit
+    def run(gs):
+        st = State.spheres([[0, 0, 0], [5 * D, 0, 0]], D / 2, RHO)
+        p = Params.make(container=FREE, dt=1e-6, skin=0.15 * D, mu=0.0, gravity=[[0, 0, -9.81]],
+                        gravity_scale=gs)
+        Engine(st, p).run(1000)
+        return st
+
+    st = run(np.array([1.0, 0.25]))
+    t = st.time
+    assert st.pos[0, 2] == pytest.approx(-0.5 * 9.81 * t * t, rel=1e-9)
+    assert st.pos[1, 2] == pytest.approx(-0.5 * 0.25 * 9.81 * t * t, rel=1e-9)
+    a, b = run(None), run(np.ones(2))
+    assert np.array_equal(a.pos, b.pos) and np.array_equal(a.vel, b.vel)
+    with pytest.raises(InputError, match="gravity_scale"):
+        run(np.ones(3))
+
+
 def test_history_survives_list_rebuilds():
     # Reference: the same motion with a list rebuilt almost every step (tiny
     # skin) and rarely (large skin): the shear histories carried across

@@ -6,7 +6,7 @@ the top under which voids are placed.
         --pile RUNS/peer_env/piles/dense_j0.npz mass+ftlab uniform+ftlab mass+peer uniform+peer \\
         trans_uniform_rot_mass+ftlab trans_mass_rot_none+ftlab
 
-A variant is DRAG+TOP[+CHUNK]:
+A variant is DRAG+TOP[+CHUNK][+own]:
 - DRAG: ``mass`` (F = -m v/tau, M = -I w/tau: ftlab's default), ``uniform``
   (F = -(m_grain/tau) v, no torque: LAMMPS fix viscous, the peer's), and two
   halves of the difference: ``trans_uniform_rot_mass``, ``trans_mass_rot_none``;
@@ -15,7 +15,9 @@ A variant is DRAG+TOP[+CHUNK]:
   over lateral d-cells of the highest grain top; the rise is then also in the
   peer's definition);
 - CHUNK (optional): ``ramp_chunk``, the steps between radius updates (the
-  scene's 10; the peer's fix adapt: 1).
+  scene's 10; the peer's fix adapt: 1);
+- ``own`` (optional): ``void_weight_own``, each void weighs its own m_w g
+  (the peer's), instead of an equal share of the water's weight.
 Printed per variant: voids, the rise at the end of the ramp and of the hold
 (mm, in the top's definition), eta_bulk after the cycle and its change.
 The peer's own cycle 1 is in ``shared/bench/freeze_thaw_lammps/results/*/cycles.csv``.
@@ -74,8 +76,10 @@ def main(argv=None):
           f"peer top {1e3 * peer_top(pile, scene.tube_radius):.4f} mm")
     print("variant | voids | rise ramp mm | rise hold mm | eta_bulk | change | CPU s")
     for v in a.variants:
-        drag, top, *chunk = v.split("+")
-        cfg = replace(cfg0, ramp_chunk=int(chunk[0])) if chunk else cfg0
+        drag, top, *more = v.split("+")
+        cfg = cfg0
+        for m in more:
+            cfg = replace(cfg, void_weight_own=True) if m == "own" else replace(cfg, ramp_chunk=int(m))
         if drag in ("mass", "uniform"):
             cfg = replace(cfg, drag_law=drag)
         else:

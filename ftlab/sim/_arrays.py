@@ -32,7 +32,7 @@ Bonds = namedtuple("Bonds", "ij k r0 chunk")
 # drag per kind (K, 3) (`ftlab.sim.params.Params.fluid`; zeros: off), and the
 # pairs left out of contact (bonded pairs, `Engine.set_bonds`): a CSR table
 # excl_ptr (N + 1,) / excl_j, or excl_ptr of shape (1,) for none
-Law = namedtuple("Law", "ptab wtab cmask gkind drag fluid excl_ptr excl_j")
+Law = namedtuple("Law", "ptab wtab cmask gkind gscale drag fluid excl_ptr excl_j")
 # per-thread force buffers (T, N, 3), the rows each wrote (T, 2), the
 # largest overlap ratio and the elastic energy per thread (T,), counters (5,)
 Buffers = namedtuple("Buffers", "fbuf tbuf rows ovmax energy counters")

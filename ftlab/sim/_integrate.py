@@ -31,13 +31,13 @@ def kick_drift(first, drift, kick, dt, use_drag, use_fluid, parts, nl, inner, wa
     _kick_drift(first, drift, kick, dt, use_drag, use_fluid, parts.pos, parts.vel, parts.omega,
                 parts.force, parts.torque, parts.inv_mass, parts.inv_inertia, parts.mass,
                 parts.inertia, parts.radius, parts.kind, bufs.fbuf, bufs.tbuf, bufs.rows,
-                law.gkind, law.drag, law.fluid, nl.disp, nl.dmax, inner.disp, inner.dmax,
+                law.gkind, law.gscale, law.drag, law.fluid, nl.disp, nl.dmax, inner.disp, inner.dmax,
                 nl.chunk_b, walls.box, walls.periodic)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def _kick_drift(first, drift, kick, dt, use_drag, use_fluid, pos, vel, omega, force, torque,
-                inv_mass, inv_inertia, mass, inertia, radius, kind, fbuf, tbuf, rows, gkind, drag,
+                inv_mass, inv_inertia, mass, inertia, radius, kind, fbuf, tbuf, rows, gkind, gscale, drag,
                 fluid, disp, dmax, disp_in, dmax_in, chunk_b, box, periodic):
     """Unless ``first``: gravity and drag (``use_drag``: linear, per
     particle; ``use_fluid``: the water's, per kind, `fluid_drag_rate` on the
@@ -63,9 +63,10 @@ def _kick_drift(first, drift, kick, dt, use_drag, use_fluid, pos, vel, omega, fo
                 i = np.uint64(i_)
                 ki = np.uint64(kind[i])
                 mi = mass[i]
-                force[i, 0] = mi * gkind[ki, 0]
-                force[i, 1] = mi * gkind[ki, 1]
-                force[i, 2] = mi * gkind[ki, 2]
+                gs = gscale[i]
+                force[i, 0] = mi * gkind[ki, 0] * gs
+                force[i, 1] = mi * gkind[ki, 1] * gs
+                force[i, 2] = mi * gkind[ki, 2] * gs
                 torque[i, 0] = 0.0
                 torque[i, 1] = 0.0
                 torque[i, 2] = 0.0

@@ -191,6 +191,13 @@ class Engine:
         else:
             drag = np.zeros((1, 2))
             self._use_drag = False
+        if p.gravity_scale is not None:
+            gs = np.array(p.gravity_scale, np.float64)
+            if gs.shape != (n,) or not np.isfinite(gs).all():
+                raise InputError(f"engine params: gravity_scale has shape {gs.shape} or a non-finite "
+                                 f"value, expected ({n},) finite factors")
+        else:
+            gs = np.ones(n)
         if p.fluid is not None:
             fluid = np.array(p.fluid, np.float64)
             self._use_fluid = bool((fluid != 0).any())
@@ -198,7 +205,7 @@ class Engine:
             fluid = np.zeros((p.n_kinds, 3))
             self._use_fluid = False
         self._law = Law(ptab=p.pair_table(), wtab=p.wall_table(), cmask=p.collide_mask(),
-                        gkind=p.gravity, drag=drag, fluid=fluid,
+                        gkind=p.gravity, gscale=gs, drag=drag, fluid=fluid,
                         excl_ptr=np.zeros(1, np.int64), excl_j=np.zeros(0, np.int64))
         self._set_bonds(p.bonds)
         self._check_dt()
@@ -338,6 +345,8 @@ class Engine:
         kw = {}
         if p.drag is not None:
             kw["drag"] = np.asarray(p.drag)[order]
+        if p.gravity_scale is not None:
+            kw["gravity_scale"] = np.asarray(p.gravity_scale)[order]
         if p.bonds is not None and len(p.bonds[0]):
             i, j, k, _ = p.bonds
             kw["bonds"] = (inv[np.asarray(i, np.int64)], inv[np.asarray(j, np.int64)], k,
@@ -690,6 +699,8 @@ class Engine:
         """Kinetic + gravitational (along non-periodic axes) + elastic energy (J)."""
         s, p = self._s, self.params
         g = p.gravity[s.kind] * (1 - self._walls.periodic)[None, :]
+        if p.gravity_scale is not None:
+            g = g * np.asarray(p.gravity_scale)[:, None]
         pe = -float((s.mass[:, None] * g * s.pos).sum())
         el = self.elastic_energy() if elastic is None else elastic
         return self.kinetic_energy() + pe + el

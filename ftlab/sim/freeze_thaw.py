@@ -78,6 +78,7 @@ class FreezeThawConfig(FromTable):
     void_density: float = 1000.0        # kg/m^3, water (sets the void weight)
     void_mass_floor: float = 0.2        # inertial mass of a void >= this x grain mass (mass scaling)
     void_weight: bool = True            # voids carry the water's total weight
+    void_weight_own: bool = False       # with void_weight: each void weighs its own water, m_w g (the LAMMPS peer's), not an equal share per inertial mass
     void_friction: float = 0.5          # sliding friction void–grain and void–wall
     void_rolling_friction: float = 0.0  # rolling friction void–grain and void–wall
     link_stiffness: float | None = None  # N/m; None: contact.kn
@@ -164,7 +165,8 @@ VOID_GROWTH = ("dilation", "water", "pore")
 DRAG_LAWS = ("mass", "uniform")
 # keys added after runs were made: a resumed run's scene.toml that lacks them
 # holds their defaults (see _same_but_cycles)
-_NEW_KEYS = ("water_expansion", "void_growth", "void_void_contact", "voids_per_grain", "drag_law")
+_NEW_KEYS = ("water_expansion", "void_growth", "void_void_contact", "voids_per_grain", "drag_law",
+             "void_weight_own")
 
 
 def void_phase_drag(cfg, mass, m_grain):
@@ -423,9 +425,14 @@ def run_cycle(state, scene, cfg, *, threads=None):
     both = st.concat(voids)
     both.step, both.time = st.step, st.time
     vg = float(mw.sum() / mi.sum()) if cfg.void_weight else 0.0
+    own = cfg.void_weight and cfg.void_weight_own
+    if own:  # gravity on the voids at 1, scaled per void by m_w / m_inertial: weight m_w g each
+        vg = 1.0
     drag_c = 1.0 / cfg.drag_time if cfg.drag_time > 0 else 0.0
     drag = void_phase_drag(cfg, both.mass, mg) if drag_c > 0 else None
     pv = void_params(scene, cfg, drag=drag, void_gravity=vg)
+    if own:
+        pv = pv.with_(gravity_scale=np.concatenate([np.ones(ng), mw / mi]))
     fv = cfg.void_dt_factor
     eng = _engine(both, pv, fv, "void_dt_factor", threads)
     kl = _kn_link(scene, cfg)

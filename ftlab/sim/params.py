@@ -114,6 +114,8 @@ class Params:
     drag : (N,) 1/s viscous drag per particle, F = -c m v, M = -c I w (None: off);
         or (N, 2): column 0 the translational rate c (F = -c m v), column 1
         the rotational one c_r (M = -c_r I w).
+    gravity_scale : (N,) per-particle factor on its kind's gravity: the weight
+        of particle i is s_i m_i g_kind (None: 1 for every particle).
     fluid : (K, 3) per-kind water drag (`ftlab.sim.water`: columns F_LIN =
         3 pi mu f_h, F_RE = rho_w / mu, F_ROT = 8 pi mu), F = -F_LIN d v (1 +
         0.15 Re^0.687) (Schiller–Naumann; Newton's C_d = 0.44 beyond Re =
@@ -148,6 +150,7 @@ class Params:
     model: str = "linear"
     collide: np.ndarray | None = None
     drag: np.ndarray | None = None
+    gravity_scale: np.ndarray | None = None
     fluid: np.ndarray | None = None
     bonds: tuple | None = None
     check_energy: bool = True
@@ -165,7 +168,7 @@ class Params:
              wall_kt_ratio=None, wall_damping_t_ratio=None, wall_mu=None, wall_mu_roll=None,
              wall_overlap_limit=None, gravity=(0.0, 0.0, -9.81), model="linear", collide=None,
              drag=None, fluid=None, bonds=None, check_energy=True, check_every=200,
-             energy_tol=0.05) -> "Params":
+             energy_tol=0.05, gravity_scale=None) -> "Params":
         """Build and validate parameters; scalars fill every kind pair; the
         wall values default to the kind's self-contact values (diagonal)."""
         Kk = int(n_kinds)
@@ -190,6 +193,7 @@ class Params:
         p = cls(container=container, dt=float(dt), skin=float(skin), **t, **w, gravity=g,
                 model=model, collide=None if collide is None else np.asarray(collide, bool),
                 drag=None if drag is None else np.asarray(drag, np.float64),
+                gravity_scale=None if gravity_scale is None else np.asarray(gravity_scale, np.float64),
                 fluid=None if fluid is None else np.asarray(fluid, np.float64),
                 bonds=bonds, check_energy=bool(check_energy), check_every=int(check_every),
                 energy_tol=float(energy_tol))
