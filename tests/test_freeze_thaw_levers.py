@@ -32,6 +32,10 @@ CFG = dict(freeze_steps=2500, hold_steps=500, thaw_steps=2000, settle_chunk=2500
 # 2026-12-17: eta_bulk 0.5038 0.5031 0.5036 0.4995 0.5030, eta_height 0.4668
 # 0.4670 0.4659 0.4734 0.4669, rise 0.479 0.479 0.476 0.364 0.475 mm (one
 # realisation in five takes another path and rises less); docs/speed_accuracy.md
+# Re-measured 2026-12-23 on the code after the ice, water and container merges
+# (benchmarks/speed_accuracy/void_mass_small.py): eta_bulk 0.5168 +/- 0.0014, rise
+# 0.4407 +/- 0.0014 mm over 5 realisations, no other path seen; the tolerances keep
+# the larger scatter above, the one a realisation that takes another path gives.
 SCATTER = {"eta_bulk": 0.0018, "eta_height": 0.0031, "rise_mm": 0.05}
 
 SCENE = """
