@@ -50,10 +50,15 @@ def realisation_table(realisations) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True)
 
 
+def _frame(table: pd.DataFrame, scene: str, col: str) -> pd.DataFrame:
+    """`col` for one scene, realisations by cycles (both sorted)."""
+    t = table[table["scene"] == scene]
+    return t.pivot(index="realisation", columns="cycle", values=col)
+
+
 def _matrix(table: pd.DataFrame, scene: str, col: str) -> np.ndarray:
     """(R, K) array of `col` for one scene (rows: realisations, columns: cycles)."""
-    t = table[table["scene"] == scene]
-    return t.pivot(index="realisation", columns="cycle", values=col).to_numpy(dtype=float)
+    return _frame(table, scene, col).to_numpy(dtype=float)
 
 
 def ensemble_table(table: pd.DataFrame) -> pd.DataFrame:
@@ -157,12 +162,9 @@ def paired_table(table: pd.DataFrame, margin: float = EQUIVALENCE_MARGIN) -> pd.
     whether its interval lies inside ±margin."""
     rows = []
     for a, b, reals in paired_scenes(table):
-        ea, eb = _matrix(table, a, "eta_bulk"), _matrix(table, b, "eta_bulk")
-        ia = {r: k for k, r in enumerate(sorted(table.loc[table["scene"] == a, "realisation"].unique()))}
-        ib = {r: k for k, r in enumerate(sorted(table.loc[table["scene"] == b, "realisation"].unique()))}
-        ea, eb = ea[[ia[r] for r in reals]], eb[[ib[r] for r in reals]]
-        k = min(ea.shape[1], eb.shape[1])
-        ea, eb = ea[:, :k], eb[:, :k]
+        fa, fb = _frame(table, a, "eta_bulk").loc[reals], _frame(table, b, "eta_bulk").loc[reals]
+        k = min(fa.shape[1], fb.shape[1])
+        ea, eb = fa.to_numpy(float)[:, :k], fb.to_numpy(float)[:, :k]
         ok = np.isfinite(ea).all(0) & np.isfinite(eb).all(0)
         k = int(np.argmin(ok)) if not ok.all() else k  # the cycles every pair has
         if k < 1:
@@ -193,7 +195,7 @@ def paired_summary(paired: pd.DataFrame, margin: float = EQUIVALENCE_MARGIN) -> 
     return out
 
 
-def summarise(table: pd.DataFrame, *, n_boot: int = 400, failures=(), extra=None) -> dict:
+def summarise(table: pd.DataFrame, *, n_boot: int = 400, failures=(), extra=None, paired=None) -> dict:
     """summary.json: per scene η∞ (Mehta of the mean, fixed point of the map), τ,
     η at the first and last cycle, and the common-η∞ tests."""
     scenes = {}
@@ -204,7 +206,7 @@ def summarise(table: pd.DataFrame, *, n_boot: int = 400, failures=(), extra=None
     cpu = float(pd.to_numeric(table.get("cpu_s", pd.Series(dtype=float)), errors="coerce").sum())
     n_rc = int((table["cycle"] > 0).sum()) if len(table) else 0
     return {"scenes": scenes, "common_eta_inf": common_tests(scenes),
-            "paired": paired_summary(paired_table(table)) if len(table) else [],
+            "paired": paired_summary(paired if paired is not None else paired_table(table)) if len(table) else [],
             "bootstrap": {"replicates": n_boot, "seed": BOOT_SEED, "seed_rule": "BOOT_SEED + scene index",
                           "resamples": "realisations (whole trajectories), with replacement"},
             "interval": "value -/+ t_{0.975, R-1} * bootstrap sd * sqrt(R/(R-1))",
@@ -218,10 +220,10 @@ def write_tables(out, realisations, *, n_boot: int = 400, failures=(), extra=Non
     table = realisation_table(realisations)
     atomic_write_text(out / "realisations.csv", table.to_csv(index=False))
     atomic_write_text(out / "ensemble.csv", ensemble_table(table).to_csv(index=False))
-    paired = paired_table(table) if len(table) else pd.DataFrame()
-    if len(paired):
+    paired = paired_table(table) if len(table) else None
+    if paired is not None and len(paired):
         atomic_write_text(out / "paired.csv", paired.to_csv(index=False))
-    summary = summarise(table, n_boot=n_boot, failures=failures, extra=extra)
+    summary = summarise(table, n_boot=n_boot, failures=failures, extra=extra, paired=paired)
     write_json(out / "summary.json", summary)
     return summary
 
