@@ -6,7 +6,7 @@ the top under which voids are placed.
         --pile RUNS/peer_env/piles/dense_j0.npz mass+ftlab uniform+ftlab mass+peer uniform+peer \\
         trans_uniform_rot_mass+ftlab trans_mass_rot_none+ftlab
 
-A variant is DRAG+TOP[+CHUNK][+own]:
+A variant is DRAG+TOP[+CHUNK][+own][+lmpdamp]:
 - DRAG: ``mass`` (F = -m v/tau, M = -I w/tau: ftlab's default), ``uniform``
   (F = -(m_grain/tau) v, no torque: LAMMPS fix viscous, the peer's), and two
   halves of the difference: ``trans_uniform_rot_mass``, ``trans_mass_rot_none``;
@@ -17,7 +17,13 @@ A variant is DRAG+TOP[+CHUNK][+own]:
 - CHUNK (optional): ``ramp_chunk``, the steps between radius updates (the
   scene's 10; the peer's fix adapt: 1);
 - ``own`` (optional): ``void_weight_own``, each void weighs its own m_w g
-  (the peer's), instead of an equal share of the water's weight.
+  (the peer's), instead of an equal share of the water's weight;
+- ``lmpdamp`` (optional): the void contacts damped as LAMMPS's
+  gran/hooke/history damps them: one damping rate gamma_n (set for two
+  grains) times each pair's reduced mass, so a pair with a void at the mass
+  floor has a smaller damping ratio, zeta x sqrt(m*/m*_grains): restitution
+  0.674 void–grain, 0.738 void–void and void–wall for the floor mass
+  (ftlab: the scene's 0.5 on every pair).
 Printed per variant: voids, the rise at the end of the ramp and of the hold
 (mm, in the top's definition), eta_bulk after the cycle and its change.
 The peer's own cycle 1 is in ``shared/bench/freeze_thaw_lammps/results/*/cycles.csv``.
@@ -25,6 +31,7 @@ The peer's own cycle 1 is in ``shared/bench/freeze_thaw_lammps/results/*/cycles.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 import tomllib
@@ -69,7 +76,23 @@ def main(argv=None):
         c = 1.0 / cfg.drag_time
         return np.column_stack([np.full(len(mass), c), np.zeros(len(mass))])
 
-    real_top, real_drag = M.top_height, FT.void_phase_drag
+    real_top, real_drag, real_params = M.top_height, FT.void_phase_drag, FT.void_params
+
+    def lammps_damping(scene_, cfg_, **kw):
+        # LAMMPS: F_damp = -m* gamma_n v_n with gamma_n from two grains (m* = m/2), so a
+        # pair's damping ratio is zeta_gg sqrt(m*_pair / (m/2)); the voids at the floor mass
+        p = real_params(scene_, cfg_, **kw)
+        e = float(p.restitution[0, 0])
+        z = -math.log(e) / math.sqrt(math.pi**2 + math.log(e) ** 2)
+        f = cfg_.void_mass_floor
+
+        def rest(ratio):  # restitution at damping ratio z sqrt(ratio)
+            zz = z * math.sqrt(ratio)
+            return math.exp(-math.pi * zz / math.sqrt(1 - zz * zz))
+
+        e_vg, e_vv, e_vw = rest((f / (1 + f)) / 0.5), rest((f / 2) / 0.5), rest(f)
+        return p.with_(restitution=np.array([[e, e_vg], [e_vg, e_vv]]),
+                       wall_restitution=np.array([float(p.wall_restitution[0]), e_vw]))
     eta0, _ = FT.measure(pile, scene, cfg0)
     print(f"# CPU: {cpu_model()}; pile {a.pile}: eta_bulk {eta0['eta_bulk']:.6f}, "
           f"ftlab top {1e3 * real_top(pile, scene.tube_radius):.4f} mm, "
@@ -79,7 +102,12 @@ def main(argv=None):
         drag, top, *more = v.split("+")
         cfg = cfg0
         for m in more:
-            cfg = replace(cfg, void_weight_own=True) if m == "own" else replace(cfg, ramp_chunk=int(m))
+            if m == "own":
+                cfg = replace(cfg, void_weight_own=True)
+            elif m == "lmpdamp":
+                FT.void_params = lammps_damping
+            else:
+                cfg = replace(cfg, ramp_chunk=int(m))
         if drag in ("mass", "uniform"):
             cfg = replace(cfg, drag_law=drag)
         else:
@@ -90,7 +118,7 @@ def main(argv=None):
         try:
             st, info = FT.run_cycle(pile, scene, cfg, threads=1)
         finally:
-            M.top_height, FT.void_phase_drag = real_top, real_drag
+            M.top_height, FT.void_phase_drag, FT.void_params = real_top, real_drag, real_params
         row, _ = FT.measure(st, scene, cfg0)
         print(f"{v} | {info['n_voids']} | {info['rise_ramp_mm']:.4f} | {info['rise_mm']:.4f} | "
               f"{row['eta_bulk']:.6f} | {row['eta_bulk'] - eta0['eta_bulk']:+.6f} | {time.process_time() - t:.0f}",
