@@ -87,7 +87,7 @@ class FreezeThawConfig(FromTable):
     hold_steps: int = 2000              # time steps held at full dilation
     thaw_steps: int = 8000              # time steps of the shrink ramp
     ramp_chunk: int = 50                # time steps between radius (and rest length) updates
-    drag_time: float = 1e-3             # s; viscous drag F = -m v / drag_time on all particles while voids exist (0 = off)
+    drag_time: float = 1e-3             # s; viscous drag on all particles while voids exist, its form set by drag_law (0 = off)
     thaw_drag: bool = True              # keep the drag on during the thaw ramp
     drag_law: str = "mass"              # "mass": F = -m v / drag_time, M = -I w / drag_time on every particle; "uniform": F = -(m_grain / drag_time) v on every particle, no torque (LAMMPS fix viscous, the peer's)
     settle_drag_time: float = 0.0       # s; drag on the grains while they settle after the thaw (water), 0 = none
@@ -428,8 +428,7 @@ def run_cycle(state, scene, cfg, *, threads=None):
     own = cfg.void_weight and cfg.void_weight_own
     if own:  # gravity on the voids at 1, scaled per void by m_w / m_inertial: weight m_w g each
         vg = 1.0
-    drag_c = 1.0 / cfg.drag_time if cfg.drag_time > 0 else 0.0
-    drag = void_phase_drag(cfg, both.mass, mg) if drag_c > 0 else None
+    drag = void_phase_drag(cfg, both.mass, mg) if cfg.drag_time > 0 else None
     pv = void_params(scene, cfg, drag=drag, void_gravity=vg)
     if own:
         pv = pv.with_(gravity_scale=np.concatenate([np.ones(ng), mw / mi]))
