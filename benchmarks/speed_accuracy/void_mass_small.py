@@ -1,10 +1,11 @@
 """One freeze-thaw cycle of the levers' test pile under several void-phase
 settings, each over realisations (the pile with its positions moved by
 N(0, 1e-9 m); realisation 0 is the pile as made), to see whether a larger
-void time step with heavier voids keeps the rise at full freeze.
+void time step (with heavier voids, or over the whole cycle) keeps the rise
+at full freeze and the packing after the cycle.
 
     NUMBA_NUM_THREADS=1 python benchmarks/speed_accuracy/void_mass_small.py \\
-        --realisations 5 --out benchmarks/speed_accuracy/results_void_mass_small.csv
+        --realisations 8 --out benchmarks/speed_accuracy/results_void_mass_small.csv
 
 The pile and protocol are those of ``tests/test_freeze_thaw_levers.py``
 (250 grains of 1 mm in a 6 mm tube, dilation 1.05, short ramps).
@@ -29,6 +30,10 @@ SETTINGS = {
     "void_dt2": {"void_dt_factor": 2.0},
     "mass1": {"void_mass_floor": 1.0},
     "void_dt2_mass1": {"void_dt_factor": 2.0, "void_mass_floor": 1.0},
+    # the whole cycle at 2x and 4x the scene's time step (issue 15's t_c/25 and t_c/12.5 at the paper's t_c/50)
+    "void_dt4": {"void_dt_factor": 4.0},
+    "dt2": {"void_dt_factor": 2.0, "settle_dt_factor": 2.0},
+    "dt4": {"void_dt_factor": 4.0, "settle_dt_factor": 4.0},
 }
 
 
@@ -36,7 +41,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--realisations", type=int, default=5)
     ap.add_argument("--out", required=True)
-    ap.add_argument("--only", nargs="*", default=list(SETTINGS))
+    ap.add_argument("--only", nargs="*", default=list(SETTINGS), choices=list(SETTINGS))
     a = ap.parse_args(argv)
 
     from conftest import collapsed_lattice_pile
