@@ -127,6 +127,39 @@ def test_a_folder_holding_a_different_ensemble_is_refused(tmp_path, capsys):
                      "different ensemble")
 
 
+def test_set_reaches_every_realisation_and_a_resume_must_repeat_it(tmp_path, capsys):
+    # --set on the call: each written realisation scene carries the value (the
+    # value the test sets, read back from the TOML the realisation will run);
+    # the plan records it, so a resume without it is a different ensemble
+    import tomllib
+
+    from ftlab.ensemble import folder as F
+
+    out = tmp_path / "ens"
+    sc = _scene(tmp_path / "a.toml")
+    ov = {"contact.rolling_friction": 0.02, "freeze_thaw.dilation": 1.03}
+    runs = F.prepare(out, [F.load_scene_for_ensemble(sc, overrides=ov)], 3, resume=False)
+    for _, _, _, rd in runs:
+        d = tomllib.loads((rd / "scene.toml").read_text())
+        assert d["contact"]["rolling_friction"] == 0.02 and d["freeze_thaw"]["dilation"] == 1.03
+        assert d["contact"]["friction"] == 0.5                  # the rest of the scene untouched
+    _one_line_exit_2(capsys, ["ensemble", str(sc), "--realisations", "3", "--out", str(out), "--resume"],
+                     "different ensemble")
+    # the same --set again is the same ensemble: prepare accepts it and rewrites nothing
+    before = [(rd / "scene.toml").read_text() for *_, rd in runs]
+    again = F.prepare(out, [F.load_scene_for_ensemble(sc, overrides=ov)], 3, resume=True)
+    assert [(rd / "scene.toml").read_text() for *_, rd in again] == before
+    # a key the scene loaders refuse, and a value that is not TOML: one line, exit 2
+    fresh = tmp_path / "ens2"
+    _one_line_exit_2(capsys, ["ensemble", str(sc), "--realisations", "3", "--out", str(fresh),
+                              "--set", "contact.frictoin=0.3"], "frictoin")
+    _one_line_exit_2(capsys, ["ensemble", str(sc), "--realisations", "3", "--out", str(fresh),
+                              "--set", "freeze_thaw.drag_law=uniform"], "TOML literal")
+    _one_line_exit_2(capsys, ["ensemble", str(sc), "--realisations", "3", "--out", str(fresh),
+                              "--set", "freeze_thaw.dilation=-1.0"], "dilation")
+    assert not fresh.exists()
+
+
 def _fake_realisation(rd: Path, eta, seed):
     """A finished realisation folder (constructed, no simulation)."""
     (rd / "out").mkdir(parents=True)

@@ -1,4 +1,4 @@
-"""`ftlab ensemble SCENE [SCENE ...] --realisations N --out DIR [--cycles C] [--workers K | --scheduler ADDRESS] [--resume]`."""
+"""`ftlab ensemble SCENE [SCENE ...] --realisations N --out DIR [--cycles C] [--set KEY=VALUE ...] [--workers K | --scheduler ADDRESS] [--resume]`."""
 from __future__ import annotations
 
 import argparse
@@ -21,6 +21,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="ensemble folder")
     p.add_argument("--cycles", type=int, default=None, metavar="C",
                    help="freeze-thaw cycles per realisation (default: each scene's own)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="sets",
+                   help="set a scene key on every SCENE (TOML value, e.g. --set contact.rolling_friction=0.02); "
+                        "repeatable, as in ftlab sim run; a --resume must repeat the same ones")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", type=int, default=None, metavar="K", help="local worker processes (default: CPU count)")
     g.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -38,6 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _main(args) -> int:
     from ftlab.ensemble.run import run_ensemble
     from ftlab.errors import InputError
+    from ftlab.sim.overrides import parse_sets
     from ftlab.sweep.pool import DEFAULT_RETRIES
 
     retries = DEFAULT_RETRIES if args.retries is None else args.retries
@@ -47,7 +51,8 @@ def _main(args) -> int:
         raise InputError(f"--workers {args.workers}: must be >= 1")
     summary = run_ensemble(args.scenes, args.out, args.realisations, cycles=args.cycles,
                            workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                           quiet=args.quiet, retries=retries, n_boot=args.bootstrap)
+                           quiet=args.quiet, retries=retries, n_boot=args.bootstrap,
+                           overrides=parse_sets(args.sets))
     for name, s in summary["scenes"].items():
         parts = []
         for key in ("eta_inf_mehta", "eta_inf_map"):

@@ -54,8 +54,12 @@ class EnsembleScene:
         return d
 
 
-def load_scene_for_ensemble(path, cycles: int | None = None) -> EnsembleScene:
+def load_scene_for_ensemble(path, cycles: int | None = None, overrides: dict | None = None) -> EnsembleScene:
     """Read a scene TOML and check it can be run as an ensemble.
+
+    ``overrides`` ({dotted key: value}, ``ftlab.sim.overrides.parse_sets`` of
+    ``--set``) are set on the scene first, as ``ftlab sim run --set`` does;
+    the realisations' written scenes carry them.
 
     Refused with InputError (one line, the fix named): a missing or invalid file,
     any key the simulation's loaders refuse, no ``[freeze_thaw]`` table, a
@@ -71,6 +75,10 @@ def load_scene_for_ensemble(path, cycles: int | None = None) -> EnsembleScene:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: not a valid TOML scene ({str(exc).splitlines()[0]})") from None
+    if overrides:
+        from ftlab.sim.overrides import apply_overrides
+
+        raw = apply_overrides(raw, overrides, where=f"{path}: --set")
     if not isinstance(raw.get("freeze_thaw"), dict):
         raise InputError(f"{path}: no [freeze_thaw] table; an ensemble runs the freeze-thaw protocol "
                          "on every realisation: add one (docs/freeze_thaw.md)")
@@ -141,7 +149,7 @@ def check_folder(out, scenes, resume: bool) -> None:
     for s in scenes:
         if s.name in old and _scene_key(old[s.name]["scene"]) != _scene_key(s.raw):
             raise InputError(f"--out {out}: holds a different ensemble (scene '{s.name}' differs from the one "
-                             f"it was run with, {old[s.name]['file']}); choose another --out")
+                             f"it was run with, {old[s.name]['file']}, or its --set values); choose another --out")
 
 
 def run_dir(out, scene_name: str, index: int) -> Path:

@@ -81,7 +81,7 @@ class Progress:
 def run_ensemble(scene_paths, out, realisations: int, *, cycles: int | None = None,
                  workers: int | None = None, scheduler: str | None = None, client=None,
                  resume: bool = False, quiet: bool = False, retries: int = DEFAULT_RETRIES,
-                 n_boot: int = 400) -> dict:
+                 n_boot: int = 400, overrides: dict | None = None) -> dict:
     """Run (or continue) an ensemble and write its tables.
 
     Parameters
@@ -105,6 +105,10 @@ def run_ensemble(scene_paths, out, realisations: int, *, cycles: int | None = No
         Retries of a realisation whose local worker died.
     n_boot : int
         Bootstrap replicates of the η∞ intervals.
+    overrides : dict, optional
+        {dotted key: value} set on every scene (``--set``), e.g.
+        ``{"contact.rolling_friction": 0.02}``; part of what identifies the
+        ensemble, so a resume must repeat them.
 
     Returns
     -------
@@ -114,7 +118,7 @@ def run_ensemble(scene_paths, out, realisations: int, *, cycles: int | None = No
         from ftlab.errors import InputError
 
         raise InputError(f"--bootstrap {n_boot}: use at least 50 replicates (the default is 400)")
-    scenes = [F.load_scene_for_ensemble(p, cycles) for p in scene_paths]
+    scenes = [F.load_scene_for_ensemble(p, cycles, overrides) for p in scene_paths]
     runs = F.prepare(out, scenes, realisations, resume)
     # realisation-major: with fewer workers than runs, every scene gains
     # realisations at the same rate, so a stopped ensemble stays balanced
