@@ -578,3 +578,28 @@ def test_kinetic_energy_per_kind_and_underflow_is_harmless():
     assert eng.kinetic_energy(kind=0) == pytest.approx(ke0, rel=1e-12)
     assert eng.kinetic_energy(kind=1) == 0.0
     assert eng.kinetic_energy() == pytest.approx(ke0, rel=1e-12)
+
+
+@pytest.mark.parametrize("wall_kt", [None, 0.0])
+def test_wall_tangential_spring_first_step_and_switched_off(wall_kt):
+    # A grain pressed into the cylinder wall (overlap 1e-5 m) sliding along the
+    # axis at v0, no gravity, no spin, no tangential damping. Setup forces carry
+    # no tangential part (no history, no damping), so v(1/2) = v0 along z; step 1
+    # stretches the wall's tangential spring by v0 dt: F_t = -k_t v0 dt, and
+    # v_z(1) = v0 (1 - k_t dt^2 / (2 m)) (velocity Verlet, exact). With
+    # wall_kt_ratio = 0 (the LAMMPS peer's wall, docs/reproduction.md) there is
+    # no tangential force at all: v_z(1) = v0 exactly, and no spin.
+    R, v0, ov = 5 * D, 0.01, 1e-5
+    cyl = Container(kind="cylinder", radius=R, bottom=0.0)
+    st = State.spheres([[R - D / 2 + ov, 0, 10 * D]], D / 2, RHO)
+    st.vel[0] = (0.0, 0.0, v0)
+    kw = {} if wall_kt is None else {"wall_kt_ratio": wall_kt}
+    p = params(50, 0.5, container=cyl, meff=M, wall_damping_t_ratio=0.0, **kw)
+    kt = (2.0 / 7.0 if wall_kt is None else wall_kt) * KN
+    eng = Engine(st, p)
+    eng.run(1)
+    assert st.vel[0, 2] == pytest.approx(v0 * (1 - kt * p.dt**2 / (2 * M)), rel=1e-12, abs=0)
+    if wall_kt == 0.0:
+        assert st.vel[0, 2] == v0 and not st.omega.any()
+    else:
+        assert st.omega[0, 1] != 0.0            # the spring's torque spins it

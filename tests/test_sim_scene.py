@@ -72,6 +72,16 @@ def test_inherit_is_spelled_by_leaving_the_key_out(tmp_path):
     sc = load_scene(p)
     assert float(sc.engine_params().wall_kn[0]) == 3000.0
     assert sc.prep_friction() == (1.0, 1.0, 0.0)  # wall: prep.friction; rolling: contact's
+    # the wall's tangential spring: kt_ratio unless given (0: the LAMMPS peer's wall/gran)
+    p.write_text("[contact]\nkt_ratio = 0.3\n")
+    assert float(load_scene(p).engine_params().wall_kt_ratio[0]) == 0.3
+    p.write_text("[contact]\nkt_ratio = 0.3\nwall_kt_ratio = 0.0\n")
+    sc = load_scene(p)
+    assert float(sc.engine_params().wall_kt_ratio[0]) == 0.0 and float(sc.engine_params().kt_ratio[0, 0]) == 0.3
+    assert scene_from_dict(tomllib.loads(sc.to_toml()), str(p)) == sc
+    p.write_text("[contact]\nwall_kt_ratio = nan\n")
+    with pytest.raises(InputError, match="wall_kt_ratio"):
+        load_scene(p)
 
 
 def test_snapshot_round_trip_and_refuses_nan(tmp_path):

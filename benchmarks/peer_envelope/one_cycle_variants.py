@@ -6,7 +6,7 @@ the top under which voids are placed.
         --pile RUNS/peer_env/piles/dense_j0.npz mass+ftlab uniform+ftlab mass+peer uniform+peer \\
         trans_uniform_rot_mass+ftlab trans_mass_rot_none+ftlab
 
-A variant is DRAG+TOP[+CHUNK][+own][+lmpdamp]:
+A variant is DRAG+TOP[+CHUNK][+own][+lmpdamp][+wallkt0]:
 - DRAG: ``mass`` (F = -m v/tau, M = -I w/tau: ftlab's default), ``uniform``
   (F = -(m_grain/tau) v, no torque: LAMMPS fix viscous, the peer's), and two
   halves of the difference: ``trans_uniform_rot_mass``, ``trans_mass_rot_none``;
@@ -23,7 +23,10 @@ A variant is DRAG+TOP[+CHUNK][+own][+lmpdamp]:
   grains) times each pair's reduced mass, so a pair with a void at the mass
   floor has a smaller damping ratio, zeta x sqrt(m*/m*_grains): restitution
   0.674 void–grain, 0.738 void–void and void–wall for the floor mass
-  (ftlab: the scene's 0.5 on every pair).
+  (ftlab: the scene's 0.5 on every pair);
+- ``wallkt0`` (optional): ``contact.wall_kt_ratio = 0``, no tangential spring
+  at the walls, as the peer's LAMMPS (22 Jul 2025) ``fix wall/gran
+  hooke/history`` behaves (measured: docs/reproduction.md, "The peer's walls").
 Printed per variant: voids, the rise at the end of the ramp and of the hold
 (mm, in the top's definition), eta_bulk after the cycle and its change.
 The peer's own cycle 1 is in ``shared/bench/freeze_thaw_lammps/results/*/cycles.csv``.
@@ -101,11 +104,14 @@ def main(argv=None):
     for v in a.variants:
         drag, top, *more = v.split("+")
         cfg = cfg0
+        sc_v = scene
         for m in more:
             if m == "own":
                 cfg = replace(cfg, void_weight_own=True)
             elif m == "lmpdamp":
                 FT.void_params = lammps_damping
+            elif m == "wallkt0":
+                sc_v = replace(scene, contact=replace(scene.contact, wall_kt_ratio=0.0))
             else:
                 cfg = replace(cfg, ramp_chunk=int(m))
         if drag in ("mass", "uniform"):
@@ -116,10 +122,10 @@ def main(argv=None):
         M.top_height = peer_top if top == "peer" else real_top
         t = time.process_time()
         try:
-            st, info = FT.run_cycle(pile, scene, cfg, threads=1)
+            st, info = FT.run_cycle(pile, sc_v, cfg, threads=1)
         finally:
             M.top_height, FT.void_phase_drag, FT.void_params = real_top, real_drag, real_params
-        row, _ = FT.measure(st, scene, cfg0)
+        row, _ = FT.measure(st, sc_v, cfg0)
         print(f"{v} | {info['n_voids']} | {info['rise_ramp_mm']:.4f} | {info['rise_mm']:.4f} | "
               f"{row['eta_bulk']:.6f} | {row['eta_bulk'] - eta0['eta_bulk']:+.6f} | {time.process_time() - t:.0f}",
               flush=True)

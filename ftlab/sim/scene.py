@@ -85,6 +85,7 @@ class ContactCfg:
     wall_restitution: float | None = None   # None: same as restitution
     wall_friction: float | None = None      # None: same as friction
     wall_rolling_friction: float | None = None  # None: same as rolling_friction
+    wall_kt_ratio: float | None = None      # None: same as kt_ratio; 0 = no tangential spring at the walls (the LAMMPS peer's wall/gran, docs/reproduction.md)
 
 
 @dataclass(frozen=True)
@@ -244,6 +245,7 @@ class Scene:
             wall_kn=c.kn if c.wall_kn is None else c.wall_kn,
             wall_restitution=c.restitution if c.wall_restitution is None else c.wall_restitution,
             wall_mu=muw, wall_mu_roll=murw, gravity=(0.0, 0.0, -self.gravity.g), model=c.model,
+            wall_kt_ratio=c.kt_ratio if c.wall_kt_ratio is None else c.wall_kt_ratio,
             check_energy=st.check_energy, check_every=st.check_every, energy_tol=st.energy_tol)
 
 
@@ -343,6 +345,8 @@ def _validate(sc: Scene, c: _ContainerTable, src: str):
         bad("contact", "wall_restitution", "must be <= 1 (leave it out: same as restitution)")
     if k.wall_kn == 0:
         bad("contact", "wall_kn", "must be > 0 (leave it out: same as kn)")
+    if k.wall_kt_ratio is not None and not math.isfinite(k.wall_kt_ratio):
+        bad("contact", "wall_kt_ratio", "must be a finite number >= 0 (leave it out: same as kt_ratio)")
     t = sc.time
     if isinstance(t.dt, str):
         if t.dt != "auto":
