@@ -94,17 +94,41 @@ def test_tracking_follows_drift_and_roll():
 
 @pytest.mark.parametrize("blur", [0.8, 1.0, 1.5])
 def test_blur_from_the_wall_edge(blur):
-    # the renderer blurs with a Gaussian of sigma = blur; the wall edge must give it back within 0.1 px,
-    # on average over where the edge falls on the pixel grid (camera shifts of 0, 1/4, 1/2, 3/4 px: the
-    # renderer's anti-aliasing, unlike a sensor's pixel area, vanishes for an edge on a pixel boundary)
+    # the renderer blurs with a Gaussian of sigma = blur; the wall edge must give it back within 0.1 px
+    # wherever the edge falls on the pixel grid (camera shifts of 0, 1/4, 1/2, 3/4 px): the pixel's area
+    # widens the sampled edge by f (1 - f), f the edge's place in its pixel (0 on a pixel boundary),
+    # which track_tube takes from the edge's position (a constant 1/6 read 0.9 for 1.0 at f = 0)
     cfg = synth.SceneConfig(image_size=SIZE, mm_per_px=MPP, noise=0.01, blur_px=blur)
     scene = synth.make_scene(cfg, seed=3, max_rise_px=2)
-    est = []
     for dx in (0.0, 0.25, 0.5, 0.75):
         img, _ = synth.render_frame(scene, rng=np.random.default_rng(0), camera_shift_px=(dx, 0.0))
         g = decode(img)[0]
-        est.append(track_tube(g, detect_tube(g))[1]["blur_px"])
-    assert np.mean(est) == pytest.approx(blur, abs=0.1)
+        assert track_tube(g, detect_tube(g))[1]["blur_px"] == pytest.approx(blur, abs=0.1), dx
+
+
+@pytest.mark.parametrize("phase", [0.0, 0.25, 0.5, 0.75])
+@pytest.mark.parametrize("band_px", [3.8, 7.2, None])
+def test_blur_from_a_narrow_wall_band(phase, band_px):
+    # a wall drawn by hand: a step from 1 to 0.2 at column 60 + phase (pixel area: linear coverage), and
+    # band_px further in a lighter step to 0.6 (the wall's dark outer band ends; None: a plain wall), blurred
+    # by a Gaussian of sigma 1.0 (cv2), noise 1 %. The lighter step's tail reaches the outer edge's peak when
+    # the band is narrow (3.8 px: 0.3 of a 12.8 px wall, the virtual camera's at 16 px beads); track_tube
+    # fits it and takes it off: the blur within 0.08 px (a one-Gaussian width read 0.75 here)
+    import cv2
+
+    from ftlab.imaging.tube import TubeGeometry
+
+    W, H, blur = 220, 256, 1.0
+    x = np.arange(W, dtype=np.float64)
+    xl, xr = 60.0 + phase, 160.0 + phase
+    t = 1.0 - 0.8 * np.clip(x - xl + 0.5, 0, 1) - 0.8 * np.clip(xr - x + 0.5, 0, 1) + 0.8
+    t = np.minimum(t, 1.0)
+    if band_px is not None:
+        t += 0.4 * (np.clip(x - (xl + band_px) + 0.5, 0, 1) * np.clip((xr - band_px) - x + 0.5, 0, 1))
+    img = cv2.GaussianBlur(np.tile(t.astype(np.float32), (H, 1)), (0, 0), blur)
+    img += np.random.default_rng(1).normal(0.0, 0.01, img.shape).astype(np.float32)
+    ref = TubeGeometry(xl, xr, xl + 14.0, xr - 14.0, 0.0, H / 2.0, 1.0)
+    assert track_tube(img, ref)[1]["blur_px"] == pytest.approx(blur, abs=0.08)
 
 
 @pytest.mark.parametrize("bead_px,blur", [(8, 0.5), (8, 1.5), (30, 0.5), pytest.param(30, 1.5, marks=pytest.mark.xfail(

@@ -243,7 +243,10 @@ def track_tube(img: np.ndarray, ref: TubeGeometry, *, n_bands: int = 8,
     fitted with two lines of one common slope. The inner edges move with
     their wall. The edge's Gaussian width gives the frame's blur: a blurred
     step seen through the tracking filter has sigma^2 = blur^2 + 1.2^2 (the
-    smoothing) + 1/12 (the one-pixel difference) + 1/12 (the pixel's area).
+    smoothing) + f (1 - f) (the pixel's area and the one-pixel difference,
+    f the edge's place in its pixel; 1/6 on average over f), after the tail
+    of the wall's next, lighter step inwards is fitted and taken off (a
+    narrow dark band at the silhouette); see :func:`_blur_from_profiles`.
 
     Parameters
     ----------
@@ -272,7 +275,7 @@ def track_tube(img: np.ndarray, ref: TubeGeometry, *, n_bands: int = 8,
     edges = np.linspace(0, H, n_bands + 1).astype(int)
     yb = 0.5 * (edges[:-1] + edges[1:] - 1)
     pos = {}
-    sig = []
+    prof = []  # each band's edge profile: (side, the row-median difference, the peak in it, the edge's column)
     for side, sign in (("outer_left", -1.0), ("outer_right", 1.0)):
         xr = ref.col(side, yb)
         a = max(int(math.floor(xr.min() - search_px)) - 4, 0)
@@ -290,7 +293,8 @@ def track_tube(img: np.ndarray, ref: TubeGeometry, *, n_bands: int = 8,
             c = xr[k] - a
             x, s = _edge_peak(q, int(math.floor(c - search_px)), int(math.ceil(c + search_px)) + 1)
             xs[k] = x + a - 0.5
-            sig.append(s)
+            if np.isfinite(x):
+                prof.append((side, q, x, xs[k]))
         pos[side] = xs
     ok = np.isfinite(pos["outer_left"]) & np.isfinite(pos["outer_right"])
     if ok.sum() < 3:
@@ -313,13 +317,121 @@ def track_tube(img: np.ndarray, ref: TubeGeometry, *, n_bands: int = 8,
         return ref, dict(tube_tracked=False, tube_shift_px=0.0, tube_tilt_deg=ref.tilt_deg, blur_px=NAN_T)
     dl, dr = l0 - ref.outer_left, r0 - ref.outer_right
     geom = TubeGeometry(l0, r0, ref.inner_left + dl, ref.inner_right + dr, slope, yc, ref.edge_strength)
-    s = np.asarray(sig, float)
-    s = s[np.isfinite(s)]
-    blur = NAN_T
-    if s.size >= 3:
-        b2 = float(np.median(s)) ** 2 - TRACK_SMOOTH_PX ** 2 - 1.0 / 6.0
-        blur = math.sqrt(b2) if b2 > 0 else 0.0
+    blur = _blur_from_profiles(prof, slope, float((edges[1:] - edges[:-1]).mean()),
+                               0.5 * (ref.inner_left - ref.outer_left + ref.outer_right - ref.inner_right))
     return geom, dict(tube_tracked=True, tube_shift_px=0.5 * (dl + dr), tube_tilt_deg=geom.tilt_deg, blur_px=blur)
 
 
 NAN_T = float("nan")
+_TRACK_VAR = float((_TRACK_KERNEL * np.arange(-4, 5) ** 2).sum())  # the sampled kernel's variance (px^2)
+
+
+_LAGS = np.arange(0.5, 12.01, 0.5)  # the wall's outer dark band widths tried (px); Gauss-Newton refines
+_WIDTHS = np.arange(0.8, 4.01, 0.1)  # the edge widths tried (sigma, px)
+
+
+def _two_edges(t, q, m) -> np.ndarray:
+    """The wall's second (inner, lighter) step in an outer-edge profile q(t) peaking near ``m``:
+    q(t) = A g(t - m) - B g(t - m - L), g a Gaussian of sigma S, B >= 0, least squares in A and B for
+    every S of ``_WIDTHS`` and L of ``_LAGS`` (a grid: a few thousand 2x2 solves), the best kept.
+    Returns B g(t - m - L) at t (zeros where no second step helps: a plain wall)."""
+    S = _WIDTHS[:, None, None]
+    g1 = np.exp(-0.5 * ((t[None, None, :] - m) / S) ** 2)  # (nS, 1, n)
+    g2 = np.exp(-0.5 * ((t[None, None, :] - m - _LAGS[None, :, None]) / S) ** 2)  # (nS, nL, n)
+    a11 = (g1 * g1).sum(-1)
+    a12 = -(g1 * g2).sum(-1)
+    a22 = (g2 * g2).sum(-1)
+    b1, b2 = (g1 * q).sum(-1), -(g2 * q).sum(-1)
+    det = a11 * a22 - a12 * a12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        A = (a22 * b1 - a12 * b2) / det
+        B = (a11 * b2 - a12 * b1) / det
+        res = ((A[..., None] * g1 - B[..., None] * g2 - q) ** 2).sum(-1)
+    res[~(np.isfinite(res) & (B > 0) & (A > 0))] = np.inf
+    k = np.unravel_index(int(np.argmin(res)), res.shape)
+    one = float((((b1[:, 0] / a11[:, 0])[:, None] * g1[:, 0] - q) ** 2).sum(-1).min())  # one edge alone
+    if not res[k] < one:
+        return np.zeros_like(t)
+    # Gauss-Newton on all five from the grid's best (the peak m moves too: the second step's tail shifts
+    # it), a step kept only where it lowers the residual (halved up to 5 times)
+    lo, hi = np.array([0.0, -np.inf, 0.3, 0.0, 0.5]), np.array([np.inf, np.inf, 6.0, np.inf, 12.0])
+
+    def model(p):
+        a, mm, ss, b, L = p
+        u1, u2 = (t - mm) / ss, (t - mm - L) / ss
+        e1, e2 = np.exp(-0.5 * u1 * u1), np.exp(-0.5 * u2 * u2)
+        return a * e1 - b * e2 - q, (e1, e2, u1, u2)
+
+    p = np.array([A[k], m, _WIDTHS[k[0]], B[k], _LAGS[k[1]]])
+    r, (e1, e2, u1, u2) = model(p)
+    cost = float(r @ r)
+    for _ in range(8):
+        a, mm, ss, b, L = p
+        J = np.stack([e1, (a * e1 * u1 - b * e2 * u2) / ss, (a * e1 * u1 * u1 - b * e2 * u2 * u2) / ss,
+                      -e2, -b * e2 * u2 / ss], axis=1)
+        step = np.linalg.lstsq(J, -r, rcond=None)[0]
+        for _ in range(6):
+            pn = np.clip(p + step, lo, hi)
+            rn, aux = model(pn)
+            if float(rn @ rn) < cost:
+                break
+            step = 0.5 * step
+        else:
+            break
+        p, r, (e1, e2, u1, u2), cost = pn, rn, aux, float(rn @ rn)
+    a, mm, ss, b, L = p
+    return b * np.exp(-0.5 * ((t - mm - L) / ss) ** 2)
+
+
+def _blur_from_profiles(prof, slope, band_rows, wall_px) -> float:
+    """The optics' Gaussian sigma (px) from the outer wall edges' band profiles (see :func:`track_tube`).
+
+    Per side, the bands' profiles are aligned on their peak pixels and their median is fitted with
+    :func:`_two_edges` (the wall's lighter step a few px inwards narrows a one-Gaussian fit's width on a
+    narrow wall). The fitted width is sigma^2 = blur^2 + the tracking kernel's variance + f (1 - f) +
+    the bands' spread. f (1 - f) is the pixel's area and the one-pixel difference together: a step at a
+    fraction f of a pixel (from its left boundary) covers it by f, so the sampled difference of the
+    unblurred step has the two samples f and 1 - f, variance f (1 - f) (1/6 on average over f, 0 when
+    the edge lies on a pixel boundary, 1/4 at a pixel's centre); f comes from the edge's position in
+    each band. The spread: a roll moves the edge by ``slope`` px per row along a band, (slope *
+    band_rows)^2 / 12, and the bands' sub-pixel offsets from their aligned peak pixels, their variance.
+    """
+    span = abs(slope) * band_rows
+    u = np.linspace(-0.5, 0.5, 9) * span
+    b2 = []
+    for side in ("outer_left", "outer_right"):
+        ps = [p for p in prof if p[0] == side]
+        if len(ps) < 3:
+            continue
+        # aligned on the first band's peak pixel, each moved by whole pixels only (their sub-pixel offsets
+        # from it are the bands' spread; rounding each on its own would split bands whose peak sits between
+        # two pixels into two groups half a pixel either side)
+        x0 = ps[0][2]
+        i0 = [int(round(x0)) + int(round(p[2] - x0)) for p in ps]
+        room_l, room_r = min(i0), min(p[1].size - 1 - i for p, i in zip(ps, i0))
+        # 6 samples outwards (the clear background), up to 9 inwards but not into the inner 40 % of the wall
+        # (its inner edge and whatever lines the bore: another pair of steps the model does not hold)
+        n_in = int(np.clip(math.floor(0.6 * wall_px), 3, 9))
+        n_l, n_r = (min(room_l, 6), min(room_r, n_in)) if side == "outer_left" else (min(room_l, n_in), min(room_r, 6))
+        q = np.median(np.array([p[1][i - n_l:i + n_r + 1] for p, i in zip(ps, i0)], np.float64), axis=0)
+        if side == "outer_right":
+            q, n_l, n_r = q[::-1], n_r, n_l  # inwards is +t on both sides
+        t = np.arange(-n_l, n_r + 1, dtype=np.float64)
+        # the inner step's tail taken off, the width from the 5-point log-parabola around the peak (a
+        # least-squares Gaussian is biased by the pixel's asymmetric [f, 1 - f]; the log-parabola is not)
+        m, _ = _edge_peak(q, n_l - 1, n_l + 2)
+        if np.isfinite(m) and q[t >= 3].size and q[t >= 3].min() < -0.05 * q[n_l]:
+            q = q + _two_edges(t, q, m - n_l)  # a lighter step within the window: its tail reaches the peak
+        m1, s1 = _edge_peak(q, n_l - 1, n_l + 2)
+        s2 = s1 * s1
+        # the edge's pixel phase from the cleaned peak (the tail also pulled the bands' peaks outwards)
+        shift = (m1 - m) * (1.0 if side == "outer_left" else -1.0) if np.isfinite(m1 - m) else 0.0
+        at = np.array([p[3] for p in ps]) + shift
+        f = np.mod(at[:, None] + u[None, :] + 0.5, 1.0)
+        off = np.array([p[2] - i for p, i in zip(ps, i0)])
+        b2.append(s2 - float((f * (1.0 - f)).mean()) - _TRACK_VAR - span ** 2 / 12.0 - float(off.var()))
+    b2 = [v for v in b2 if np.isfinite(v)]
+    if not b2:
+        return NAN_T
+    v = float(np.mean(b2))
+    return math.sqrt(v) if v > 0 else 0.0
