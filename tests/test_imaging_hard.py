@@ -441,44 +441,75 @@ def test_small_blurred_grains_on_a_3d_bed_are_read_not_rejected(repo_dir, tmp_pa
         assert m["grain_row_px"] == pytest.approx(float(prof[cols].mean()), abs=0.3)
 
 
-def test_bedtop_tables_interpolate_as_stated():
-    # the correction's pieces against hand computation from the tables themselves: a wall column at a table
-    # node of distance has that node's depth (in d, times d px), summed over the columns and divided by all
-    # the inner columns; the edge term at a table node is the node's value, and with no blur the mean over
-    # the blurs; the inner columns are the integers strictly inside the edges, the kept ones more than the
-    # margin inside (those the detector reads)
+def test_bedtop_pieces_as_stated():
+    # the correction's pieces against hand computation from the table itself: top_bias at a node is the
+    # node's value, with no blur the mean over the blurs; whole_width_mean is the mean over the integer
+    # columns strictly inside the edges, a column without an edge taking its nearest read neighbour's row on
+    # its own side of the axis (never one across the axis)
     from ftlab.imaging import _bedtop_table as T
-    from ftlab.imaging.bedtop import edge_term, inner_columns, top_correction, wall_term
+    from ftlab.imaging.bedtop import inner_columns, top_bias, whole_width_mean
 
     d = T.BEAD_PX[2]
-    s = np.array([T.WALL_S_D[1], T.WALL_S_D[4]]) * d
-    assert wall_term(d, 100, s) == pytest.approx((T.WALL_DEPTH_D[1] + T.WALL_DEPTH_D[4]) * d / 100, rel=1e-12)
-    assert edge_term(d, T.BLUR_PX[1]) == pytest.approx(T.EDGE_PX[2][1], rel=1e-12)
-    assert edge_term(d, None) == pytest.approx(np.mean(T.EDGE_PX[2]), rel=1e-12)
-    assert top_correction(d, T.BLUR_PX[1], 100, 98, s) == pytest.approx(wall_term(d, 100, s) - T.EDGE_PX[2][1])
-    allc, kept, ws = inner_columns(10.5, 20.2, 3.0)
-    assert list(allc) == list(range(11, 21)) and list(kept) == list(range(14, 18))
-    np.testing.assert_allclose(ws, [0.5, 1.5, 2.5, 2.2, 1.2, 0.2], atol=1e-12)
+    assert top_bias(d, T.BLUR_PX[1]) == pytest.approx(T.BIAS_PX[2][1], rel=1e-12)
+    assert top_bias(d, None) == pytest.approx(np.mean(T.BIAS_PX[2]), rel=1e-12)
+    assert top_bias(d, float("nan")) == pytest.approx(np.mean(T.BIAS_PX[2]), rel=1e-12)
+    assert list(inner_columns(10.5, 20.2)) == list(range(11, 21))
+    assert list(inner_columns(10.0, 13.0)) == [11, 12]
+    # columns 11..20; read: 12 (row 5), 13 (7), 18 (20), 19 (30); 11 takes 12's, 14-15 take 13's
+    # (left of the axis at 15.35), 16-17 take 18's, 20 takes 19's
+    rows = [5, 5, 7, 7, 7, 20, 20, 20, 30, 30]
+    assert whole_width_mean(10.5, 20.2, [12, 13, 18, 19], [5.0, 7.0, 20.0, 30.0]) == pytest.approx(np.mean(rows))
+    assert whole_width_mean(10.5, 20.2, [40], [1.0]) != whole_width_mean(10.5, 20.2, [40], [1.0])  # none inside: NaN
 
 
-@pytest.mark.parametrize("bead_px", [8, 16])
+@pytest.mark.parametrize("bead_px", [8, 16, 30])
 def test_grain_top_is_the_bed_top_over_the_whole_width(repo_dir, tmp_path, monkeypatch, bead_px):
-    # the DEM pile seen from azimuth 0 (the bedtop tables come from its views at 30-150 degrees, not this
-    # one): grain_row_px (the columns more than 3 px from the walls) reads 0.5-1.4 px above the definition
-    # (the mean over every inner column, the renderer's grain_row_px); grain_top_px, given the bead size and
-    # the blur track_tube measures at the wall, within the 0.3 px budget. Beads 30 px across are still
-    # outside it at this view (-0.5 px, docs/imaging.md)
+    # the DEM pile seen from azimuth 0 (the bedtop table comes from its views at 10-170 degrees, not this
+    # one), beads 8-30 px, defocus 0.5-1.5 px: grain_row_px (the columns more than 3 px from the walls) reads
+    # 0.26-1.9 px above the definition (the mean over every inner column of the renderer's drawn top, its
+    # grain_row_px); grain_top_px, given the bead size and the blur track_tube reads at the wall edge of the
+    # same frame, within the 0.3 px budget (issue 18). No bead size, no grain_top_px.
     from ftlab.imaging.interfaces import DetectOptions
 
-    for img, tr, _ in _pile_frames(repo_dir, tmp_path, bead_px, (0.5, 1.5), monkeypatch):
+    for img, tr, _ in _pile_frames(repo_dir, tmp_path, bead_px, (0.5, 1.0, 1.5), monkeypatch):
         g = decode(img)[0]
         geo = detect_tube(g)
         _, info = track_tube(g, geo)
         m = measure_interfaces(g, geo, DetectOptions(bead_px=float(bead_px)), blur_px=info["blur_px"])
         assert m["grain_ok"], m["grain_flag"]
+        assert m["grain_top_flag"] == ""
         assert tr["grain_row_px"] - m["grain_row_px"] > 0.2  # the correction is needed
         assert m["grain_top_px"] == pytest.approx(tr["grain_row_px"], abs=0.3)
-    assert np.isnan(measure_interfaces(g, geo)["grain_top_px"])  # no bead size, no correction
+    plain = measure_interfaces(g, geo)
+    assert np.isnan(plain["grain_top_px"]) and plain["grain_top_flag"] == ""
+
+
+def test_blur_from_the_virtual_cameras_wall(repo_dir, tmp_path, monkeypatch):
+    # the virtual camera's tube wall is 0.1 of the bore: 12.8 px at 16 px beads, its dark outer band 3.8 px;
+    # the blur read at its outer edge within 0.1 px of the renderer's sigma at 0.5-1.5 px (the renderer's
+    # 0.5 px kernel, sampled, has sigma 0.46)
+    for blur, (img, _, _) in zip((0.5, 1.0, 1.5), _pile_frames(repo_dir, tmp_path, 16, (0.5, 1.0, 1.5), monkeypatch)):
+        g = decode(img)[0]
+        assert track_tube(g, detect_tube(g))[1]["blur_px"] == pytest.approx(blur, abs=0.1)
+
+
+def test_grain_top_is_refused_on_a_smooth_top():
+    # the renderer's 2-D bed is one layer of beads, its top smoother (roughness 0.13-0.17 d) than any 3-D
+    # bed's the table was made from (0.22-0.39 d): grain_top_px is NaN with grain_top_flag 'smooth_top', not
+    # a number off by +0.3-0.6 px (the 3-D table applied to it); grain_row_px is untouched by --bead-px
+    from ftlab.imaging import _bedtop_table as T
+    from ftlab.imaging.interfaces import DetectOptions
+
+    cfg = synth.SceneConfig(image_size=SIZE, mm_per_px=MPP, noise=0.01, blur_px=1.0)
+    scene = synth.make_scene(cfg, seed=4, max_rise_px=2)
+    img, tr = synth.render_frame(scene, rng=np.random.default_rng(0))
+    g = decode(img)[0]
+    geo = detect_tube(g)
+    m = measure_interfaces(g, geo, DetectOptions(bead_px=cfg.bead_mm / MPP), blur_px=1.0)
+    assert m["grain_ok"]
+    assert m["grain_roughness_px"] / (cfg.bead_mm / MPP) < T.MIN_ROUGHNESS_D
+    assert np.isnan(m["grain_top_px"]) and m["grain_top_flag"] == "smooth_top"
+    assert m["grain_row_px"] == measure_interfaces(g, geo)["grain_row_px"]
 
 
 def test_bead_px_must_be_positive():

@@ -14,16 +14,18 @@ detector's `grain_row_px` against the drawn truth:
   detector reads (the inner width less `wall_margin_px` at each wall), i.e.
   the silhouette estimate alone; the difference of the two is what the
   columns next to the walls, which the detector does not read, hold;
-* `grain_top_px` (definition): the corrected top (`ftlab.imaging.bedtop`,
+* `grain_top_px` (definition): the whole-width top (`ftlab.imaging.bedtop`,
   given the bead size in px and the blur `track_tube` measures at the wall
-  edge) against the definition. Its tables come from other views of the same
-  pile (`bedtop_calibration.py`, azimuths 30-150 degrees); this is azimuth 0.
+  edge) against the definition. Its table comes from other views of the same
+  pile (`bedtop_calibration.py`, azimuths 10-170 degrees); this is azimuth 0.
+  On a top smoother than `MIN_ROUGHNESS_D` (the 2-D bed) it is refused
+  (NaN, `grain_top_flag` = `smooth_top`).
 
 Positive offsets: the estimate lies below the truth (rows grow downwards).
 
 Command (prints a markdown table; `--out CSV` also writes it):
 
-    NUMBA_NUM_THREADS=1 nice -n 10 python benchmarks/imaging/rough_tops.py --out benchmarks/imaging/rough_tops.csv
+    NUMBA_NUM_THREADS=1 nice -n 15 python benchmarks/imaging/rough_tops.py --out benchmarks/imaging/rough_tops.csv
 """
 from __future__ import annotations
 
@@ -64,7 +66,8 @@ def _measure(frames, margin, bead_px):
         rows.append(dict(err_def=m["grain_row_px"] - tr["grain_row_px"], err_top=m["grain_top_px"] - tr["grain_row_px"],
                          blur_meas=info["blur_px"],
                          err_kept=m["grain_row_px"] - _kept_truth(prof, tr, margin),
-                         rough=tr["grain_roughness_px"], ok=m["grain_ok"], flag=m["grain_flag"]))
+                         rough=tr["grain_roughness_px"], ok=m["grain_ok"], flag=m["grain_flag"],
+                         rough_meas_d=m["grain_roughness_px"] / bead_px, top_flag=m["grain_top_flag"]))
     return pd.DataFrame(rows)
 
 
@@ -129,17 +132,20 @@ def main(argv=None):
                                     offset_def_px=df.err_def.mean(), offset_kept_px=df.err_kept.mean(),
                                     offset_top_px=df.err_top.mean(), blur_meas_px=df.blur_meas.mean(),
                                     spread_px=df.err_def.std(), rejected=f"{(~df.ok).sum()}/{len(df)}",
+                                    rough_meas_d=df.rough_meas_d.mean(),
+                                    top_refused=f"{(df.top_flag != '').sum()}/{len(df)}",
                                     flags=";".join(sorted(set(";".join(df.flag).split(";")) - {""})) or "none"))
                     print(res[-1], file=sys.stderr, flush=True)
     t = pd.DataFrame(res)
     if args.out:
         t.to_csv(args.out, index=False, float_format="%.3f")
-    print("| bed | beads px | blur px (measured) | roughness (d) | grain_row_px − definition | grain_row_px − kept columns "
-          "| grain_top_px − definition | spread px | rejected |")
+    print("| bed | beads px | blur px (measured) | roughness d (measured) | grain_row_px − definition | "
+          "grain_row_px − kept columns | grain_top_px − definition | spread px | rejected |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in t.itertuples():
-        print(f"| {r.bed} | {r.bead_px} | {r.blur_px:.1f} ({r.blur_meas_px:.2f}) | {r.roughness_d:.2f} | {r.offset_def_px:+.2f} | "
-              f"{r.offset_kept_px:+.2f} | {r.offset_top_px:+.2f} | {r.spread_px:.3f} | {r.rejected} |")
+        top = f"{r.offset_top_px:+.2f}" if np.isfinite(r.offset_top_px) else f"refused {r.top_refused} (smooth_top)"
+        print(f"| {r.bed} | {r.bead_px} | {r.blur_px:.1f} ({r.blur_meas_px:.2f}) | {r.roughness_d:.2f} ({r.rough_meas_d:.2f}) | "
+              f"{r.offset_def_px:+.2f} | {r.offset_kept_px:+.2f} | {top} | {r.spread_px:.3f} | {r.rejected} |")
 
 
 if __name__ == "__main__":

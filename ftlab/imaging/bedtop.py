@@ -1,25 +1,41 @@
 """The bed top as defined (the mean over the tube's whole inner width of each
-column's topmost bead row), from the detector's ``grain_row_px``.
+column's topmost bead row), from a read of the bed's edge in every column.
 
-``grain_row_px`` is the mean over the columns the detector reads: the inner
-width less ``wall_margin_px`` at each wall, where the wall's edge spoils the
-bed's. Two biases part it from the definition, both predictable from the
-bead size in px, the blur and the tube's inner edges:
+``grain_row_px`` is the mean over the columns the detector reads by default:
+the inner width less ``wall_margin_px`` (3 px) at each wall, where the
+wall's blurred inner edge spoils the bed's. On a 3-D bed those wall columns
+are not like the others: a line of sight next to the wall crosses only a
+thin chord of the bed and meets a wall-layer grain low on its side, so they
+hold up to a few bead diameters of depth, which changes from one view to
+the next (which wall grain happens to sit where the line of sight grazes
+the wall): a table of their mean depth (this module's first version) was
+off by 0.5 px at 30 px beads for that reason alone.
 
-* the edge term: where a column's edge is found (the darkening derivative's
-  peak) against its geometric top; a top grain's dark rim is thin and its
-  centre bright, so the peak reads above the rim, and the blur fills the
-  notches between top grains (reads above them too);
-* the wall term: the columns left unread next to each wall see the bed's top
-  lower (a line of sight there crosses only a thin chord of the bed: it meets
-  a wall-layer grain low on its side), by WALL_DEPTH_D bead diameters at
-  WALL_S_D diameters from the inner wall edge.
+``grain_top_px`` therefore reads them: :func:`ftlab.imaging.interfaces.measure_interfaces`
+runs the bed's edge search a second time over every inner column (no wall
+margin), its hot-pixel median and smoothing along the columns only, so that
+no column borrows its neighbours' edges across (the default 3x3 filters
+do), and :func:`whole_width_mean` averages the rows it finds over every
+inner column (a column without an edge takes its nearest neighbour's on its
+side). That mean still reads above the truth: the darkening derivative's
+peak lies above a top grain's thin dark rim, the optics' blur fills the
+notches between top grains, and next to the wall it spreads the darkness of
+the grains further in into the outermost columns. :func:`top_bias`, the
+mean of that offset over renders with known truth, tabulated against the
+bead diameter in px and the optical blur (:mod:`ftlab.imaging._bedtop_table`;
+the blur as :func:`ftlab.imaging.tube.track_tube` reads it at the wall edge),
+is subtracted. What it cannot remove is how deep the outermost columns
+happen to be in a given view: 0.10-0.20 px (sd) from one view to the next.
 
-:func:`top_correction` adds both; its tables (:mod:`ftlab.imaging._bedtop_table`)
-come from renders with known truth (`benchmarks/imaging/bedtop_calibration.py`,
-which says which renders and the command), for the detector's default
-options, a back-lit bed of equal glass beads, and a tube 8 bead diameters
-across (the wall term's depths are those of that tube's wall layer).
+The table comes from `benchmarks/imaging/bedtop_calibration.py` (which says
+which renders and the command): the DEM-settled pile of tests/data/camera
+(equal glass beads, a tube 8 bead diameters across) seen from azimuths
+other than the one the tests use. It is for rough 3-D tops: on the
+renderer's one-layer 2-D bed (no wall layer, its top grains backed by
+others) the same read is biased less (the table then reads +0.15-0.5 px
+low at 16-30 px beads), and ``measure_interfaces`` refuses a top smoother
+than ``MIN_ROUGHNESS_D`` bead diameters (``grain_roughness_px`` / bead
+px): NaN, ``grain_top_flag`` = ``smooth_top``.
 """
 from __future__ import annotations
 
@@ -30,12 +46,11 @@ import numpy as np
 from ftlab.imaging import _bedtop_table as T
 
 
-def edge_term(bead_px: float, blur_px: float | None) -> float:
-    """``grain_row_px`` minus the kept columns' true mean (px), interpolated in
-    log(bead px) and blur (clamped to the tables' ends); with no blur, the mean
-    over the table's blurs."""
+def top_bias(bead_px: float, blur_px: float | None) -> float:
+    """:func:`whole_width_mean` minus the true mean (px, + downwards), interpolated in log(bead px)
+    and the blur (clamped to the table's ends); with no blur, the mean over the table's blurs."""
     lb = np.log(np.asarray(T.BEAD_PX))
-    e = np.asarray(T.EDGE_PX)
+    e = np.asarray(T.BIAS_PX)
     x = float(np.clip(math.log(bead_px), lb[0], lb[-1]))
     per_blur = np.array([np.interp(x, lb, e[:, j]) for j in range(e.shape[1])])
     if blur_px is None or not math.isfinite(blur_px):
@@ -43,26 +58,37 @@ def edge_term(bead_px: float, blur_px: float | None) -> float:
     return float(np.interp(blur_px, np.asarray(T.BLUR_PX), per_blur))
 
 
-def wall_term(bead_px: float, n_all: int, wall_s_px) -> float:
-    """(Sum over the unread wall columns of their depth below the kept columns' mean) / n_all, px;
-    ``wall_s_px``: each unread column's distance from its inner wall edge (px)."""
-    s = np.asarray(wall_s_px, float) / bead_px
-    depth = np.interp(s, np.asarray(T.WALL_S_D), np.asarray(T.WALL_DEPTH_D)) * bead_px
-    return float(depth.sum()) / max(int(n_all), 1)
-
-
-def top_correction(bead_px: float, blur_px: float | None, n_all: int, n_kept: int, wall_s_px) -> float:
-    """What to add to ``grain_row_px`` for the bed top over the whole inner width (px, + downwards)."""
-    del n_kept  # the kept columns are n_all less the wall columns given
-    return wall_term(bead_px, n_all, wall_s_px) - edge_term(bead_px, blur_px)
-
-
-def inner_columns(il: float, ir: float, margin: float):
-    """The integer columns strictly inside the inner edges (the definition's), those the detector reads
-    (more than ``margin`` inside each), and each unread column's distance from its wall (px)."""
+def inner_columns(il: float, ir: float) -> np.ndarray:
+    """The integer columns strictly inside the inner edges ``il`` < x < ``ir`` (the definition's)."""
     allc = np.arange(int(math.floor(il)) + 1, int(math.ceil(ir)))
-    allc = allc[(allc > il) & (allc < ir)]
-    x0, x1 = int(math.floor(il + margin)) + 1, int(math.ceil(ir - margin))
-    kept = allc[(allc >= x0) & (allc < x1)]
-    wall = allc[(allc < x0) | (allc >= x1)]
-    return allc, kept, np.minimum(wall - il, ir - wall)
+    return allc[(allc > il) & (allc < ir)]
+
+
+def whole_width_mean(il: float, ir: float, cols, rows) -> float:
+    """Mean over every inner column (:func:`inner_columns`) of its edge row (px).
+
+    Parameters
+    ----------
+    il, ir : float
+        Inner wall edges (columns, px) at the bed's row.
+    cols, rows : arrays
+        The columns the read found an edge in and their rows; a column without one takes the row of the
+        nearest column with one on its side of the axis.
+    """
+    allc = inner_columns(il, ir)
+    cols, rows = np.asarray(cols), np.asarray(rows, float)
+    if allc.size == 0 or cols.size == 0:
+        return float("nan")
+    row = np.full(allc.size, np.nan)
+    i = np.searchsorted(allc, cols)
+    ok = (i < allc.size) & (allc[np.minimum(i, allc.size - 1)] == cols)
+    row[i[ok]] = rows[ok]
+    have = np.flatnonzero(np.isfinite(row))
+    if have.size == 0:
+        return float("nan")
+    mid = 0.5 * (il + ir)
+    for j in np.flatnonzero(~np.isfinite(row)):
+        same = have[(allc[have] < mid) == (allc[j] < mid)]
+        pool = same if same.size else have
+        row[j] = row[pool[np.argmin(np.abs(pool - j))]]
+    return float(row.mean())

@@ -42,8 +42,9 @@ def register(subparsers) -> None:
                    help="sub-pixel edge estimator (docs/imaging.md compares them)")
     q.add_argument("--smooth-px", type=float, default=1.0, help="Gaussian smoothing (px) before the derivative")
     q.add_argument("--bead-px", type=float,
-                   help="bead diameter (px): also report grain_top_px, the bed top over the whole inner width with "
-                        "the wall columns and the edge bias corrected (docs/imaging.md, 'Rough bed tops')")
+                   help="bead diameter (px): also report grain_top_px, the bed top over the whole inner width, the "
+                        "wall columns read and the edge bias taken off; refused (grain_top_flag) on a top smoother "
+                        "than a 3-D bed's (docs/imaging.md, 'Rough bed tops')")
     q.add_argument("--roi-rows", type=int, nargs=2, metavar=("TOP", "BOTTOM"),
                    help="search only these rows (default: the whole frame)")
     q.add_argument("--no-track", action="store_true",

@@ -37,6 +37,7 @@ row profiles), :func:`_bed_coarse`, :func:`_meniscus_coarse`,
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -97,15 +98,28 @@ def _smooth1(v, n=5):
     return uniform_filter1d(np.asarray(v, np.float64), n, mode="nearest")
 
 
-def _deriv(img, r0, r1, c0, c1, smooth, sign):
+def _deriv(img, r0, r1, c0, c1, smooth, sign, across=True):
     """Vertical derivative (sign=+1: brighter downwards) of a median-filtered,
-    smoothed ROI img[r0:r1, c0:c1] (with a 4-px apron that is cut off)."""
+    smoothed ROI img[r0:r1, c0:c1] (with a 4-px apron that is cut off);
+    ``across=False``: both filters along the columns only (3x1 median, 1-D
+    Gaussian), so that no column borrows its neighbours' edges."""
     import cv2
 
     H, W = img.shape
     a0, a1 = max(r0 - 4, 0), min(r1 + 4, H)
     b0, b1 = max(c0 - 4, 0), min(c1 + 4, W)
     roi = np.ascontiguousarray(img[a0:a1, b0:b1])
+    if not across:
+        from scipy.ndimage import gaussian_filter1d
+
+        a, b, c = roi[:-2], roi[1:-1], roi[2:]  # a 3x1 median (hot pixels), min/max form
+        roi = roi.copy()
+        roi[1:-1] = np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c))
+        if smooth > 0:
+            roi = gaussian_filter1d(roi, smooth, axis=0, mode="nearest", truncate=4.0)
+        d = np.zeros_like(roi)
+        d[1:-1] = 0.5 * (roi[2:] - roi[:-2]) * sign
+        return d[r0 - a0:r1 - a0, c0 - b0:c1 - b0], roi[r0 - a0:r1 - a0, c0 - b0:c1 - b0]
     roi = cv2.medianBlur(roi, 3)  # hot pixels
     if smooth > 0:
         roi = cv2.GaussianBlur(roi, (0, 0), smooth)
@@ -153,7 +167,10 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
         ``water_ok``, ``water_flag``, ``water_note``, ``axis_col_px``,
         ``grain_top_px`` (with ``opts.bead_px``: the bed top over the whole
         inner width, wall columns included, edge bias removed; see
-        :mod:`ftlab.imaging.bedtop`; NaN without it). A flagged
+        :mod:`ftlab.imaging.bedtop`; NaN without it), ``grain_top_flag``
+        (why ``grain_top_px`` is NaN although a bead size was given:
+        ``smooth_top``, a top smoother than the rough 3-D tops its table
+        is for; ``no_bed_interface``; else empty). A flagged
         interface (the value cannot be trusted) keeps its estimate where one
         exists (NaN where none) with ``*_ok`` False and the reasons,
         ';'-separated, in ``*_flag``; ``*_note`` says what made the frame hard
@@ -163,31 +180,48 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
     out = dict(grain_row_px=NAN, grain_roughness_px=NAN, grain_err_px=NAN, grain_cols_frac=0.0,
                grain_contrast=NAN, water_row_px=NAN, water_err_px=NAN, water_curvature=NAN,
                water_contact_left_px=NAN, water_contact_right_px=NAN, water_contrast=NAN, axis_col_px=NAN,
-               grain_top_px=NAN)
+               grain_top_px=NAN, grain_top_flag="")
     g = _Marks()
     w = _Marks()
     pr = _profiles(img, geom, opts)
     bed = _bed_coarse(pr, g)
     men = _meniscus_coarse(img, geom, pr, bed, out)
+    bed_in = copy.copy(bed)  # _bed_fine narrows bed.y_clean; grain_top_px's read starts from the same state
     _bed_fine(img, geom, opts, pr, bed, men, out, g)
     tau = _meniscus_fine(img, geom, opts, pr, bed, men, out, w)
     if men.a_c is not None:
         _contact_lines(img, geom, opts, pr, men, tau, out)
     _clarity(pr, bed, men, opts, g)
     _saturation(img, pr, opts, out, g, w)
-    if opts.bead_px is not None and np.isfinite(out["grain_row_px"]):
-        from ftlab.imaging.bedtop import inner_columns, top_correction
-
-        y = out["grain_row_px"]
-        allc, kept, wall_s = inner_columns(float(geom.col("inner_left", y)), float(geom.col("inner_right", y)),
-                                           opts.wall_margin_px)
-        out["grain_top_px"] = y + top_correction(opts.bead_px, blur_px, allc.size, kept.size, wall_s)
+    if out.pop("_cols", None) is not None and opts.bead_px is not None:
+        _grain_top(img, geom, opts, pr, bed_in, men, blur_px, out)
     for key, m in (("grain", g), ("water", w)):
         flags = list(dict.fromkeys(m.flags))
         out[f"{key}_ok"] = not flags
         out[f"{key}_flag"] = ";".join(flags)
         out[f"{key}_note"] = ";".join(dict.fromkeys(m.notes))
     return out
+
+
+def _grain_top(img, geom, opts, pr, bed, men, blur_px, out):
+    """``grain_top_px``: the bed top over the whole inner width (:mod:`ftlab.imaging.bedtop`), from a
+    second read of the bed's edges in every inner column, its filters along the columns only."""
+    from dataclasses import replace
+
+    from ftlab.imaging import bedtop as B
+
+    if not out["grain_roughness_px"] / opts.bead_px >= B.T.MIN_ROUGHNESS_D:
+        out["grain_top_flag"] = "smooth_top"  # not a rough 3-D bed's top: the table does not apply
+        return
+    read = dict(out)
+    read.pop("_cols", None)
+    _bed_fine(img, geom, replace(opts, wall_margin_px=0.0), pr, bed, men, read, _Marks(), across=False)
+    if read.get("_cols") is None:
+        out["grain_top_flag"] = "no_bed_interface"
+        return
+    y = out["grain_row_px"]
+    il, ir = float(geom.col("inner_left", y)), float(geom.col("inner_right", y))
+    out["grain_top_px"] = B.whole_width_mean(il, ir, *read["_cols"]) - B.top_bias(opts.bead_px, blur_px)
 
 
 @dataclass
@@ -439,7 +473,7 @@ def _silhouette_tops(sm, W, contrast, noise_sd, frac=1.0 / 3.0, join_frac=0.15, 
     return tops, run_tops, np.where(has, first, np.nan).astype(np.float64), deep
 
 
-def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Marks):
+def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Marks, across=True):
     """Per column, the top of the bed's silhouette: the darkening edge where
     the column enters the silhouette connected to the bed (see
     :func:`_silhouette_tops`), located as the first strong peak of the
@@ -469,7 +503,7 @@ def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Mar
     clear_need = 12 + a_up  # clear rows wanted above the highest grain (noise, clutter, water level)
     r0 = max(yc_abs - max(8, g_abs - yc_abs) - 12, top_lim)
     for _ in range(3):
-        resp, sm = _deriv(img, r0, r1, x0, x1, opts.smooth_px, -1.0)
+        resp, sm = _deriv(img, r0, r1, x0, x1, opts.smooth_px, -1.0, across)
         resp, sm = resp[:, ::opts.col_step], sm[:, ::opts.col_step]
         n_w = max(min(yc_abs - 2 - r0, 24), 3)  # rows above the coarse cues' clear-water row
         W = _water_level(sm, slice(0, n_w))
@@ -555,6 +589,7 @@ def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Mar
     else:
         r = rows[ok] + r0
         out["grain_row_px"] = float(r.mean())
+        out["_cols"] = (x0 + opts.col_step * np.flatnonzero(ok), r)  # for grain_top_px (popped by the caller)
         out["grain_roughness_px"] = float(r.std())
         # 3-point peak offset 0.5 (a - d) / curv: its noise is sd sqrt(2 (1 - rho_2)) / (2 |curv|) per column;
         # the mean over the kept columns has n / tau_h independent samples (tau_h: the noise's correlation)
