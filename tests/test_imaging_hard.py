@@ -113,7 +113,8 @@ def test_blur_from_a_narrow_wall_band(phase, band_px):
     # band_px further in a lighter step to 0.6 (the wall's dark outer band ends; None: a plain wall), blurred
     # by a Gaussian of sigma 1.0 (cv2), noise 1 %. The lighter step's tail reaches the outer edge's peak when
     # the band is narrow (3.8 px: 0.3 of a 12.8 px wall, the virtual camera's at 16 px beads); track_tube
-    # fits it and takes it off: the blur within 0.08 px (a one-Gaussian width read 0.75 here)
+    # fits it and takes it off: the blur within 0.08 px (the one-Gaussian width with a constant 1/6 pixel term
+    # read 0.0-0.78 on the 3.8 px band, 0.91 on the others at phase 0.5)
     import cv2
 
     from ftlab.imaging.tube import TubeGeometry
@@ -459,7 +460,7 @@ def test_bedtop_pieces_as_stated():
     # (left of the axis at 15.35), 16-17 take 18's, 20 takes 19's
     rows = [5, 5, 7, 7, 7, 20, 20, 20, 30, 30]
     assert whole_width_mean(10.5, 20.2, [12, 13, 18, 19], [5.0, 7.0, 20.0, 30.0]) == pytest.approx(np.mean(rows))
-    assert whole_width_mean(10.5, 20.2, [40], [1.0]) != whole_width_mean(10.5, 20.2, [40], [1.0])  # none inside: NaN
+    assert np.isnan(whole_width_mean(10.5, 20.2, [40], [1.0]))  # no read column inside the edges
 
 
 @pytest.mark.parametrize("bead_px", [8, 16, 30])
