@@ -317,8 +317,8 @@ def track_tube(img: np.ndarray, ref: TubeGeometry, *, n_bands: int = 8,
         return ref, dict(tube_tracked=False, tube_shift_px=0.0, tube_tilt_deg=ref.tilt_deg, blur_px=NAN_T)
     dl, dr = l0 - ref.outer_left, r0 - ref.outer_right
     geom = TubeGeometry(l0, r0, ref.inner_left + dl, ref.inner_right + dr, slope, yc, ref.edge_strength)
-    blur = _blur_from_profiles(prof, slope, float((edges[1:] - edges[:-1]).mean()),
-                               0.5 * (ref.inner_left - ref.outer_left + ref.outer_right - ref.inner_right))
+    blur = _blur_from_profiles(prof, 0.5 * (ref.inner_left - ref.outer_left + ref.outer_right - ref.inner_right),
+                               abs(slope) * float((edges[1:] - edges[:-1]).mean()))
     return geom, dict(tube_tracked=True, tube_shift_px=0.5 * (dl + dr), tube_tilt_deg=geom.tilt_deg, blur_px=blur)
 
 
@@ -383,21 +383,20 @@ def _two_edges(t, q, m) -> np.ndarray:
     return b * np.exp(-0.5 * ((t - mm - L) / ss) ** 2)
 
 
-def _blur_from_profiles(prof, slope, band_rows, wall_px) -> float:
+def _blur_from_profiles(prof, wall_px, span=0.0) -> float:
     """The optics' Gaussian sigma (px) from the outer wall edges' band profiles (see :func:`track_tube`).
 
-    Per side, the bands' profiles are aligned on their peak pixels and their median is fitted with
-    :func:`_two_edges` (the wall's lighter step a few px inwards narrows a one-Gaussian fit's width on a
-    narrow wall). The fitted width is sigma^2 = blur^2 + the tracking kernel's variance + f (1 - f) +
-    the bands' spread. f (1 - f) is the pixel's area and the one-pixel difference together: a step at a
-    fraction f of a pixel (from its left boundary) covers it by f, so the sampled difference of the
-    unblurred step has the two samples f and 1 - f, variance f (1 - f) (1/6 on average over f, 0 when
-    the edge lies on a pixel boundary, 1/4 at a pixel's centre); f comes from the edge's position in
-    each band. The spread: a roll moves the edge by ``slope`` px per row along a band, (slope *
-    band_rows)^2 / 12, and the bands' sub-pixel offsets from their aligned peak pixels, their variance.
+    Each band's profile is read with a 5-point log-parabola around its peak: sigma^2 = blur^2 + the
+    tracking kernel's variance + f (1 - f); the median over the bands and sides is taken. f (1 - f)
+    is the pixel's area and the one-pixel difference together: a step at a fraction f of a pixel
+    (from its left boundary) covers it by f, so the sampled difference of the unblurred step has the
+    two samples f and 1 - f, variance f (1 - f) (1/6 on average over f, 0 when the edge lies on a
+    pixel boundary, 1/4 at a pixel's centre); f comes from the band's edge position, averaged over
+    the ``span`` px a roll moves the edge along the band. On a narrow wall the lighter step at the end
+    of its dark outer band lies a few px inwards and its tail narrows the peak: it is fitted on the
+    bands' median profile (:func:`_two_edges`) and taken off every band first. ``wall_px``: the
+    wall's width, which bounds the window inwards.
     """
-    span = abs(slope) * band_rows
-    u = np.linspace(-0.5, 0.5, 9) * span
     b2 = []
     for side in ("outer_left", "outer_right"):
         ps = [p for p in prof if p[0] == side]
@@ -413,25 +412,30 @@ def _blur_from_profiles(prof, slope, band_rows, wall_px) -> float:
         # (its inner edge and whatever lines the bore: another pair of steps the model does not hold)
         n_in = int(np.clip(math.floor(0.6 * wall_px), 3, 9))
         n_l, n_r = (min(room_l, 6), min(room_r, n_in)) if side == "outer_left" else (min(room_l, n_in), min(room_r, 6))
-        q = np.median(np.array([p[1][i - n_l:i + n_r + 1] for p, i in zip(ps, i0)], np.float64), axis=0)
+        Q = np.array([p[1][i - n_l:i + n_r + 1] for p, i in zip(ps, i0)], np.float64)
+        at = np.array([p[3] for p in ps])
         if side == "outer_right":
-            q, n_l, n_r = q[::-1], n_r, n_l  # inwards is +t on both sides
+            Q, n_l, n_r, at = Q[:, ::-1], n_r, n_l, -at  # inwards is +t on both sides
         t = np.arange(-n_l, n_r + 1, dtype=np.float64)
-        # the inner step's tail taken off, the width from the 5-point log-parabola around the peak (a
-        # least-squares Gaussian is biased by the pixel's asymmetric [f, 1 - f]; the log-parabola is not)
+        # the lighter step's tail, fitted once on the bands' median profile, taken off every band
+        q = np.median(Q, axis=0)
         m, _ = _edge_peak(q, n_l - 1, n_l + 2)
+        shift = 0.0
         if np.isfinite(m) and q[t >= 3].size and q[t >= 3].min() < -0.05 * q[n_l]:
-            q = q + _two_edges(t, q, m - n_l)  # a lighter step within the window: its tail reaches the peak
-        m1, s1 = _edge_peak(q, n_l - 1, n_l + 2)
-        s2 = s1 * s1
-        # the edge's pixel phase from the cleaned peak (the tail also pulled the bands' peaks outwards)
-        shift = (m1 - m) * (1.0 if side == "outer_left" else -1.0) if np.isfinite(m1 - m) else 0.0
-        at = np.array([p[3] for p in ps]) + shift
-        f = np.mod(at[:, None] + u[None, :] + 0.5, 1.0)
-        off = np.array([p[2] - i for p, i in zip(ps, i0)])
-        b2.append(s2 - float((f * (1.0 - f)).mean()) - _TRACK_VAR - span ** 2 / 12.0 - float(off.var()))
+            Q = Q + _two_edges(t, q, m - n_l)[None, :]  # a lighter step within the window: its tail reaches the peak
+            m1, _ = _edge_peak(np.median(Q, axis=0), n_l - 1, n_l + 2)
+            shift = m1 - m if np.isfinite(m1) else 0.0  # the tail had pulled the peaks outwards too
+        # each band's width from the 5-point log-parabola around its peak (a least-squares Gaussian is
+        # biased by the pixel's asymmetric [f, 1 - f]; the log-parabola is not), less its own pixel
+        # term; a roll spreads a band's rows over span px of phase, their mean term
+        u = np.linspace(-0.5, 0.5, 9) * span
+        f = np.mod(at[:, None] + shift + u[None, :] + 0.5, 1.0)
+        pix = (f * (1.0 - f)).mean(axis=1)
+        for k in range(Q.shape[0]):
+            _, s1 = _edge_peak(Q[k], n_l - 1, n_l + 2)
+            b2.append(s1 * s1 - pix[k] - _TRACK_VAR)
     b2 = [v for v in b2 if np.isfinite(v)]
-    if not b2:
+    if len(b2) < 3:
         return NAN_T
-    v = float(np.mean(b2))
+    v = float(np.median(b2))
     return math.sqrt(v) if v > 0 else 0.0
