@@ -106,6 +106,20 @@ def test_blur_from_the_wall_edge(blur):
         assert track_tube(g, detect_tube(g))[1]["blur_px"] == pytest.approx(blur, abs=0.1), dx
 
 
+@pytest.mark.parametrize("tilt", [0.41, -0.9])
+@pytest.mark.parametrize("blur", [0.8, 1.5])
+def test_blur_from_a_rolled_wall_edge(tilt, blur):
+    # under a roll each band's rows cross several pixel phases (0.9 deg: 1 px over a 64-row band); the blur
+    # from the phase-corrected band widths must stay within 0.07 px of the renderer's sigma at each camera
+    # shift (the constant-1/6 reading, which a roll averages towards, gave the same within 0.015 px)
+    cfg = synth.SceneConfig(image_size=SIZE, mm_per_px=MPP, noise=0.01, blur_px=blur, tilt_deg=tilt)
+    scene = synth.make_scene(cfg, seed=3, max_rise_px=2)
+    for dx in (0.0, 0.25, 0.5, 0.75):
+        img, _ = synth.render_frame(scene, rng=np.random.default_rng(0), camera_shift_px=(dx, 0.0))
+        g = decode(img)[0]
+        assert track_tube(g, detect_tube(g))[1]["blur_px"] == pytest.approx(blur, abs=0.07), dx
+
+
 @pytest.mark.parametrize("phase", [0.0, 0.25, 0.5, 0.75])
 @pytest.mark.parametrize("band_px", [3.8, 7.2, None])
 def test_blur_from_a_narrow_wall_band(phase, band_px):
