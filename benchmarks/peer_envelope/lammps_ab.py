@@ -57,6 +57,26 @@ def _lammps_consts():
     return dict(kt=2 / 7 * KN, gn=gn, gt=0.5 * gn, gnw=gnw, gtw=0.5 * gnw, dt=tc / 50)
 
 
+def lammps_void_damping(p, floor):
+    """Params ``p`` (grains kind 0, voids kind 1) with the void contacts damped
+    as LAMMPS's gran/hooke/history damps them: one gamma_n, set for two
+    grains (m* = m/2), times each pair's reduced mass, so a pair's damping
+    ratio is zeta sqrt(m*_pair / (m/2)). For voids at the mass floor f
+    (m_void = f m_grain): void-grain m* = f/(1+f) m, void-void f/2 m,
+    void-wall f m (a wall: m* = m). Returned as the restitutions that give
+    those ratios in ftlab's law (0.674, 0.738, 0.738 at f = 0.2)."""
+    e = float(p.restitution[0, 0])
+    z0 = -math.log(e) / math.sqrt(math.pi**2 + math.log(e) ** 2)
+
+    def rest(ratio):
+        z = z0 * math.sqrt(ratio)
+        return math.exp(-math.pi * z / math.sqrt(1 - z * z))
+
+    e_vg, e_vv, e_vw = rest((floor / (1 + floor)) / 0.5), rest((floor / 2) / 0.5), rest(floor)
+    return p.with_(restitution=np.array([[e, e_vg], [e_vg, e_vv]]),
+                   wall_restitution=np.array([float(p.wall_restitution[0]), e_vw]))
+
+
 # ------------------------------------------------------------- LAMMPS side
 def lammps_single(case: dict) -> dict:
     """One or two spheres in LAMMPS (run in the LAMMPS venv): 'wall' = one
@@ -182,7 +202,8 @@ def ftlab_single(case: dict, dt: float, wall_kt_ratio=None, restitution=E_N):
 def cmd_wall(args):
     from ftlab.provenance import cpu_model
 
-    zc = math.exp(-math.pi * ZETA * math.sqrt(1 / 3) / math.sqrt(1 - ZETA**2 / 3))  # e of a 0.2 m_grain void on a grain, LAMMPS's damping
+    # e of a 0.2 m_grain void on a grain under LAMMPS's damping (m* / (m/2) = 1/3)
+    zc = math.exp(-math.pi * ZETA * math.sqrt(1 / 3) / math.sqrt(1 - ZETA**2 / 3))
     cases = [
         ("wall, grazing", dict(kind="wall", x=[0.0045015, 0.0, 0.0], v=[0.0, 0.01, 0.02]), {}),
         ("pair, grain and a void-sized sphere (0.225 d, 0.2 m_grain)",
@@ -244,16 +265,7 @@ def ftlab_void_phase(ref, steps: int, variant: str):
                kind=np.concatenate([np.zeros(ng, int), np.ones(nv, int)]), id=np.arange(1, ng + nv + 1))
     pv = FT.void_params(scene, cfg, drag=FT.void_phase_drag(cfg, st.mass, scene.grain_mass), void_gravity=1.0)
     pv = pv.with_(gravity_scale=np.concatenate([np.ones(ng), mw / mi]))
-    # LAMMPS's damping: gamma_n set for two grains, times each pair's reduced mass
-    f = cfg.void_mass_floor
-
-    def rest(ratio):
-        z = ZETA * math.sqrt(ratio)
-        return math.exp(-math.pi * z / math.sqrt(1 - z * z))
-
-    e_vg, e_vv, e_vw = rest((f / (1 + f)) / 0.5), rest((f / 2) / 0.5), rest(f)
-    pv = pv.with_(restitution=np.array([[E_N, e_vg], [e_vg, e_vv]]),
-                  wall_restitution=np.array([float(pv.wall_restitution[0]), e_vw]))
+    pv = lammps_void_damping(pv, cfg.void_mass_floor)
     eng = Engine(st, pv, threads=1)
     b = ref["bonds"]
     eng.set_bonds(ng + b[:, 0], ng + b[:, 1], np.full(len(b), KN), ref["blen"].copy(), exclude_contact=True)

@@ -34,7 +34,6 @@ The peer's own cycle 1 is in ``shared/bench/freeze_thaw_lammps/results/*/cycles.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 import tomllib
@@ -82,20 +81,11 @@ def main(argv=None):
     real_top, real_drag, real_params = M.top_height, FT.void_phase_drag, FT.void_params
 
     def lammps_damping(scene_, cfg_, **kw):
-        # LAMMPS: F_damp = -m* gamma_n v_n with gamma_n from two grains (m* = m/2), so a
-        # pair's damping ratio is zeta_gg sqrt(m*_pair / (m/2)); the voids at the floor mass
-        p = real_params(scene_, cfg_, **kw)
-        e = float(p.restitution[0, 0])
-        z = -math.log(e) / math.sqrt(math.pi**2 + math.log(e) ** 2)
-        f = cfg_.void_mass_floor
+        # LAMMPS's damping of the void contacts (lammps_ab.lammps_void_damping)
+        sys.path.insert(0, str(HERE))
+        from lammps_ab import lammps_void_damping
 
-        def rest(ratio):  # restitution at damping ratio z sqrt(ratio)
-            zz = z * math.sqrt(ratio)
-            return math.exp(-math.pi * zz / math.sqrt(1 - zz * zz))
-
-        e_vg, e_vv, e_vw = rest((f / (1 + f)) / 0.5), rest((f / 2) / 0.5), rest(f)
-        return p.with_(restitution=np.array([[e, e_vg], [e_vg, e_vv]]),
-                       wall_restitution=np.array([float(p.wall_restitution[0]), e_vw]))
+        return lammps_void_damping(real_params(scene_, cfg_, **kw), cfg_.void_mass_floor)
     eta0, _ = FT.measure(pile, scene, cfg0)
     print(f"# CPU: {cpu_model()}; pile {a.pile}: eta_bulk {eta0['eta_bulk']:.6f}, "
           f"ftlab top {1e3 * real_top(pile, scene.tube_radius):.4f} mm, "
