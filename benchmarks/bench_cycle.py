@@ -178,7 +178,8 @@ def bench(a):
     from ftlab.sim.scene import load_scene
 
     scene = load_scene(a.scene)
-    cfg = FT.FreezeThawConfig.from_table(scene.freeze_thaw, str(a.scene))
+    cfg = scene.freeze_thaw  # the scene's [freeze_thaw], validated (FreezeThawConfig)
+    table0 = {k: v for k, v in cfg.to_dict().items() if v is not None}  # None = inherit: left out
     if a.pile:
         st, _ = load_snapshot(a.pile)
         st = st.select(st.kind == 0)
@@ -190,7 +191,7 @@ def bench(a):
     variants = {"base" if not base else " ".join(a.set): base}
     for v in a.variant:
         variants[v] = {**base, **parse_sets(v.split())}
-    cfgs = {name: FT.FreezeThawConfig.from_table({**scene.freeze_thaw, **kv}, str(a.scene))
+    cfgs = {name: FT.FreezeThawConfig.from_table({**table0, **kv}, str(a.scene))
             for name, kv in variants.items()}
     out = {"scene": str(a.scene), "pile": str(a.pile), "n_grains": int(st.n), "cpu": cpu_model(),
            "host_cpus": os.cpu_count(), "variants": {k: dict(v) for k, v in variants.items()},

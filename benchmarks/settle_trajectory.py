@@ -31,7 +31,7 @@ def main() -> None:
     ap.add_argument("--max-steps", type=int, default=150000)
     a = ap.parse_args()
     scene = load_scene(a.scene)
-    cfg = replace(FT.FreezeThawConfig.from_table(scene.freeze_thaw), settle_max_steps=a.max_steps)
+    cfg = replace(scene.freeze_thaw, settle_max_steps=a.max_steps)
     rows = []
 
     def settle(eng, scene, cfg, n_grains):

@@ -59,7 +59,7 @@ def main(argv=None):
     from ftlab.sim.voids import find_voids
 
     scene = load_scene(a.scene)
-    base = FT.FreezeThawConfig.from_table(scene.freeze_thaw, a.scene)
+    base = scene.freeze_thaw  # validated at load (FreezeThawConfig)
     if a.void_phase_only:
         base = replace(base, settle_max_steps=0)
     st, _ = load_snapshot(a.pile)
