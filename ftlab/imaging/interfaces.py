@@ -73,7 +73,7 @@ class DetectOptions:
     silhouette_frac: float = 1.0 / 3.0  #: a column's silhouette top: darker than the water by this share of the bed contrast
     join_frac: float = 0.15  #: ... and the bed's silhouette joins pixels darker than the water by this share (a lone small grain)
     roi_rows: tuple[int, int] | None = None  #: restrict the search to these rows
-    bead_px: float | None = None  #: bead diameter (px); when given, ``grain_top_px`` (ftlab.imaging.bedtop) is reported
+    bead_px: float | str | None = None  #: bead diameter (px), or 'auto' (estimated per frame, ftlab.imaging.beadsize); when given, ``grain_top_px`` (ftlab.imaging.bedtop) is reported
 
     def __post_init__(self):
         from ftlab.errors import InputError
@@ -82,8 +82,11 @@ class DetectOptions:
             raise InputError(f"subpixel={self.subpixel!r}: expected one of {', '.join(SUBPIXEL)}")
         if self.col_step < 1:
             raise InputError(f"col_step={self.col_step}: expected >= 1")
-        if self.bead_px is not None and not (math.isfinite(self.bead_px) and self.bead_px > 0):
-            raise InputError(f"bead_px={self.bead_px}: expected a bead diameter in px > 0")
+        if isinstance(self.bead_px, str):
+            if self.bead_px != "auto":
+                raise InputError(f"bead_px={self.bead_px!r}: expected a bead diameter in px > 0 or 'auto'")
+        elif self.bead_px is not None and not (math.isfinite(self.bead_px) and self.bead_px > 0):
+            raise InputError(f"bead_px={self.bead_px}: expected a bead diameter in px > 0 or 'auto'")
         if self.roi_rows is not None and not (len(self.roi_rows) == 2 and 0 <= self.roi_rows[0] < self.roi_rows[1]):
             raise InputError(f"roi_rows={tuple(self.roi_rows)}: expected (top, bottom) rows with 0 <= top < bottom")
 
@@ -170,7 +173,11 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
         :mod:`ftlab.imaging.bedtop`; NaN without it), ``grain_top_flag``
         (why ``grain_top_px`` is NaN although a bead size was given:
         ``smooth_top``, a top smoother than the rough 3-D tops its table
-        is for; ``no_bed_interface``; else empty). A flagged
+        is for; ``no_bed_interface``; with ``bead_px='auto'``
+        ``bead_px_unsure``, the estimate below is unsure; else empty);
+        with ``bead_px='auto'`` also ``bead_px_est``, ``bead_px_match``,
+        ``bead_px_flag`` (:func:`ftlab.imaging.beadsize.estimate_bead_px`;
+        NaN / empty otherwise). A flagged
         interface (the value cannot be trusted) keeps its estimate where one
         exists (NaN where none) with ``*_ok`` False and the reasons,
         ';'-separated, in ``*_flag``; ``*_note`` says what made the frame hard
@@ -180,7 +187,7 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
     out = dict(grain_row_px=NAN, grain_roughness_px=NAN, grain_err_px=NAN, grain_cols_frac=0.0,
                grain_contrast=NAN, water_row_px=NAN, water_err_px=NAN, water_curvature=NAN,
                water_contact_left_px=NAN, water_contact_right_px=NAN, water_contrast=NAN, axis_col_px=NAN,
-               grain_top_px=NAN, grain_top_flag="")
+               grain_top_px=NAN, grain_top_flag="", bead_px_est=NAN, bead_px_match=NAN, bead_px_flag="")
     g = _Marks()
     w = _Marks()
     pr = _profiles(img, geom, opts)
@@ -210,7 +217,18 @@ def _grain_top(img, geom, opts, pr, bed, men, blur_px, out):
 
     from ftlab.imaging import bedtop as B
 
-    if not out["grain_roughness_px"] / opts.bead_px >= B.T.MIN_ROUGHNESS_D:
+    d = opts.bead_px
+    if d == "auto":
+        from ftlab.imaging.beadsize import estimate_bead_px
+
+        y = out["grain_row_px"]
+        out.update(estimate_bead_px(img, y, float(geom.col("inner_left", y)), float(geom.col("inner_right", y)),
+                                    blur_px, out["grain_roughness_px"]))
+        if out["bead_px_flag"]:
+            out["grain_top_flag"] = "bead_px_unsure"  # no size to correct with: no grain_top_px
+            return
+        d = out["bead_px_est"]
+    if not out["grain_roughness_px"] / d >= B.T.MIN_ROUGHNESS_D:
         out["grain_top_flag"] = "smooth_top"  # not a rough 3-D bed's top: the table does not apply
         return
     read = dict(out)
@@ -221,7 +239,7 @@ def _grain_top(img, geom, opts, pr, bed, men, blur_px, out):
         return
     y = out["grain_row_px"]
     il, ir = float(geom.col("inner_left", y)), float(geom.col("inner_right", y))
-    out["grain_top_px"] = B.whole_width_mean(il, ir, *read["_cols"]) - B.top_bias(opts.bead_px, blur_px)
+    out["grain_top_px"] = B.whole_width_mean(il, ir, *read["_cols"]) - B.top_bias(d, blur_px)
 
 
 @dataclass
