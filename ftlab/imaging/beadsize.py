@@ -55,6 +55,7 @@ N_FFT = 512
 _U = np.exp(np.linspace(math.log(T.U_MIN), math.log(T.U_MAX), len(T.TEMPLATE)))
 _A = np.column_stack([np.ones_like(_U), np.log(_U)])
 _PERP = np.eye(_U.size) - _A @ np.linalg.pinv(_A)  # takes off a straight line in log u
+_Q = np.linalg.qr(_A)[0]  # orthonormal basis of that line's span
 _BINS: dict = {}
 
 
@@ -70,14 +71,16 @@ def _radial_bins(n):
 def band_spectrum(band: np.ndarray, blur_px: float | None):
     """k (cycles/px) and log S(k) of a bed band (see the module docstring); rows grow downwards."""
     x = np.asarray(band, np.float64)
-    x = np.minimum(x, np.percentile(x, 99.5))  # hot pixels
+    x = np.minimum(x, np.partition(x.ravel(), int(0.995 * (x.size - 1)))[int(0.995 * (x.size - 1))])  # hot pixels
     x = x - x.mean(1, keepdims=True)
     x = x - x.mean(0, keepdims=True)
     h, w = x.shape
     x = x * np.outer(np.hanning(h), np.hanning(w))
     n = N_FFT
     kb, cnt = _radial_bins(n)
-    f = np.fft.rfft2(x, (n, n))
+    from scipy import fft
+
+    f = fft.rfft2(x.astype(np.float32), (n, n), workers=1)
     p = (np.bincount(kb, (f.real ** 2 + f.imag ** 2).ravel(), minlength=n // 2 + 1) / cnt)[: n // 2]
     k = np.arange(n // 2) / n
     floor = float(np.median(p[int(0.42 * n):]))
@@ -94,8 +97,13 @@ def template_samples(k, logs, d):
 
 def match_curve(k, logs):
     """c(d) on :data:`D_GRID` (module docstring)."""
-    y = np.interp(_U[None, :] / D_GRID[:, None], k, logs) @ _PERP.T
-    return (y @ np.asarray(T.TEMPLATE)) / np.maximum(np.linalg.norm(y, axis=1), 1e-300)
+    y = np.interp(_U[None, :] / D_GRID[:, None], k, logs)
+    # the template is orthogonal to the line, so y.T_ = (P y).T_; |P y|^2 = |y|^2 - |Q'y|^2 (no matrix products:
+    # a BLAS call per frame costs more than the sums on a busy machine)
+    t = np.asarray(T.TEMPLATE)
+    q = np.einsum("du,uj->dj", y, _Q)
+    n2 = np.einsum("du,du->d", y, y) - np.einsum("dj,dj->d", q, q)
+    return np.einsum("du,u->d", y, t) / np.sqrt(np.maximum(n2, 1e-300))
 
 
 def estimate_bead_px(img: np.ndarray, top_row: float, il: float, ir: float, blur_px: float | None,
@@ -124,6 +132,9 @@ def estimate_bead_px(img: np.ndarray, top_row: float, il: float, ir: float, blur
     out = dict(bead_px_est=float("nan"), bead_px_match=float("nan"), bead_px_flag="no_bed_texture")
     H = img.shape[0]
     r0, c0, c1 = int(math.floor(top_row)) + 1, int(math.ceil(il)) + 3, int(math.floor(ir)) - 2
+    if c1 - c0 > N_FFT:  # the middle N_FFT columns
+        c0 += (c1 - c0 - N_FFT) // 2
+        c1 = c0 + N_FFT
     r1 = min(H - 2, r0 + BAND_ROWS)
     if not (math.isfinite(top_row) and r1 - r0 >= 24 and c1 - c0 >= 24):
         return out

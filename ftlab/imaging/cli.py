@@ -13,6 +13,16 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+def _bead_px(text: str):
+    """--bead-px: 'auto', 'none' (None) or a diameter in px."""
+    if text.lower() in ("auto", "none"):
+        return None if text.lower() == "none" else "auto"
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a bead diameter in px, 'auto' or 'none'") from None
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("images", help="frames of the back-lit tube -> heights -> eta(n)")
     sub = p.add_subparsers(dest="images_command", metavar="ACTION")
@@ -41,10 +51,11 @@ def register(subparsers) -> None:
     q.add_argument("--subpixel", choices=("gauss", "parabola", "centroid"), default="gauss",
                    help="sub-pixel edge estimator (docs/imaging.md compares them)")
     q.add_argument("--smooth-px", type=float, default=1.0, help="Gaussian smoothing (px) before the derivative")
-    q.add_argument("--bead-px", type=float,
-                   help="bead diameter (px): also report grain_top_px, the bed top over the whole inner width, the "
-                        "wall columns read and the edge bias taken off; refused (grain_top_flag) on a top smoother "
-                        "than a 3-D bed's (docs/imaging.md, 'Rough bed tops')")
+    q.add_argument("--bead-px", type=_bead_px, default="auto",
+                   help="bead diameter (px), 'auto' (estimated in every frame from the bed's texture: bead_px_est) "
+                        "or 'none': report grain_top_px, the bed top over the whole inner width, the wall columns "
+                        "read and the edge bias taken off; empty with grain_top_flag where the top is smoother than "
+                        "a 3-D bed's or the estimate is unsure (docs/imaging.md, 'Rough bed tops')")
     q.add_argument("--roi-rows", type=int, nargs=2, metavar=("TOP", "BOTTOM"),
                    help="search only these rows (default: the whole frame)")
     q.add_argument("--no-track", action="store_true",
