@@ -533,3 +533,159 @@ def test_bead_px_must_be_positive():
 
     with pytest.raises(InputError, match="bead_px"):
         DetectOptions(bead_px=0.0)
+
+
+# ---- the bead size from the frame (bead_px='auto', ftlab.imaging.beadsize) ----
+
+def _match_curve_plain(k, logs):
+    """Plain twin of beadsize.match_curve: for every candidate d, sample log S at u/d, take a least-squares
+    straight line in log u off, and correlate (cosine) with the template."""
+    from ftlab.imaging import _beadsize_table as BT
+    from ftlab.imaging import beadsize as BS
+
+    u = np.exp(np.linspace(math.log(BT.U_MIN), math.log(BT.U_MAX), len(BT.TEMPLATE)))
+    t = np.asarray(BT.TEMPLATE)
+    out = []
+    for d in BS.D_GRID:
+        y = np.interp(u / d, k, logs)
+        a = np.column_stack([np.ones_like(u), np.log(u)])
+        r = y - a @ np.linalg.lstsq(a, y, rcond=None)[0]
+        out.append(r @ t / np.linalg.norm(r))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("bead_px", [8, 16, 30])
+def test_bead_px_estimate_and_auto_grain_top_on_3d_beds(repo_dir, tmp_path, monkeypatch, bead_px):
+    # the DEM pile from azimuth 0 (the template, beadsize_calibration.py, and the grain_top table come from
+    # its views at 10-170 degrees), blur 0.5-1.5 px: the estimate within 5 % of the drawn bead size
+    # (beadsize_accuracy.py: 0.978-1.035 on these frames), sure (no flag); grain_top_px with the estimated
+    # size within the 0.3 px budget of the definition (the renderer's grain_row_px: the mean over every
+    # inner column of the topmost drawn bead row), and within 0.08 px of grain_top_px with the true size
+    # (a 5 % size error moves it by at most 0.075 px, at 8 px beads and blur 1.5: the sensitivity table)
+    from ftlab.imaging.interfaces import DetectOptions
+
+    np.seterr(all="raise")
+    for img, tr, _ in _pile_frames(repo_dir, tmp_path, bead_px, (0.5, 1.0, 1.5), monkeypatch):
+        g = decode(img)[0]
+        geo = detect_tube(g)
+        _, info = track_tube(g, geo)
+        auto = measure_interfaces(g, geo, DetectOptions(bead_px="auto"), blur_px=info["blur_px"])
+        given = measure_interfaces(g, geo, DetectOptions(bead_px=float(bead_px)), blur_px=info["blur_px"])
+        assert auto["bead_px_flag"] == "" and auto["grain_top_flag"] == ""
+        assert auto["bead_px_est"] == pytest.approx(bead_px, rel=0.05)
+        assert auto["grain_top_px"] == pytest.approx(tr["grain_row_px"], abs=0.3)
+        assert auto["grain_top_px"] == pytest.approx(given["grain_top_px"], abs=0.08)
+        assert auto["grain_row_px"] == given["grain_row_px"]  # the size touches grain_top_px only
+    np.seterr(all="warn")
+
+
+def test_bead_px_estimate_survives_jpeg_and_hot_pixels(repo_dir, tmp_path, monkeypatch):
+    # 16 px beads at blur 1.0 through JPEG q72 (its 8x8 blocks are a texture at 8 px) and with 1e-4 of the
+    # pixels saturated: the estimate within 5 % of the drawn size, sure (measured 0.99-1.00)
+    import cv2
+
+    from ftlab.imaging.interfaces import DetectOptions
+
+    (img, _, _), = _pile_frames(repo_dir, tmp_path, 16, (1.0,), monkeypatch)
+    jpg = cv2.imdecode(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 72])[1], cv2.IMREAD_UNCHANGED)
+    hot = img.copy()
+    rng = np.random.default_rng(3)
+    n = int(1e-4 * hot.size) + 1
+    hot[rng.integers(0, hot.shape[0], n), rng.integers(0, hot.shape[1], n)] = 255
+    for im in (jpg, hot):
+        g = decode(im)[0]
+        geo = detect_tube(g)
+        _, info = track_tube(g, geo)
+        m = measure_interfaces(g, geo, DetectOptions(bead_px="auto"), blur_px=info["blur_px"])
+        assert m["bead_px_flag"] == ""
+        assert m["bead_px_est"] == pytest.approx(16.0, rel=0.05)
+
+
+def test_auto_falls_back_when_the_estimate_is_unsure(repo_dir, tmp_path, monkeypatch):
+    # (1) the frame cut 20 rows below the bed's top: too little texture to read a size from (the band needs
+    # 24 rows); grain_row_px is still read, grain_top_px is empty with grain_top_flag 'bead_px_unsure', not a
+    # number corrected with a guess; (2) white noise has no bead size: its spectrum is its noise floor
+    # (power over floor ~1, a bed's 12-30000), flagged whatever the template happens to match in it
+    from ftlab.imaging.beadsize import estimate_bead_px
+    from ftlab.imaging.interfaces import DetectOptions
+
+    (img, tr, _), = _pile_frames(repo_dir, tmp_path, 16, (1.0,), monkeypatch)
+    g = decode(img[: int(tr["grain_row_px"]) + 20])[0]
+    geo = detect_tube(g)
+    _, info = track_tube(g, geo)
+    m = measure_interfaces(g, geo, DetectOptions(bead_px="auto"), blur_px=info["blur_px"])
+    assert m["grain_ok"] and np.isfinite(m["grain_row_px"])
+    assert m["bead_px_flag"] == "no_bed_texture"
+    assert np.isnan(m["grain_top_px"]) and m["grain_top_flag"] == "bead_px_unsure"
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        e = estimate_bead_px(rng.normal(100.0, 10.0, (300, 300)).astype(np.float32), 10.0, 10.0, 290.0, 1.0, 3.0)
+        assert e["bead_px_flag"] == "weak_texture" and e["bead_px_snr"] < 2.0
+
+
+def test_auto_on_the_renderers_2d_bed_is_refused():
+    # the one-layer 2-D bed (its top smoother than a 3-D bed's, 0.13-0.17 d): the estimate reads 5-11 % low
+    # there (its grains' arrangement is not the pile's; beadsize_accuracy.py), still well inside what keeps the
+    # top "smooth" (grain_roughness_px / estimate < 0.2): grain_top_px empty, as with the size given
+    from ftlab.imaging.interfaces import DetectOptions
+
+    cfg = synth.SceneConfig(image_size=SIZE, mm_per_px=MPP, noise=0.01, blur_px=1.0)
+    scene = synth.make_scene(cfg, seed=4, max_rise_px=2)
+    img, _ = synth.render_frame(scene, rng=np.random.default_rng(0))
+    g = decode(img)[0]
+    geo = detect_tube(g)
+    m = measure_interfaces(g, geo, DetectOptions(bead_px="auto"), blur_px=1.0)
+    d = cfg.bead_mm / MPP
+    assert 0.85 * d < m["bead_px_est"] < 1.0 * d
+    assert np.isnan(m["grain_top_px"]) and m["grain_top_flag"] in ("smooth_top", "bead_px_unsure")
+
+
+def test_match_curve_against_its_plain_twin(repo_dir, tmp_path, monkeypatch):
+    # the production match (sums with the line's orthonormal basis, no per-candidate fit) against the
+    # obvious per-candidate least-squares detrend and cosine, on a real band: equal to rounding
+    from ftlab.imaging import beadsize as BS
+
+    (img, tr, _), = _pile_frames(repo_dir, tmp_path, 16, (1.0,), monkeypatch)
+    g = decode(img)[0]
+    r0 = int(tr["grain_row_px"]) + 1
+    k, logs, _ = BS.band_spectrum(g[r0:r0 + BS.BAND_ROWS, 30:170], 1.0)
+    np.testing.assert_allclose(BS.match_curve(k, logs), _match_curve_plain(k, logs), atol=1e-9)
+
+
+def test_bead_px_option_values():
+    # DetectOptions takes a size > 0 or 'auto'; the CLI also 'none' (no grain_top_px), and defaults to 'auto'
+    import argparse
+
+    from ftlab.errors import InputError
+    from ftlab.imaging.cli import _bead_px, register
+    from ftlab.imaging.interfaces import DetectOptions
+
+    with pytest.raises(InputError, match="auto"):
+        DetectOptions(bead_px="guess")
+    assert DetectOptions(bead_px="auto").bead_px == "auto"
+    assert _bead_px("auto") == "auto" and _bead_px("None") is None and _bead_px("12.5") == 12.5
+    with pytest.raises(argparse.ArgumentTypeError):
+        _bead_px("big")
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    assert parser.parse_args(["images", "process", "f", "--out", "h.csv"]).bead_px == "auto"
+
+
+def test_h_grain_mm_does_not_follow_grain_top(repo_dir, tmp_path, monkeypatch):
+    # DESIGN.md's h_grain_mm is a height relative to the first good frame: grain_row_px's constant offset
+    # cancels in it, and grain_top_px can be empty in some frames (a fall-back), so h_grain_mm stays
+    # grain_row_px's with or without a bead size (bit for bit), while grain_top_px is filled with 'auto'
+    import cv2
+
+    frames = _pile_frames(repo_dir, tmp_path, 16, (0.5, 1.0), monkeypatch)
+    d = tmp_path / "series"
+    d.mkdir()
+    for i, (img, _, _) in enumerate(frames):
+        cv2.imwrite(str(d / f"f{i:02d}.png"), img)
+    auto = process_frames(d, mm_per_px=1.0 / 16, fps=1.0, segment=False, bead_px="auto")
+    none = process_frames(d, mm_per_px=1.0 / 16, fps=1.0, segment=False)
+    assert np.isfinite(auto["grain_top_px"]).all() and none["grain_top_px"].isna().all()
+    assert none["bead_px_est"].isna().all() and np.isfinite(auto["bead_px_est"]).all()
+    np.testing.assert_array_equal(auto["h_grain_mm"].to_numpy(), none["h_grain_mm"].to_numpy())
+    for (_, tr, _), top in zip(frames, auto["grain_top_px"]):
+        assert top == pytest.approx(tr["grain_row_px"], abs=0.3)

@@ -67,7 +67,7 @@ def main(argv=None):
                                      noise=0.015, blur_px=blur, seed=1, overwrite=True)
                     g, y, il, ir, b, rough = band(cv2.imread(str(res["frames"][0]), cv2.IMREAD_UNCHANGED))
                     r0 = int(np.floor(y)) + 1
-                    k, logs = BS.band_spectrum(g[r0:min(g.shape[0] - 2, r0 + BS.BAND_ROWS),
+                    k, logs, _ = BS.band_spectrum(g[r0:min(g.shape[0] - 2, r0 + BS.BAND_ROWS),
                                                  int(np.ceil(il)) + 3:int(np.floor(ir)) - 2], b)
                     samples.append(BS.template_samples(k, logs, px))
                     rows.append(dict(azimuth_deg=az, bead_px=px, blur_px=blur, g=g, y=y, il=il, ir=ir, b=b,

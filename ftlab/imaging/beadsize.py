@@ -48,6 +48,8 @@ from ftlab.imaging import _beadsize_table as T
 MIN_MATCH = 0.6  #: c below this: 'weak_match'
 MIN_MARGIN = 0.1  #: a rival more than RIVAL_FRAC away within this of the best: 'ambiguous'
 RIVAL_FRAC = 0.25
+MIN_SNR = 4.0  #: the band's power over its noise floor (median over u = k d in SNR_U) below this: 'weak_texture'
+SNR_U = (0.5, 1.6)
 ROUGH_D = (0.08, 0.6)  #: plausible grain_roughness_px / bead px (any bed's top)
 BAND_ROWS = 256  #: rows of the bed read below its top
 D_GRID = np.exp(np.arange(math.log(4.8), math.log(64.0), 0.005))
@@ -86,7 +88,7 @@ def band_spectrum(band: np.ndarray, blur_px: float | None):
     floor = float(np.median(p[int(0.42 * n):]))
     s = blur_px if blur_px is not None and math.isfinite(blur_px) else 0.0
     q = np.maximum(p - floor, 0.05 * floor) * k ** 2 * np.exp(4 * math.pi ** 2 * s ** 2 * k ** 2)
-    return k, np.log(np.maximum(q, 1e-300))
+    return k, np.log(np.maximum(q, 1e-300)), p / max(floor, 1e-300)
 
 
 def template_samples(k, logs, d):
@@ -98,9 +100,9 @@ def template_samples(k, logs, d):
 def match_curve(k, logs):
     """c(d) on :data:`D_GRID` (module docstring)."""
     y = np.interp(_U[None, :] / D_GRID[:, None], k, logs)
-    # the template is orthogonal to the line, so y.T_ = (P y).T_; |P y|^2 = |y|^2 - |Q'y|^2 (no matrix products:
-    # a BLAS call per frame costs more than the sums on a busy machine)
-    t = np.asarray(T.TEMPLATE)
+    # with t = P T (the stored template is rounded), y.t = (P y).T; |P y|^2 = |y|^2 - |Q'y|^2 (sums, no
+    # matrix products: a BLAS call per frame costs more than the sums on a busy machine)
+    t = np.einsum("uv,v->u", _PERP, np.asarray(T.TEMPLATE))
     q = np.einsum("du,uj->dj", y, _Q)
     n2 = np.einsum("du,du->d", y, y) - np.einsum("dj,dj->d", q, q)
     return np.einsum("du,u->d", y, t) / np.sqrt(np.maximum(n2, 1e-300))
@@ -129,7 +131,8 @@ def estimate_bead_px(img: np.ndarray, top_row: float, il: float, ir: float, blur
         ``bead_px_est`` (px; NaN where there is no band), ``bead_px_match`` (c at it), ``bead_px_flag``
         ('' when sure; else 'weak_match', 'ambiguous', 'no_bed_texture').
     """
-    out = dict(bead_px_est=float("nan"), bead_px_match=float("nan"), bead_px_flag="no_bed_texture")
+    out = dict(bead_px_est=float("nan"), bead_px_match=float("nan"), bead_px_snr=float("nan"),
+               bead_px_flag="no_bed_texture")
     H = img.shape[0]
     r0, c0, c1 = int(math.floor(top_row)) + 1, int(math.ceil(il)) + 3, int(math.floor(ir)) - 2
     if c1 - c0 > N_FFT:  # the middle N_FFT columns
@@ -138,7 +141,7 @@ def estimate_bead_px(img: np.ndarray, top_row: float, il: float, ir: float, blur
     r1 = min(H - 2, r0 + BAND_ROWS)
     if not (math.isfinite(top_row) and r1 - r0 >= 24 and c1 - c0 >= 24):
         return out
-    k, logs = band_spectrum(img[r0:r1, c0:c1], blur_px)
+    k, logs, snr = band_spectrum(img[r0:r1, c0:c1], blur_px)
     c = match_curve(k, logs)
     keep = D_GRID <= min(r1 - r0, c1 - c0) / 2.0  # two grains across the band at least
     if roughness_px is not None and math.isfinite(roughness_px) and roughness_px > 0:
@@ -156,9 +159,13 @@ def estimate_bead_px(img: np.ndarray, top_row: float, il: float, ir: float, blur
     peak = np.zeros(c.size, bool)
     peak[1:-1] = (c[1:-1] >= c[:-2]) & (c[1:-1] >= c[2:])
     rival = keep & peak & (np.abs(np.log(D_GRID / D_GRID[i])) > math.log(1 + RIVAL_FRAC))
+    d = math.exp(li)
+    band_snr = float(np.median(snr[(k >= SNR_U[0] / d) & (k <= SNR_U[1] / d)]))
     flag = ""
-    if cc[i] < MIN_MATCH:
+    if not band_snr >= MIN_SNR:
+        flag = "weak_texture"
+    elif cc[i] < MIN_MATCH:
         flag = "weak_match"
     elif rival.any() and c[rival].max() > cc[i] - MIN_MARGIN:
         flag = "ambiguous"
-    return dict(bead_px_est=float(math.exp(li)), bead_px_match=float(cc[i]), bead_px_flag=flag)
+    return dict(bead_px_est=d, bead_px_match=float(cc[i]), bead_px_snr=band_snr, bead_px_flag=flag)

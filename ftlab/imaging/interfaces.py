@@ -187,7 +187,8 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
     out = dict(grain_row_px=NAN, grain_roughness_px=NAN, grain_err_px=NAN, grain_cols_frac=0.0,
                grain_contrast=NAN, water_row_px=NAN, water_err_px=NAN, water_curvature=NAN,
                water_contact_left_px=NAN, water_contact_right_px=NAN, water_contrast=NAN, axis_col_px=NAN,
-               grain_top_px=NAN, grain_top_flag="", bead_px_est=NAN, bead_px_match=NAN, bead_px_flag="")
+               grain_top_px=NAN, grain_top_flag="", bead_px_est=NAN, bead_px_match=NAN, bead_px_snr=NAN,
+               bead_px_flag="")
     g = _Marks()
     w = _Marks()
     pr = _profiles(img, geom, opts)

@@ -37,7 +37,7 @@ COLUMNS = ["frame", "file", "time_s", "grain_row_px", "water_row_px", "h_grain_m
            "water_err_px", "water_curvature", "water_contact_left_px", "water_contact_right_px",
            "water_contrast", "axis_col_px", "grain_note", "water_note",
            "tube_tracked", "tube_shift_px", "tube_tilt_deg", "blur_px", "grain_err_mm", "water_err_mm", "grain_clutter_frac",
-           "grain_top_px", "grain_top_flag", "bead_px_est", "bead_px_match", "bead_px_flag"]
+           "grain_top_px", "grain_top_flag", "bead_px_est", "bead_px_match", "bead_px_snr", "bead_px_flag"]
 
 
 def _worker(args):
