@@ -61,13 +61,14 @@ _Q = np.linalg.qr(_A)[0]  # orthonormal basis of that line's span
 _BINS: dict = {}
 
 
-def _radial_bins(n):
-    if n not in _BINS:
-        k = np.hypot(np.fft.fftfreq(n)[:, None], np.fft.rfftfreq(n)[None, :])
+def _radial_bins(m, n):
+    """Radial bins (width 1/n cycles/px) of an (m, n) real FFT; m <= n."""
+    if (m, n) not in _BINS:
+        k = np.hypot(np.fft.fftfreq(m)[:, None], np.fft.rfftfreq(n)[None, :])
         kb = np.rint(k * n).astype(np.intp)
         kb[kb >= n // 2] = n // 2  # corners: one bin, dropped
-        _BINS[n] = (kb.ravel(), np.maximum(np.bincount(kb.ravel(), minlength=n // 2 + 1), 1))
-    return _BINS[n]
+        _BINS[(m, n)] = (kb.ravel(), np.maximum(np.bincount(kb.ravel(), minlength=n // 2 + 1), 1))
+    return _BINS[(m, n)]
 
 
 def band_spectrum(band: np.ndarray, blur_px: float | None):
@@ -79,10 +80,11 @@ def band_spectrum(band: np.ndarray, blur_px: float | None):
     h, w = x.shape
     x = x * np.outer(np.hanning(h), np.hanning(w))
     n = N_FFT
-    kb, cnt = _radial_bins(n)
+    m = BAND_ROWS if h <= BAND_ROWS else n  # the band's rows padded to BAND_ROWS only: half the work
+    kb, cnt = _radial_bins(m, n)
     from scipy import fft
 
-    f = fft.rfft2(x.astype(np.float32), (n, n), workers=1)
+    f = fft.rfft2(x.astype(np.float32), (m, n), workers=1)
     p = (np.bincount(kb, (f.real ** 2 + f.imag ** 2).ravel(), minlength=n // 2 + 1) / cnt)[: n // 2]
     k = np.arange(n // 2) / n
     floor = float(np.median(p[int(0.42 * n):]))
