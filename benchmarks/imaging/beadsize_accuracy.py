@@ -21,6 +21,11 @@ enters only through `top_bias`, and through the `smooth_top` refusal).
 Command (about half a minute; `--out CSV` writes the per-frame table):
 
     NUMBA_NUM_THREADS=1 nice -n 15 python benchmarks/imaging/beadsize_accuracy.py
+
+With `--views`, instead: the pile from azimuths 0, 20, ..., 160 (views 20-160 are among the template's
+and the grain_top table's: in-sample for the tables, but each view is its own arrangement of top grains),
+beads 8, 16, 30 px x blur 0.5, 1.0, 1.5: how often the estimate is sure, and grain_top_px with auto and
+with the true size against the definition (about a minute).
 """
 from __future__ import annotations
 
@@ -74,7 +79,10 @@ def main(argv=None):
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--views", action="store_true")
     args = ap.parse_args(argv)
+    if args.views:
+        return views()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         run = pile_run(0.0, Path(tmp))
@@ -115,6 +123,35 @@ def main(argv=None):
             b0 = top_bias(px, blur)
             cells = [f"{b0 - top_bias(px * (1 + e), blur):+.3f}" for e in (-0.2, -0.1, 0.1, 0.2)]
             print(f"| {px} | {blur:.1f} | " + " | ".join(cells) + " |")
+
+
+def views():
+    import cv2
+
+    from ftlab.imaging.render_run import render_run
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for az in range(0, 180, 20):
+            run = pile_run(float(az), Path(tmp))
+            for px in (8, 16, 30):
+                for blur in (0.5, 1.0, 1.5):
+                    res = render_run(run, Path(tmp) / "frames", mm_per_px=1.0 / px, frames_per_cycle=1,
+                                     noise=0.015, blur_px=blur, seed=1, overwrite=True)
+                    img = cv2.imread(str(res["frames"][0]), cv2.IMREAD_UNCHANGED)
+                    truth = float(res["truth"]["grain_row_px"].iloc[0])
+                    rows.append(dict(azimuth_deg=az, bead_px=px, blur_px=blur, truth=truth, **measure(img, px)))
+    t = pd.DataFrame(rows)
+    t["err_given"], t["err_auto"] = t.top_given - t.truth, t.top_auto - t.truth
+    print("| beads px | blur px | sure | bead_px_est / true (sure) | grain_top_px filled, auto | "
+          "within ±0.3 px, auto (of filled) | within ±0.3 px, size given | max abs(auto − given) px |")
+    print("|---|---|---|---|---|---|---|---|")
+    for (px, blur), g in t.groupby(["bead_px", "blur_px"]):
+        sure = g[g.est_flag == ""]
+        fill = g[np.isfinite(g.err_auto)]
+        print(f"| {px} | {blur:.1f} | {len(sure)}/{len(g)} | {sure.ratio.min():.3f}–{sure.ratio.max():.3f} | "
+              f"{len(fill)}/{len(g)} | {(fill.err_auto.abs() <= 0.3).sum()}/{len(fill)} | "
+              f"{(g.err_given.abs() <= 0.3).sum()}/{len(g)} | {(fill.err_auto - fill.err_given).abs().max():.3f} |")
 
 
 if __name__ == "__main__":
