@@ -7,7 +7,9 @@ Data flow (one module per step):
 * :mod:`ftlab.imaging.tube` finds the tube (walls, axis, inner columns) and
   the calibration;
 * :mod:`ftlab.imaging.interfaces` locates the bed top and the meniscus in one
-  frame, with quality flags;
+  frame, with quality flags; :mod:`ftlab.imaging.beadsize` reads the bead
+  diameter from the bed's texture and :mod:`ftlab.imaging.bedtop` the bed top
+  over the whole inner width from it (``grain_top_px``);
 * :mod:`ftlab.imaging.process` runs a series -> the ``heights.csv`` table;
 * :mod:`ftlab.imaging.cycles` segments freeze-thaw cycles -> ``eta.csv``;
 * :mod:`ftlab.imaging.synth` renders synthetic frames with exact truth;
