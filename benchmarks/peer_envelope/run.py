@@ -171,9 +171,13 @@ def main() -> int:
               "| peer eta_vor | peer - ftlab mean (eta_vor) | inside |")
         print("|---|---|---|---|---|---|---|---|")
         for r in rows:
+            if not r["n"]:  # no ftlab run has reached this cycle yet
+                print(f"| {r['start']} | {r['cycle']} | 0 | – | – | {r['peer_eta_vor']:.4f} | – | – |")
+                continue
+            sd = f"{r['eta_vor_sd']:.4f}" if r["n"] > 1 else "–"  # one copy: no spread
             print(f"| {r['start']} | {r['cycle']} | {r['n']} | {r['eta_bulk_min']:.4f}-{r['eta_bulk_max']:.4f} "
                   f"({r['eta_bulk_mean']:.4f}) | {r['eta_vor_min']:.4f}-{r['eta_vor_max']:.4f} ({r['eta_vor_mean']:.4f}, "
-                  f"{r['eta_vor_sd']:.4f}) | {r['peer_eta_vor']:.4f} | {r['peer_minus_mean_eta_vor']:+.4f} | "
+                  f"{sd}) | {r['peer_eta_vor']:.4f} | {r['peer_minus_mean_eta_vor']:+.4f} | "
                   f"{'yes' if r['peer_inside_eta_vor'] else 'no'} |")
         return 0
     for r in rows:
