@@ -671,21 +671,139 @@ def test_bead_px_option_values():
     assert parser.parse_args(["images", "process", "f", "--out", "h.csv"]).bead_px == "auto"
 
 
-def test_h_grain_mm_does_not_follow_grain_top(repo_dir, tmp_path, monkeypatch):
-    # DESIGN.md's h_grain_mm is a height relative to the first good frame: grain_row_px's constant offset
-    # cancels in it, and grain_top_px can be empty in some frames (a fall-back), so h_grain_mm stays
-    # grain_row_px's with or without a bead size (bit for bit), while grain_top_px is filled with 'auto'
+def _pile_series(repo_dir, out, bead_px, blur, n, flatten=()):
+    """`n` frames of the DEM pile (one packing, independent noise) through the virtual camera, the frames in
+    `flatten` with their bed from one bead diameter under the top down replaced by flat grey plus noise (no
+    bead texture: the size is unsure there, so grain_top_px is empty); (folder, truth)."""
     import cv2
 
-    frames = _pile_frames(repo_dir, tmp_path, 16, (0.5, 1.0), monkeypatch)
-    d = tmp_path / "series"
-    d.mkdir()
-    for i, (img, _, _) in enumerate(frames):
-        cv2.imwrite(str(d / f"f{i:02d}.png"), img)
+    from ftlab.imaging.render_run import render_run
+    from ftlab.sim.io import save_snapshot
+    from ftlab.sim.state import State
+
+    run = out.parent / f"{out.name}_run"
+    (run / "snapshots").mkdir(parents=True, exist_ok=True)
+    (run / "scene.toml").write_text('[container]\nkind = "cylinder"\ndiameter = 0.008\n')
+    pos = np.loadtxt(repo_dir / "tests" / "data" / "camera" / "pile_8mm_pos.csv", delimiter=",", skiprows=1)
+    save_snapshot(run / "snapshots" / "cycle_000.npz", State.spheres(pos, 0.5e-3, 2500.0))
+    render_run(run, out, mm_per_px=1.0 / bead_px, frames_per_cycle=n, noise=0.015, blur_px=blur, seed=1,
+               progress=False)
+    truth = pd.read_csv(out / "truth.csv")
+    rng = np.random.default_rng(0)
+    for k in flatten:
+        p = out / truth.file[k]
+        img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+        r0 = int(truth.grain_row_px[k] + bead_px)
+        band = img[r0:].astype(float)
+        img[r0:] = np.clip(np.median(band) + rng.normal(0.0, 0.015 * 255, band.shape), 0, 255).astype(img.dtype)
+        cv2.imwrite(str(p), img)
+    return out, truth
+
+
+@pytest.mark.parametrize(("bead_px", "blur"), [(8, 0.5), (16, 1.0), (30, 1.5)])
+def test_grain_row_is_the_whole_width_top_over_a_series(repo_dir, tmp_path, bead_px, blur):
+    # DESIGN.md's grain_row_px is the mean over the whole inner width; on the DEM pile (3-D, azimuth 0) the
+    # series' grain_row_px is grain_top_px in every frame (with --bead-px auto), within the 0.3 px budget of
+    # the renderer's truth, where the kept-column mean (grain_row_kept_px, bit for bit the plain run's
+    # grain_row_px) reads 0.5-1.9 px above it; h_grain_mm follows grain_row_px. (grain_top_px's own
+    # frame-to-frame scatter: one frame of five at 8 px and blur 1.0 reads -0.32, grain_row_series.py.)
+    d, truth = _pile_series(repo_dir, tmp_path / "s", bead_px, blur, 3)
+    auto = process_frames(d, mm_per_px=1.0 / bead_px, fps=1.0, segment=False, bead_px="auto")
+    none = process_frames(d, mm_per_px=1.0 / bead_px, fps=1.0, segment=False)
+    assert auto.attrs["grain_row"]["source"] == "whole_width" and none.attrs["grain_row"]["source"] == "kept_columns"
+    assert (auto["grain_row_source"] == "whole_width").all() and (none["grain_row_source"] == "kept_columns").all()
+    np.testing.assert_array_equal(auto["grain_row_px"].to_numpy(), auto["grain_top_px"].to_numpy())
+    np.testing.assert_array_equal(auto["grain_row_kept_px"].to_numpy(), none["grain_row_px"].to_numpy())
+    np.testing.assert_array_equal(none["grain_row_kept_px"].to_numpy(), none["grain_row_px"].to_numpy())
+    np.testing.assert_array_equal(auto["grain_err_px"].to_numpy(), none["grain_err_px"].to_numpy())
+    e = (auto["grain_row_px"] - truth["grain_row_px"]).to_numpy()
+    assert np.abs(e).max() <= 0.3
+    assert ((truth["grain_row_px"] - none["grain_row_px"]).to_numpy() > 0.3).all()  # the change is needed
+    r = auto["grain_row_px"].to_numpy()
+    np.testing.assert_allclose(auto["h_grain_mm"].to_numpy(), (r[0] - r) / bead_px, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize(("bead_px", "blur"), [(8, 0.5), (16, 1.0), (30, 1.5)])
+def test_grain_row_has_no_jump_where_grain_top_is_missing(repo_dir, tmp_path, bead_px, blur):
+    # one frame of four without a bead size (its bed texture flattened: bead_px_unsure, or smooth_top when
+    # the size read from what is left makes the top look smooth): its grain_row_px is the kept-column mean
+    # plus the series' median offset over the other frames (whole_width_offset), no jump from its
+    # neighbours (measured 0.01-0.13 px, grain_row_series.py), within 0.35 px of the truth (the
+    # 0.3 px budget of grain_top_px plus the offset's frame-to-frame sd, 0.02-0.09 px); its grain_err_px has
+    # the offsets' sd added in quadrature
+    d, truth = _pile_series(repo_dir, tmp_path / "s", bead_px, blur, 4, flatten=(2,))
+    df = process_frames(d, mm_per_px=1.0 / bead_px, fps=1.0, segment=False, bead_px="auto")
+    g = df.attrs["grain_row"]
+    assert g["source"] == "whole_width" and g["frames_whole_width"] == 3 and g["frames_offset"] == 1
+    assert list(df["grain_row_source"]) == ["whole_width", "whole_width", "whole_width_offset", "whole_width"]
+    assert np.isnan(df["grain_top_px"][2]) and df["grain_top_flag"][2] in ("bead_px_unsure", "smooth_top")
+    kept, top = df["grain_row_kept_px"].to_numpy(), df["grain_top_px"].to_numpy()
+    off = np.delete(top - kept, 2)
+    assert g["offset_px"] == pytest.approx(float(np.median(off)), abs=1e-12)
+    assert g["offset_sd_px"] == pytest.approx(float(np.std(off, ddof=1)), abs=1e-12)
+    assert df["grain_row_px"][2] == pytest.approx(kept[2] + g["offset_px"], abs=1e-12)
+    plain = process_frames(d, mm_per_px=1.0 / bead_px, fps=1.0, segment=False)
+    assert df["grain_err_px"][2] == pytest.approx(math.hypot(plain["grain_err_px"][2], g["offset_sd_px"]), rel=1e-12)
+    e = (df["grain_row_px"] - truth["grain_row_px"]).to_numpy()
+    assert np.abs(np.delete(e, 2)).max() <= 0.3
+    assert abs(e[2]) <= 0.35
+    assert abs(e[2] - np.delete(e, 2).mean()) <= 0.15  # no jump (the kept-column mean is 0.5-1.8 px off)
+    r = df["grain_row_px"].to_numpy()
+    np.testing.assert_allclose(df["h_grain_mm"].to_numpy(), (r[0] - r) / bead_px, rtol=1e-6, atol=1e-9)
+
+
+def test_grain_row_stays_kept_columns_when_few_frames_have_grain_top(repo_dir, tmp_path):
+    # two frames of three without grain_top_px: under MIN_WHOLE_WIDTH_FRAC of the accepted frames, so
+    # grain_row_px, grain_err_px and h_grain_mm are the kept-column series, bit for bit as with no bead size
+    from ftlab.imaging.process import MIN_WHOLE_WIDTH_FRAC
+
+    d, _ = _pile_series(repo_dir, tmp_path / "s", 16, 1.0, 3, flatten=(0, 2))
     auto = process_frames(d, mm_per_px=1.0 / 16, fps=1.0, segment=False, bead_px="auto")
     none = process_frames(d, mm_per_px=1.0 / 16, fps=1.0, segment=False)
-    assert np.isfinite(auto["grain_top_px"]).all() and none["grain_top_px"].isna().all()
-    assert none["bead_px_est"].isna().all() and np.isfinite(auto["bead_px_est"]).all()
-    np.testing.assert_array_equal(auto["h_grain_mm"].to_numpy(), none["h_grain_mm"].to_numpy())
-    for (_, tr, _), top in zip(frames, auto["grain_top_px"]):
-        assert top == pytest.approx(tr["grain_row_px"], abs=0.3)
+    assert np.isfinite(auto["grain_top_px"]).sum() == 1 < MIN_WHOLE_WIDTH_FRAC * 3
+    assert auto.attrs["grain_row"]["source"] == "kept_columns"
+    assert (auto["grain_row_source"] == "kept_columns").all()
+    for c in ("grain_row_px", "grain_err_px", "h_grain_mm", "grain_err_mm"):
+        np.testing.assert_array_equal(auto[c].to_numpy(), none[c].to_numpy())
+
+
+def test_grain_row_on_the_2d_bed_is_unchanged(tmp_path):
+    # the renderer's 2-D bed: grain_top_px refused in every frame (smooth_top), so grain_row_px and
+    # h_grain_mm are the kept-column mean's with --bead-px auto, bit for bit as without a bead size
+    r = synth.render_series(tmp_path, [0.573, 0.580], frames_per_cycle=6, image_size=(320, 256), seed=2)
+    kw = dict(times=r["times_csv"], temperature=r["temperature_csv"], tube_outer_mm=22.0)
+    auto = process_frames(tmp_path, bead_px="auto", **kw)
+    none = process_frames(tmp_path, **kw)
+    assert auto["grain_top_px"].isna().all() and (auto["grain_row_source"] == "kept_columns").all()
+    for c in ("grain_row_px", "grain_row_kept_px", "grain_err_px", "h_grain_mm", "grain_err_mm"):
+        np.testing.assert_array_equal(auto[c].to_numpy(), none[c].to_numpy())
+
+
+def test_whole_width_rule_by_hand():
+    # the series rule on a hand-made table: >= half the accepted frames with grain_top_px -> those frames
+    # take it, the others kept + median offset (err + offsets' sd in quadrature); a flagged frame's offset
+    # does not count; one frame giving the offset -> its spread unknown (NaN error in the filled frames)
+    from ftlab.imaging.process import _whole_width
+
+    nan = float("nan")
+    df = pd.DataFrame(dict(grain_row_px=[10.0, 11.0, 12.0, 13.0, 14.0], grain_err_px=[0.1] * 5,
+                           grain_top_px=[11.0, 12.2, nan, 14.1, 20.0],
+                           grain_ok=[True, True, True, True, False]))
+    info = _whole_width(df)
+    assert info["source"] == "whole_width" and info["frames_whole_width"] == 3 and info["frames_accepted"] == 4
+    assert info["offset_px"] == pytest.approx(1.1) and info["offset_sd_px"] == pytest.approx(0.1)
+    np.testing.assert_allclose(df["grain_row_px"], [11.0, 12.2, 13.1, 14.1, 20.0])
+    np.testing.assert_allclose(df["grain_err_px"], [0.1, 0.1, math.hypot(0.1, 0.1), 0.1, 0.1])
+    assert list(df["grain_row_source"]) == ["whole_width", "whole_width", "whole_width_offset", "whole_width",
+                                           "whole_width"]
+    np.testing.assert_array_equal(df["grain_row_kept_px"], [10.0, 11.0, 12.0, 13.0, 14.0])
+    one = pd.DataFrame(dict(grain_row_px=[10.0, 11.0], grain_err_px=[0.1, 0.1], grain_top_px=[11.0, nan],
+                            grain_ok=[True, True]))
+    info = _whole_width(one)
+    assert info["source"] == "whole_width" and info["offset_sd_px"] is None
+    assert one["grain_row_px"][1] == 12.0 and np.isnan(one["grain_err_px"][1])
+    few = pd.DataFrame(dict(grain_row_px=[10.0, 11.0, 12.0], grain_err_px=[0.1] * 3, grain_top_px=[11.0, nan, nan],
+                            grain_ok=[True, True, True]))
+    assert _whole_width(few)["source"] == "kept_columns"
+    np.testing.assert_array_equal(few["grain_row_px"], [10.0, 11.0, 12.0])
+    assert list(few["grain_row_source"]) == ["kept_columns"] * 3

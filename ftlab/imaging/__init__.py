@@ -10,7 +10,8 @@ Data flow (one module per step):
   frame, with quality flags; :mod:`ftlab.imaging.beadsize` reads the bead
   diameter from the bed's texture and :mod:`ftlab.imaging.bedtop` the bed top
   over the whole inner width from it (``grain_top_px``);
-* :mod:`ftlab.imaging.process` runs a series -> the ``heights.csv`` table;
+* :mod:`ftlab.imaging.process` runs a series -> the ``heights.csv`` table
+  (``grain_row_px``: ``grain_top_px`` where the series has it, no jumps);
 * :mod:`ftlab.imaging.cycles` segments freeze-thaw cycles -> ``eta.csv``;
 * :mod:`ftlab.imaging.synth` renders synthetic frames with exact truth;
 * :mod:`ftlab.imaging.plots` draws Fig. 2 (bottom) and interface overlays.

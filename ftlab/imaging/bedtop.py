@@ -1,7 +1,10 @@
 """The bed top as defined (the mean over the tube's whole inner width of each
 column's topmost bead row), from a read of the bed's edge in every column.
 
-``grain_row_px`` is the mean over the columns the detector reads by default:
+The detector's per-frame ``grain_row_px`` (``measure_interfaces``; in a
+series ``grain_row_kept_px``, ``grain_row_px`` there following ``grain_top_px``
+where the series has it: :mod:`ftlab.imaging.process`) is the mean over the
+columns the detector reads by default:
 the inner width less ``wall_margin_px`` (3 px) at each wall, where the
 wall's blurred inner edge spoils the bed's. On a 3-D bed those wall columns
 are not like the others: a line of sight next to the wall crosses only a

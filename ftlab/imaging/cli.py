@@ -55,7 +55,8 @@ def register(subparsers) -> None:
                    help="bead diameter (px), 'auto' (estimated in every frame from the bed's texture: bead_px_est) "
                         "or 'none': report grain_top_px, the bed top over the whole inner width, the wall columns "
                         "read and the edge bias taken off; empty with grain_top_flag where the top is smoother than "
-                        "a 3-D bed's or the estimate is unsure (docs/imaging.md, 'Rough bed tops')")
+                        "a 3-D bed's or the estimate is unsure (docs/imaging.md, 'Rough bed tops'); when at least half "
+                        "the accepted frames have it, grain_row_px (and h_grain_mm) follow it: grain_row_source")
     q.add_argument("--roi-rows", type=int, nargs=2, metavar=("TOP", "BOTTOM"),
                    help="search only these rows (default: the whole frame)")
     q.add_argument("--no-track", action="store_true",

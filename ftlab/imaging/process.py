@@ -1,7 +1,10 @@
 """A series of frames -> the ``heights.csv`` table (DESIGN.md, "Frames -> heights").
 
 Columns: ``frame`` (0-based, sorted order), ``file``, ``time_s``,
-``grain_row_px``, ``water_row_px``, ``h_grain_mm``, ``h_water_mm`` (up
+``grain_row_px`` (the bed top over the whole inner width where the series
+has ``grain_top_px``, else the mean over the detector's kept columns:
+``grain_row_source``, ``grain_row_kept_px``), ``water_row_px``,
+``h_grain_mm``, ``h_water_mm`` (up
 positive, relative to the first frame whose interface is good, or absolute
 when ``h_grain0_mm`` / ``h_water0_mm`` are given), the quality columns
 ``frame_ok, frame_flag, grain_ok, grain_flag, water_ok, water_flag`` and
@@ -37,7 +40,12 @@ COLUMNS = ["frame", "file", "time_s", "grain_row_px", "water_row_px", "h_grain_m
            "water_err_px", "water_curvature", "water_contact_left_px", "water_contact_right_px",
            "water_contrast", "axis_col_px", "grain_note", "water_note",
            "tube_tracked", "tube_shift_px", "tube_tilt_deg", "blur_px", "grain_err_mm", "water_err_mm", "grain_clutter_frac",
-           "grain_top_px", "grain_top_flag", "bead_px_est", "bead_px_match", "bead_px_snr", "bead_px_flag"]
+           "grain_top_px", "grain_top_flag", "bead_px_est", "bead_px_match", "bead_px_snr", "bead_px_flag",
+           "grain_row_kept_px", "grain_row_source"]
+
+#: share of the accepted frames (``grain_ok``) that must have ``grain_top_px`` for ``grain_row_px`` to be
+#: the whole-width bed top over the series (docs/imaging.md, "The bed-top height")
+MIN_WHOLE_WIDTH_FRAC = 0.5
 
 
 def _worker(args):
@@ -65,6 +73,7 @@ def _init_worker():
     cv2.setNumThreads(1)
 
 
+NAN = float("nan")
 BATCH = 64  # frames held in memory at a time
 
 
@@ -135,6 +144,7 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     jobs = ((raw, reason, geom, opts, shape, track and inner_cols is None) for raw, reason in src.iter_raw())
     df = _table(src, t, _measure_all(jobs, len(src), workers, progress))
     _series_checks(df)
+    grain_row = _whole_width(df)
     scale_v = mpp * vertical_scale / math.cos(math.atan(geom.slope))  # mm per image row along the tube axis
     ref_frame = _heights(df, scale_v, h_grain0_mm, h_water0_mm)
     if log is not None:
@@ -142,7 +152,7 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
             df[c] = v
     df = df[COLUMNS + [c for c in df.columns if c not in COLUMNS]]
     df.attrs.update(tube=geom.as_dict(), tilt_deg=geom.tilt_deg, mm_per_px=mpp, calibration=how,
-                    vertical_scale=vertical_scale, reference_frame=ref_frame,
+                    vertical_scale=vertical_scale, reference_frame=ref_frame, grain_row=grain_row,
                     h_grain0_mm=h_grain0_mm, h_water0_mm=h_water0_mm,
                     options={k: getattr(opts, k) for k in DetectOptions.__dataclass_fields__})
     if segment:
@@ -295,6 +305,54 @@ def _series_checks(df, min_rel_contrast: dict | None = None):
         med = np.nanmedian(r[good])
         with np.errstate(invalid="ignore"):
             _flag(df, r > 2.5 * med + 1.0, "grain", "roughness_jump")
+
+
+def _whole_width(df) -> dict:
+    """``grain_row_px`` as DESIGN.md's bed top over the whole inner width, consistently over the series.
+
+    The detector's per-frame ``grain_row_px`` (the mean over the kept columns) moves to
+    ``grain_row_kept_px``. When at least ``MIN_WHOLE_WIDTH_FRAC`` of the accepted frames (``grain_ok``)
+    have ``grain_top_px``, ``grain_row_px`` is ``grain_top_px`` where it exists (``grain_row_source`` =
+    ``whole_width``) and elsewhere the kept-column mean plus the series' median of ``grain_top_px`` −
+    kept over the accepted frames that have both (``whole_width_offset``; its ``grain_err_px`` gets the
+    offsets' sd added in quadrature; NaN when only one frame gives the offset), so the column has no jump between the two sources.
+    Otherwise ``grain_row_px`` stays the kept-column mean, unchanged (``kept_columns``). Returns the
+    summary (``df.attrs["grain_row"]``: the source, the frame counts, the offset and its sd, px).
+    """
+    kept = df["grain_row_px"].to_numpy(float).copy()
+    top = df["grain_top_px"].to_numpy(float)
+    acc = df["grain_ok"].fillna(False).to_numpy(bool) & np.isfinite(kept)
+    both = acc & np.isfinite(top)
+    n_acc, n_top = int(acc.sum()), int(both.sum())
+    df["grain_row_kept_px"] = kept
+    src = np.where(np.isfinite(kept), "kept_columns", "").astype(object)
+    info = dict(source="kept_columns", frames_accepted=n_acc, frames_whole_width=n_top,
+                min_whole_width_frac=MIN_WHOLE_WIDTH_FRAC, offset_px=None, offset_sd_px=None, offset_mad_sd_px=None,
+                frames_offset=0)
+    if n_top == 0 or n_top < MIN_WHOLE_WIDTH_FRAC * n_acc:
+        df["grain_row_source"] = src
+        return info
+    off = top[both] - kept[both]
+    med = float(np.median(off))
+    mad_sd = float(1.4826 * np.median(np.abs(off - med)))
+    # the spread a filled frame's offset may have: the offsets' sd (not the MAD's: their tail, a column whose
+    # kept read jumps between frames, is what a filled frame can carry too); unknown from one frame
+    sd = float(np.std(off, ddof=1)) if off.size >= 2 else NAN
+    row = kept + med
+    err = df["grain_err_px"].to_numpy(float).copy()
+    fill = np.isfinite(kept) & ~np.isfinite(top)
+    err[fill] = np.hypot(err[fill], sd)
+    src[fill] = "whole_width_offset"
+    direct = np.isfinite(top)
+    row[direct] = top[direct]
+    src[direct] = "whole_width"
+    df["grain_row_px"] = row
+    df["grain_err_px"] = err
+    df["grain_row_source"] = src
+    info.update(source="whole_width", offset_px=med, offset_sd_px=sd if np.isfinite(sd) else None,  # JSON null
+                offset_mad_sd_px=mad_sd,
+                frames_offset=int(fill.sum()))
+    return info
 
 
 def _progress(n, on):

@@ -261,7 +261,9 @@ def render_run(run_dir, out_dir, *, mm_per_px: float | None = None, frames_per_c
 def measure_run_frames(frames_dir, *, workers: int = 1):
     """Run the lab chain on ``render_run``'s frames: ``process_frames`` then
     ``cycles_from_heights`` with the settings of ``camera.json``; the same
-    calls the two commands of ``camera.json`` make. Returns (heights, eta)."""
+    calls the two commands of ``camera.json`` make (``images process``'s default
+    ``--bead-px auto``, so ``grain_row_px`` is the whole-width top where the
+    series has it). Returns (heights, eta)."""
     from ftlab.imaging.cycles import cycles_from_heights
     from ftlab.imaging.process import process_frames
 
@@ -271,7 +273,7 @@ def measure_run_frames(frames_dir, *, workers: int = 1):
         raise InputError(f"{cam_path}: not found; render the run first (ftlab images render-run RUN --out FRAMES)")
     cam = json.loads(cam_path.read_text())
     heights = process_frames(frames_dir, times=frames_dir / "times.csv", temperature=frames_dir / "temperature.csv",
-                             mm_per_px=cam["mm_per_px"], workers=workers)
+                             mm_per_px=cam["mm_per_px"], workers=workers, bead_px="auto")
     eta = cycles_from_heights(heights, grain_mass_g=cam["grain_mass_g"], grain_density=cam["grain_density_kg_m3"],
                               h0_mm=cam["h0_mm"], tube_inner_mm=cam["tube_inner_mm"])
     return heights, eta
