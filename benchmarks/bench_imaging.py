@@ -275,7 +275,8 @@ def degradations(n=16, seed=4, options=None):
             shift = shift + drift * walk.standard_normal(2)
             g = decode(img)[0]
             ref = ref or detect_tube(g)
-            m = measure_interfaces(g, track_tube(g, ref)[0], opts)
+            geom, info = track_tube(g, ref)
+            m = measure_interfaces(g, geom, opts, camera_dx_px=info["tube_shift_px"])
             for key, (e, s, ok) in rec.items():
                 e.append(m[f"{key}_row_px"] - tr[f"{key}_row_px"])
                 s.append(m[f"{key}_err_px"])

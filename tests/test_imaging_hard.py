@@ -70,6 +70,53 @@ def test_hard_clear_frames_are_accepted_and_errors_calibrated():
         assert 0.6 < np.std(v) < 1.5, (key, np.std(v))
 
 
+def _drift_z(frames, truth, **opts):
+    from ftlab.imaging.interfaces import DetectOptions
+
+    df = process_frames(frames, mm_per_px=MPP, fps=1.0, segment=False, options=DetectOptions(**opts))
+    assert df.grain_ok.all(), df.grain_flag.unique()
+    e = df["grain_row_px"].to_numpy() - truth["grain_row_px"].to_numpy()
+    return list((e - e.mean()) / df["grain_err_px"].to_numpy()), df
+
+
+def test_bed_error_bar_under_a_drifting_camera():
+    # a rolled camera (-0.41 deg) drifting by a random walk of 0.3 px per frame in x and y, truth heights
+    # from the renderer: the columns' sub-pixel phase in x changes from frame to frame, which moves the
+    # bed's kept-column mean (steep flanks of the top beads); grain_err_px must carry it. Pooled over
+    # 4 x 16 frames the z-scores' sd must lie in [0.8, 1.25] (the sample sd of 64 unit-normal draws lies
+    # there with probability ~0.98); without the phase term (grain_phase_k=0) it was 1.8.
+    z, z0, shifts = [], [], []
+    for seed in (31, 32, 33, 34):
+        frames, truth = _hard_series(16, seed, drift=0.3, noise=0.015, blur_px=1.0, tilt_deg=-0.41)
+        zz, df = _drift_z(frames, truth)
+        z += zz
+        z0 += _drift_z(frames, truth, grain_phase_k=0.0)[0]
+        shifts += list(df["tube_shift_px"])
+    assert np.ptp(shifts) > 1.0  # the camera did move sideways, over more than a pixel
+    assert 0.8 < np.std(z) < 1.25, np.std(z)
+    assert np.std(z0) > 1.4, np.std(z0)  # the gap this term closes
+
+
+def test_still_camera_gets_no_phase_term():
+    # a still camera: the tracked shift is tracking noise (~0.003 px), the x phase is the same in every frame
+    # (an offset, not a scatter), so the bed's error bar is the same as without the phase term (to 1 %)
+    frames, truth = _hard_series(6, 51, drift=0.0, noise=0.015, blur_px=1.0, tilt_deg=-0.41)
+    _, df = _drift_z(frames, truth)
+    _, df0 = _drift_z(frames, truth, grain_phase_k=0.0)
+    assert np.abs(df["tube_shift_px"]).max() < 0.03
+    np.testing.assert_allclose(df["grain_err_px"], df0["grain_err_px"], rtol=0.01)
+
+
+@pytest.mark.parametrize("kw", [dict(grain_phase_k=-0.1), dict(grain_phase_k=float("nan")),
+                                dict(grain_phase_ramp_px=0.0), dict(grain_phase_ramp_px=float("inf"))])
+def test_phase_options_are_checked(kw):
+    from ftlab.errors import InputError
+    from ftlab.imaging.interfaces import DetectOptions
+
+    with pytest.raises(InputError, match=next(iter(kw))):
+        DetectOptions(**kw)
+
+
 def test_jpeg_blocks_and_hot_pixels_are_not_texture():
     # JPEG q72 blocks, 3 % noise and 1e-3 hot pixels in clear water: nothing there is texture or an edge,
     # so no frame may carry a texture note (let alone a flag), and the rows stay on the truth

@@ -63,6 +63,8 @@ class DetectOptions:
     err_scale: float = 1.0  #: factor on the propagated standard errors (calibrated on renders, docs/imaging.md)
     grain_floor_col_px: float = 0.03  #: per-column error of the sub-pixel estimator on a noiseless edge (renders)
     water_floor_px: float = 0.008  #: apex error floor: near the axis every column has the same sub-pixel phase
+    grain_phase_k: float = 1.0 / 12.0  #: a column's row variance per (bed slope, px/px)^2 once the camera has moved sideways
+    grain_phase_ramp_px: float = 0.1  #: ... in full from this tracked sideways shift (px) on; (shift / this)^2 of it below
     max_clutter_frac: float = 0.05  #: flag 'cluttered' when more columns than this have an edge in the water just above the bed
     occluded_frac: float = 0.25  #: flag 'occluded' when more columns than this find an edge far above the bed
     min_cols_frac: float = 0.6  #: flag when fewer columns than this found the edge
@@ -82,6 +84,10 @@ class DetectOptions:
             raise InputError(f"subpixel={self.subpixel!r}: expected one of {', '.join(SUBPIXEL)}")
         if self.col_step < 1:
             raise InputError(f"col_step={self.col_step}: expected >= 1")
+        if not (math.isfinite(self.grain_phase_k) and self.grain_phase_k >= 0):
+            raise InputError(f"grain_phase_k={self.grain_phase_k}: expected a finite value >= 0")
+        if not (math.isfinite(self.grain_phase_ramp_px) and self.grain_phase_ramp_px > 0):
+            raise InputError(f"grain_phase_ramp_px={self.grain_phase_ramp_px}: expected a shift in px > 0")
         if isinstance(self.bead_px, str):
             if self.bead_px != "auto":
                 raise InputError(f"bead_px={self.bead_px!r}: expected a bead diameter in px > 0 or 'auto'")
@@ -145,7 +151,7 @@ def _run(resp, start, stop, step, tau, method):
 
 
 def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions = DetectOptions(),
-                       blur_px: float | None = None) -> dict:
+                       blur_px: float | None = None, camera_dx_px: float | None = None) -> dict:
     """Measure ``grain_row_px`` and ``water_row_px`` in one grey frame.
 
     Parameters
@@ -159,6 +165,16 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
     blur_px : float, optional
         The frame's optical blur (px; :func:`ftlab.imaging.tube.track_tube`
         measures it at the wall edge), for ``grain_top_px``.
+    camera_dx_px : float, optional
+        How far the frame has moved sideways from the series' reference (px;
+        ``tube_shift_px`` of :func:`ftlab.imaging.tube.track_tube`). A moved
+        camera samples the bed's columns at another sub-pixel phase in x, and
+        where the bed's top is steep that moves the kept-column mean from frame
+        to frame: ``grain_err_px`` gets that term (``grain_phase_k`` times the
+        bed's squared column-to-column steps, over the columns squared), in
+        full from ``grain_phase_ramp_px`` on, (shift / it)^2 of it below. None
+        or 0: a still camera (the phase, the same in every frame, gives an
+        offset, not a scatter).
 
     Returns
     -------
@@ -195,7 +211,7 @@ def measure_interfaces(img: np.ndarray, geom: TubeGeometry, opts: DetectOptions 
     bed = _bed_coarse(pr, g)
     men = _meniscus_coarse(img, geom, pr, bed, out)
     bed_in = copy.copy(bed)  # _bed_fine narrows bed.y_clean; grain_top_px's read starts from the same state
-    _bed_fine(img, geom, opts, pr, bed, men, out, g)
+    _bed_fine(img, geom, opts, pr, bed, men, out, g, dx_px=camera_dx_px)
     tau = _meniscus_fine(img, geom, opts, pr, bed, men, out, w)
     if men.a_c is not None:
         _contact_lines(img, geom, opts, pr, men, tau, out)
@@ -241,6 +257,24 @@ def _grain_top(img, geom, opts, pr, bed, men, blur_px, out):
     y = out["grain_row_px"]
     il, ir = float(geom.col("inner_left", y)), float(geom.col("inner_right", y))
     out["grain_top_px"] = B.whole_width_mean(il, ir, *read["_cols"]) - B.top_bias(d, blur_px)
+
+
+def _phase_var(x, r, opts, dx_px) -> float:
+    """The kept-column mean's variance from the columns' sub-pixel phase in x, once the camera has moved
+    sideways by ``dx_px`` from the reference: as if each column's place were uncertain by a uniform
+    +-1/2 px (variance 1/12) times the bed's local slope (its step to the next column), independently;
+    ``grain_phase_k`` = 1/12 is the mean over noiseless renders swept through a pixel of shift (3 beds x
+    3 blurs x 2 scales; the single beds' values 0.02-0.19: a few steep flanks of the top beads carry it).
+    In full once the frame has moved ``grain_phase_ramp_px`` (0.1 px, some 30 times the tracked shift's own
+    sd on a still camera's renders): a drifting camera's frames each carry their own phase, and the
+    series' mean, the offset, is over all of them; (shift / ramp)^2 of it below, so tracking noise on a
+    still camera adds next to nothing."""
+    if dx_px is None or not math.isfinite(dx_px) or dx_px == 0.0 or r.size < 2:
+        return 0.0
+    adj = np.diff(x) == opts.col_step
+    d = np.diff(r)[adj] / opts.col_step
+    w = min((float(dx_px) / opts.grain_phase_ramp_px) ** 2, 1.0)
+    return w * opts.grain_phase_k * float(d @ d) / r.size ** 2
 
 
 @dataclass
@@ -492,7 +526,7 @@ def _silhouette_tops(sm, W, contrast, noise_sd, frac=1.0 / 3.0, join_frac=0.15, 
     return tops, run_tops, np.where(has, first, np.nan).astype(np.float64), deep
 
 
-def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Marks, across=True):
+def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Marks, across=True, dx_px=None):
     """Per column, the top of the bed's silhouette: the darkening edge where
     the column enters the silhouette connected to the bed (see
     :func:`_silhouette_tops`), located as the first strong peak of the
@@ -619,6 +653,7 @@ def _bed_fine(img, geom, opts, pr: _Profiles, bed: _Bed, men: _Men, out, g: _Mar
         # moves it by (its row - the mean) / n; the outermost kept columns say how far (a rough bed: far)
         ends = np.concatenate([r[:3], r[-3:]]) - r.mean()
         var += 0.5 * float(np.mean(ends ** 2)) / r.size ** 2
+        var += _phase_var(out["_cols"][0], r, opts, dx_px)
         out["grain_err_px"] = float(opts.err_scale * np.sqrt(var))
         wmed = float(np.nanmedian(width[ok])) if np.isfinite(width[ok]).any() else NAN
         if wmed > opts.max_edge_sigma_px:

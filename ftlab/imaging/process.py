@@ -61,7 +61,8 @@ def _worker(args):
             geom, info = track_tube(img, geom)
         else:
             info = dict(tube_tracked=False, tube_shift_px=0.0, tube_tilt_deg=geom.tilt_deg, blur_px=float("nan"))
-        return {**measure_interfaces(img, geom, opts, blur_px=info["blur_px"]), **info}, ""
+        return {**measure_interfaces(img, geom, opts, blur_px=info["blur_px"], camera_dx_px=info["tube_shift_px"]),
+                **info}, ""
     except (ValueError, IndexError, ArithmeticError, np.linalg.LinAlgError) as exc:
         # one odd frame must not stop the series: it becomes a flagged row
         return None, f"detector error: {type(exc).__name__}: {exc}"
