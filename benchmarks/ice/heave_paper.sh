@@ -18,15 +18,19 @@ for st in loose dense; do
   run $st water098wet --set 'freeze_thaw.void_growth="water"' --set freeze_thaw.void_radius_fraction=0.98 \
       --set water.buoyancy=true --set 'water.drag="schiller_naumann"' --set water.hindered=true
 done
-python - "$RUNS/ice_paper" <<'PY'
+python - "$RUNS/ice_paper" "$P" <<'PY'
 import csv, sys
 from pathlib import Path
+ens = Path(sys.argv[2])
 cols = ["run", "cycle", "eta_bulk", "eta_height", "H_top_mm", "rise_mm", "rise_ramp_mm", "rise_bound_mm",
         "void_pore_fraction", "dilation_used", "overlap_freeze_d", "overlap_hold_d", "voids_per_grain",
         "settle_steps", "cpu_s"]
 with open("benchmarks/ice/heave_paper.csv", "w", newline="") as f:
     w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
     w.writeheader()
+    for st in ("loose", "dense"):  # the shipped scenes (dilation 1.10): the ensemble's own r000, cycles 0-2
+        for row in list(csv.DictReader(open(ens / f"paper_{st}" / "r000" / "out" / "cycles.csv")))[:3]:
+            w.writerow({**row, "run": f"{st}_d110"})
     for d in sorted(Path(sys.argv[1]).iterdir()):
         if (d / "cycles.csv").exists():
             for row in csv.DictReader(open(d / "cycles.csv")):
