@@ -186,23 +186,31 @@ def styles(size=(1280, 1024), n=5):
               f"{', '.join(sorted(flags)) or 'none'} |")
 
 
+def speed_frames(d: Path, n: int) -> None:
+    """The speed benchmarks' frames: n 1280x1024 8-bit PNGs of the renderer's bed in folder d."""
+    import cv2
+
+    from ftlab.imaging import synth
+
+    scene = synth.make_scene(synth.SceneConfig(bit_depth=8), seed=1, max_rise_px=5)
+    rng = np.random.default_rng(0)
+    for i in range(n):
+        img, _ = synth.render_frame(scene, 0.3 * i, 0.2 * i, rng=rng)
+        cv2.imwrite(str(d / f"f{i:03d}.png"), img)
+
+
 def speed(n=12, repeats=5):
     """decode + track + detect, 1 process, 1280x1024 8-bit PNG: median process CPU time per frame."""
     import platform
 
     import cv2
 
-    from ftlab.imaging import synth
     from ftlab.imaging.process import process_frames
 
     cv2.setNumThreads(1)
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
-        scene = synth.make_scene(synth.SceneConfig(bit_depth=8), seed=1, max_rise_px=5)
-        rng = np.random.default_rng(0)
-        for i in range(n):
-            img, _ = synth.render_frame(scene, 0.3 * i, 0.2 * i, rng=rng)
-            cv2.imwrite(str(d / f"f{i:03d}.png"), img)
+        speed_frames(d, n)
         process_frames(d, mm_per_px=0.025, fps=1, segment=False)  # compile
         ts = []
         for _ in range(repeats):

@@ -20,14 +20,13 @@ It writes ftlab/imaging/_beadsize_table.py. Command (about a minute):
 from __future__ import annotations
 
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bedtop_calibration import pile_run  # noqa: E402
+from bedtop_calibration import render_grid  # noqa: E402
 
 from ftlab.imaging import _beadsize_table as T  # noqa: E402
 from ftlab.imaging import beadsize as BS  # noqa: E402
@@ -53,26 +52,15 @@ def band(img):
 
 
 def main(argv=None):
-    import cv2
-
-    from ftlab.imaging.render_run import render_run
-
     rows, samples = [], []
-    with tempfile.TemporaryDirectory() as tmp:
-        for az in AZIMUTHS:
-            run = pile_run(az, Path(tmp))
-            for px in BEADS:
-                for blur in BLURS:
-                    res = render_run(run, Path(tmp) / "frames", mm_per_px=1.0 / px, frames_per_cycle=1,
-                                     noise=0.015, blur_px=blur, seed=1, overwrite=True)
-                    g, y, il, ir, b, rough = band(cv2.imread(str(res["frames"][0]), cv2.IMREAD_UNCHANGED))
-                    r0 = int(np.floor(y)) + 1
-                    k, logs, _ = BS.band_spectrum(g[r0:min(g.shape[0] - 2, r0 + BS.BAND_ROWS),
-                                                 int(np.ceil(il)) + 3:int(np.floor(ir)) - 2], b)
-                    samples.append(BS.template_samples(k, logs, px))
-                    rows.append(dict(azimuth_deg=az, bead_px=px, blur_px=blur, g=g, y=y, il=il, ir=ir, b=b,
-                                     rough=rough))
-                    print(az, px, blur, file=sys.stderr, flush=True)
+    for az, px, blur, img, _ in render_grid(AZIMUTHS, BEADS, BLURS):
+        g, y, il, ir, b, rough = band(img)
+        r0 = int(np.floor(y)) + 1
+        k, logs, _ = BS.band_spectrum(g[r0:min(g.shape[0] - 2, r0 + BS.BAND_ROWS),
+                                     int(np.ceil(il)) + 3:int(np.floor(ir)) - 2], b)
+        samples.append(BS.template_samples(k, logs, px))
+        rows.append(dict(azimuth_deg=az, bead_px=px, blur_px=blur, g=g, y=y, il=il, ir=ir, b=b, rough=rough))
+        print(az, px, blur, file=sys.stderr, flush=True)
     t = BS._PERP @ np.mean(samples, axis=0)
     t = t / np.linalg.norm(t)
     src = ['"""Template of the bed texture\'s spectrum for the bead-size estimate, written by',

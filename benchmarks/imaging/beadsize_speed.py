@@ -7,17 +7,19 @@ default and 'auto' interleaved (median of 5 each), and `estimate_bead_px` alone.
 from __future__ import annotations
 
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 
 def main(n=12, repeats=5):
     import cv2
 
-    from ftlab.imaging import synth
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from bench_imaging import speed_frames
+
     from ftlab.imaging.beadsize import estimate_bead_px
     from ftlab.imaging.interfaces import measure_interfaces
     from ftlab.imaging.io import decode
@@ -27,11 +29,7 @@ def main(n=12, repeats=5):
     cv2.setNumThreads(1)
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
-        scene = synth.make_scene(synth.SceneConfig(bit_depth=8), seed=1, max_rise_px=5)
-        rng = np.random.default_rng(0)
-        for i in range(n):
-            img, _ = synth.render_frame(scene, 0.3 * i, 0.2 * i, rng=rng)
-            cv2.imwrite(str(d / f"f{i:03d}.png"), img)
+        speed_frames(d, n)  # the frames of bench_imaging.py --speed-only
         process_frames(d, mm_per_px=0.025, fps=1, segment=False, bead_px="auto")  # compile
         ts = {None: [], "auto": []}
         for _ in range(repeats):

@@ -82,29 +82,35 @@ def measure(img, bead_px):
                 whole=m["grain_top_px"] + B.top_bias(bead_px, info["blur_px"]))
 
 
-def main(argv=None):
+def render_grid(azimuths, beads, blurs):
+    """Yield (azimuth, bead px, blur px, frame, truth grain_row_px) for one render of the DEM
+    pile per combination (noise 1.5 %, seed 1), each view's run prepared once."""
+    import cv2
+
     from ftlab.imaging.render_run import render_run
 
+    with tempfile.TemporaryDirectory() as tmp:
+        for az in azimuths:
+            run = pile_run(az, Path(tmp))
+            for px in beads:
+                for blur in blurs:
+                    res = render_run(run, Path(tmp) / "frames", mm_per_px=1.0 / px, frames_per_cycle=1,
+                                     noise=0.015, blur_px=blur, seed=1, overwrite=True)
+                    img = cv2.imread(str(res["frames"][0]), cv2.IMREAD_UNCHANGED)
+                    yield az, px, blur, img, float(res["truth"]["grain_row_px"].iloc[0])
+
+
+def main(argv=None):
     rows = []
     saved = T.MIN_ROUGHNESS_D
     T.MIN_ROUGHNESS_D = 0.0
     try:
-        with tempfile.TemporaryDirectory() as tmp:
-            for az in AZIMUTHS:
-                run = pile_run(az, Path(tmp))
-                for px in BEADS:
-                    for blur in BLURS:
-                        res = render_run(run, Path(tmp) / "frames", mm_per_px=1.0 / px, frames_per_cycle=1,
-                                         noise=0.015, blur_px=blur, seed=1, overwrite=True)
-                        import cv2
-
-                        img = cv2.imread(str(res["frames"][0]), cv2.IMREAD_UNCHANGED)
-                        truth = float(res["truth"]["grain_row_px"].iloc[0])
-                        r = measure(img, px)
-                        rows.append(dict(azimuth_deg=az, bead_px=px, blur_px=blur, truth_def=truth,
-                                         bias=r["whole"] - truth, **r))
-                        print({k: (round(v, 3) if isinstance(v, float) else v) for k, v in rows[-1].items()},
-                              file=sys.stderr, flush=True)
+        for az, px, blur, img, truth in render_grid(AZIMUTHS, BEADS, BLURS):
+            r = measure(img, px)
+            rows.append(dict(azimuth_deg=az, bead_px=px, blur_px=blur, truth_def=truth,
+                             bias=r["whole"] - truth, **r))
+            print({k: (round(v, 3) if isinstance(v, float) else v) for k, v in rows[-1].items()},
+                  file=sys.stderr, flush=True)
     finally:
         T.MIN_ROUGHNESS_D = saved
     t = pd.DataFrame(rows)
