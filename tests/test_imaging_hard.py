@@ -829,7 +829,8 @@ def test_grain_row_on_the_2d_bed_is_unchanged(tmp_path):
 def test_whole_width_rule_by_hand():
     # the series rule on a hand-made table: >= half the accepted frames with grain_top_px -> those frames
     # take it, the others kept + median offset (err + offsets' sd in quadrature); a flagged frame's offset
-    # does not count; one frame giving the offset -> its spread unknown (NaN error in the filled frames)
+    # does not count; a single frame with grain_top_px cannot give the offset's spread (the filled frames
+    # would have no error bar), so such a series stays on the kept columns
     from ftlab.imaging.process import _whole_width
 
     nan = float("nan")
@@ -847,8 +848,9 @@ def test_whole_width_rule_by_hand():
     one = pd.DataFrame(dict(grain_row_px=[10.0, 11.0], grain_err_px=[0.1, 0.1], grain_top_px=[11.0, nan],
                             grain_ok=[True, True]))
     info = _whole_width(one)
-    assert info["source"] == "whole_width" and info["offset_sd_px"] is None
-    assert one["grain_row_px"][1] == 12.0 and np.isnan(one["grain_err_px"][1])
+    assert info["source"] == "kept_columns" and info["offset_sd_px"] is None
+    np.testing.assert_array_equal(one["grain_row_px"], [10.0, 11.0])
+    assert np.isfinite(one["grain_err_px"]).all()
     few = pd.DataFrame(dict(grain_row_px=[10.0, 11.0, 12.0], grain_err_px=[0.1] * 3, grain_top_px=[11.0, nan, nan],
                             grain_ok=[True, True, True]))
     assert _whole_width(few)["source"] == "kept_columns"

@@ -74,7 +74,6 @@ def _init_worker():
     cv2.setNumThreads(1)
 
 
-NAN = float("nan")
 BATCH = 64  # frames held in memory at a time
 
 
@@ -316,7 +315,8 @@ def _whole_width(df) -> dict:
     have ``grain_top_px``, ``grain_row_px`` is ``grain_top_px`` where it exists (``grain_row_source`` =
     ``whole_width``) and elsewhere the kept-column mean plus the series' median of ``grain_top_px`` −
     kept over the accepted frames that have both (``whole_width_offset``; its ``grain_err_px`` gets the
-    offsets' sd added in quadrature; NaN when only one frame gives the offset), so the column has no jump between the two sources.
+    offsets' sd added in quadrature), so the column has no jump between the two sources. At least two
+    frames must give the offset (one has no spread, so a filled frame would have no error bar).
     Otherwise ``grain_row_px`` stays the kept-column mean, unchanged (``kept_columns``). Returns the
     summary (``df.attrs["grain_row"]``: the source, the frame counts, the offset and its sd, px).
     """
@@ -330,7 +330,7 @@ def _whole_width(df) -> dict:
     info = dict(source="kept_columns", frames_accepted=n_acc, frames_whole_width=n_top,
                 min_whole_width_frac=MIN_WHOLE_WIDTH_FRAC, offset_px=None, offset_sd_px=None, offset_mad_sd_px=None,
                 frames_offset=0)
-    if n_top == 0 or n_top < MIN_WHOLE_WIDTH_FRAC * n_acc:
+    if n_top < 2 or n_top < MIN_WHOLE_WIDTH_FRAC * n_acc:  # one offset has no spread: no error bar to carry
         df["grain_row_source"] = src
         return info
     off = top[both] - kept[both]
@@ -338,7 +338,7 @@ def _whole_width(df) -> dict:
     mad_sd = float(1.4826 * np.median(np.abs(off - med)))
     # the spread a filled frame's offset may have: the offsets' sd (not the MAD's: their tail, a column whose
     # kept read jumps between frames, is what a filled frame can carry too); unknown from one frame
-    sd = float(np.std(off, ddof=1)) if off.size >= 2 else NAN
+    sd = float(np.std(off, ddof=1))
     row = kept + med
     err = df["grain_err_px"].to_numpy(float).copy()
     fill = np.isfinite(kept) & ~np.isfinite(top)
@@ -350,8 +350,7 @@ def _whole_width(df) -> dict:
     df["grain_row_px"] = row
     df["grain_err_px"] = err
     df["grain_row_source"] = src
-    info.update(source="whole_width", offset_px=med, offset_sd_px=sd if np.isfinite(sd) else None,  # JSON null
-                offset_mad_sd_px=mad_sd,
+    info.update(source="whole_width", offset_px=med, offset_sd_px=sd, offset_mad_sd_px=mad_sd,
                 frames_offset=int(fill.sum()))
     return info
 
