@@ -90,11 +90,29 @@ def test_bed_error_bar_under_a_drifting_camera():
         frames, truth = _hard_series(16, seed, drift=0.3, noise=0.015, blur_px=1.0, tilt_deg=-0.41)
         zz, df = _drift_z(frames, truth)
         z += zz
-        z0 += _drift_z(frames, truth, grain_phase_k=0.0)[0]
+        z0 += _drift_z(frames, truth, grain_phase_k=0.0, grain_yphase_k=0.0)[0]
         shifts += list(df["tube_shift_px"])
     assert np.ptp(shifts) > 1.0  # the camera did move sideways, over more than a pixel
     assert 0.8 < np.std(z) < 1.25, np.std(z)
-    assert np.std(z0) > 1.4, np.std(z0)  # the gap this term closes
+    assert np.std(z0) > 1.4, np.std(z0)  # the gap the two phase terms close
+
+
+def test_bed_error_bar_carries_the_beds_row_phase():
+    # a still camera, the bed at random heights 0-5 px (every series: the bed compacts): each column's
+    # top edge at a new sub-pixel row phase, which moves the kept-column mean on the steep flanks of the
+    # top beads even on a noiseless frame (benchmarks/imaging/yphase_calibration.py, calibrated on other
+    # beds at another scale: seeds 4, 31-37, 1280x1024). Pooled over 4 beds x 2 blurs x 16 frames the
+    # z-scores' sd must lie in [0.8, 1.25] (a unit-normal sample of 128 lies there with probability
+    # > 0.99; the beds' own spread, 0.5-2.3 one by one, is the larger part of the tolerance); without the
+    # term it is 1.5 here (1.9 at defocus 0.55 px)
+    z, z0 = [], []
+    for blur in (0.55, 1.0):
+        for seed in (41, 42, 43, 44):
+            frames, truth = _hard_series(16, seed, drift=0.0, noise=0.015, blur_px=blur)
+            z += _drift_z(frames, truth)[0]
+            z0 += _drift_z(frames, truth, grain_yphase_k=0.0)[0]
+    assert 0.8 < np.std(z) < 1.25, np.std(z)
+    assert np.std(z0) > 1.3, np.std(z0)
 
 
 def test_still_camera_gets_no_phase_term():
@@ -108,6 +126,7 @@ def test_still_camera_gets_no_phase_term():
 
 
 @pytest.mark.parametrize("kw", [dict(grain_phase_k=-0.1), dict(grain_phase_k=float("nan")),
+                                dict(grain_yphase_k=-1e-3), dict(grain_yphase_k=float("inf")),
                                 dict(grain_phase_ramp_px=0.0), dict(grain_phase_ramp_px=float("inf"))])
 def test_phase_options_are_checked(kw):
     from ftlab.errors import InputError

@@ -65,6 +65,7 @@ class DetectOptions:
     water_floor_px: float = 0.008  #: apex error floor: near the axis every column has the same sub-pixel phase
     grain_phase_k: float = 1.0 / 12.0  #: a column's row variance per (bed slope, px/px)^2 once the camera has moved sideways
     grain_phase_ramp_px: float = 0.1  #: ... in full from this tracked sideways shift (px) on; (shift / this)^2 of it below
+    grain_yphase_k: float = 0.034  #: a column's row variance per (bed slope, px/px)^2 from the bed's own sub-pixel row phase
     max_clutter_frac: float = 0.05  #: flag 'cluttered' when more columns than this have an edge in the water just above the bed
     occluded_frac: float = 0.25  #: flag 'occluded' when more columns than this find an edge far above the bed
     min_cols_frac: float = 0.6  #: flag when fewer columns than this found the edge
@@ -86,6 +87,8 @@ class DetectOptions:
             raise InputError(f"col_step={self.col_step}: expected >= 1")
         if not (math.isfinite(self.grain_phase_k) and self.grain_phase_k >= 0):
             raise InputError(f"grain_phase_k={self.grain_phase_k}: expected a finite value >= 0")
+        if not (math.isfinite(self.grain_yphase_k) and self.grain_yphase_k >= 0):
+            raise InputError(f"grain_yphase_k={self.grain_yphase_k}: expected a finite value >= 0")
         if not (math.isfinite(self.grain_phase_ramp_px) and self.grain_phase_ramp_px > 0):
             raise InputError(f"grain_phase_ramp_px={self.grain_phase_ramp_px}: expected a shift in px > 0")
         if isinstance(self.bead_px, str):
@@ -269,12 +272,16 @@ def _phase_var(x, r, opts, dx_px) -> float:
     sd on a still camera's renders): a drifting camera's frames each carry their own phase, and the
     series' mean, the offset, is over all of them; (shift / ramp)^2 of it below, so tracking noise on a
     still camera adds next to nothing."""
-    if dx_px is None or not math.isfinite(dx_px) or dx_px == 0.0 or r.size < 2:
+    if r.size < 2:
         return 0.0
     adj = np.diff(x) == opts.col_step
     d = np.diff(r)[adj] / opts.col_step
-    w = min((float(dx_px) / opts.grain_phase_ramp_px) ** 2, 1.0)
-    return w * opts.grain_phase_k * float(d @ d) / r.size ** 2
+    s2 = float(d @ d) / r.size ** 2
+    if dx_px is None or not math.isfinite(dx_px) or dx_px == 0.0:
+        w = 0.0
+    else:
+        w = min((float(dx_px) / opts.grain_phase_ramp_px) ** 2, 1.0)
+    return (w * opts.grain_phase_k + opts.grain_yphase_k) * s2
 
 
 @dataclass
