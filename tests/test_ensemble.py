@@ -338,3 +338,25 @@ def test_on_a_dask_cluster_the_same_numbers(reference, tmp_path):
     b = pd.read_csv(ref / "realisations.csv")
     for col in COMPARE:
         assert np.array_equal(a[col].to_numpy(), b[col].to_numpy(), equal_nan=True), col
+
+
+def test_progress_bar_starts_at_the_resumed_cycles(tmp_path):
+    # a resumed ensemble's bar starts at the cycles already on disk (tqdm's `initial`), so its rate counts
+    # only this session's cycles; the CPU hours are read from the realisations' cycles.csv (cpu_s)
+    from types import SimpleNamespace
+
+    from ftlab.ensemble.run import Progress
+
+    runs = []
+    for i, n_done in enumerate((3, 0, 5)):  # realisation 2 is complete (cycles 0-4 of 4)
+        rd = tmp_path / f"r{i}"
+        (rd / "out").mkdir(parents=True)
+        if n_done:
+            pd.DataFrame({"cycle": range(n_done), "cpu_s": [10.0] * n_done}).to_csv(rd / "out" / "cycles.csv",
+                                                                                    index=False)
+        runs.append((SimpleNamespace(cycles=4), i, 0, rd))
+    p = Progress(runs, quiet=False)
+    assert p.total == 15
+    assert p.bar.initial == 8 and p.bar.n == 8
+    assert p._scan() == (8, 80.0, 1)
+    p.close()

@@ -34,7 +34,10 @@ class Progress:
 
         self.runs = runs  # (scene, index, seed, run folder)
         self.total = sum(s.cycles + 1 for s, *_ in runs)
-        self.bar = tqdm(total=self.total, desc="ensemble", unit="cycle", disable=quiet)
+        # a resumed ensemble starts the bar at what is already done, so its rate and wall-time estimate are
+        # this session's, not the resumed cycles counted as done in the first second
+        done_before = self._scan()[0]
+        self.bar = tqdm(total=self.total, initial=done_before, desc="ensemble", unit="cycle", disable=quiet)
         self.last = 0.0
         self.update(force=True)
 
