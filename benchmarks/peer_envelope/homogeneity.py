@@ -17,7 +17,16 @@ folder's per-cycle snapshots (``RUN/snapshots/cycle_NNN.npz``):
 
 Writes DIR/displacement.csv (run, cycle, depth_d, region, n, dz_mean_d,
 dz_sd_d, dxy_mean_d), DIR/radial.csv (run, cycle, r_over_d, wall_dist_d,
-phi) and DIR/homogeneity.png, and prints a summary.
+phi), DIR/roll.csv and DIR/homogeneity.png, and prints a summary.
+
+The roll measure (roll.csv, one row per run): per cycle, the mean vertical
+displacement of the core's grains minus the ring's, both over the bulk
+depths (from 2 d below the pile top to 2 d above the floor, bins weighted by
+their grain counts), then its mean over the cycles with a 95 % t interval
+and the number of cycles in which the core went up relative to the ring.
+Uniform compaction or dilation gives 0 at every depth; a convection roll
+(up in the core, down along the wall, or the reverse) gives one sign, cycle
+after cycle.
 """
 from __future__ import annotations
 
@@ -87,6 +96,26 @@ def radial(path: Path, R: float, n_points: int = 400_000, seed: int = 0):
     return out
 
 
+def roll(disp):
+    """Core minus ring mean vertical displacement per cycle over the bulk depths (module doc), per run."""
+    import pandas as pd
+    from scipy import stats
+
+    d = pd.DataFrame(disp)
+    d = d[(d["depth_d"] > 2) & (d["depth_d"] < d.groupby("run")["depth_d"].transform("max") - 2)]
+    per = d.groupby(["run", "cycle", "region"]).apply(
+        lambda t: np.average(t["dz_mean_d"], weights=t["n"]), include_groups=False).unstack("region")
+    diff = (per["core"] - per["ring"]).rename("diff")
+    rows = []
+    for run, x in diff.groupby("run"):
+        x = x.to_numpy()
+        n = len(x)
+        h = float(stats.t.ppf(0.975, n - 1) * x.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
+        rows.append({"run": run, "cycles": n, "core_minus_ring_d_per_cycle": float(x.mean()),
+                     "ci95_lo": float(x.mean()) - h, "ci95_hi": float(x.mean()) + h, "cycles_core_up": int((x > 0).sum())})
+    return rows
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", type=Path)
@@ -106,8 +135,17 @@ def main() -> int:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
             w.writeheader()
             w.writerows({k: (f"{v:.5g}" if isinstance(v, float) else v) for k, v in r.items()} for r in rows)
+    rolls = roll(disp)
+    with open(a.out / "roll.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rolls[0]))
+        w.writeheader()
+        w.writerows({k: (f"{v:.5g}" if isinstance(v, float) else v) for k, v in r.items()} for r in rolls)
     _plot(disp, rad, a.out / "homogeneity.png")
     _summary(disp, rad)
+    print("core - ring over the bulk depths, per cycle (d), mean [95 %] and cycles with the core up:")
+    for r in rolls:
+        print(f"  {r['run']}: {r['core_minus_ring_d_per_cycle']:+.4f} [{r['ci95_lo']:+.4f}, {r['ci95_hi']:+.4f}], "
+              f"{r['cycles_core_up']}/{r['cycles']}")
     return 0
 
 
@@ -129,6 +167,8 @@ def _summary(disp, rad):
 
 
 def _plot(disp, rad, path):
+    """Core (solid) and ring (dashed) per run, coloured by the start (the run name's part before '_'),
+    one line per run; radial profiles at the first cycle (light) and the last (dark)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -136,21 +176,34 @@ def _plot(disp, rad, path):
     import pandas as pd
 
     d, r = pd.DataFrame(disp), pd.DataFrame(rad)
+    starts = list(dict.fromkeys(run.split("_")[0] for run in d["run"]))
+    colour = {s: plt.get_cmap("tab10")(k) for k, s in enumerate(starts)}
     fig, ax = plt.subplots(1, 3, figsize=(13, 4.2))
+    seen = set()
     for (run, reg), t in d.groupby(["run", "region"]):
-        m = t.groupby("depth_d").apply(lambda s: np.average(s["dz_mean_d"], weights=s["n"]), include_groups=False)
-        ax[0].plot(m.values, m.index, "-" if reg == "core" else "--", label=f"{run} {reg}")
+        s = run.split("_")[0]
+        lab = f"{s} {reg}" if (s, reg) not in seen else None
+        seen.add((s, reg))
+        kw = dict(color=colour[s], ls="-" if reg == "core" else "--", lw=1.0, label=lab)
+        m = t.groupby("depth_d").apply(lambda q: np.average(q["dz_mean_d"], weights=q["n"]), include_groups=False)
+        ax[0].plot(m.values, m.index, **kw)
         h = t.groupby("depth_d")["dxy_mean_d"].mean()
-        ax[1].plot(h.values, h.index, "-" if reg == "core" else "--", label=f"{run} {reg}")
+        ax[1].plot(h.values, h.index, **kw)
     for a_, xl in ((ax[0], "mean vertical displacement per cycle (d)"),
                    (ax[1], "mean horizontal displacement per cycle (d)")):
         a_.invert_yaxis()
         a_.set_xlabel(xl)
         a_.set_ylabel("depth below the pile top (d)")
     ax[0].axvline(0, color="0.6", lw=0.8)
-    ax[0].legend(fontsize=7)
+    ax[0].legend(fontsize=7, title="core r < R/2, ring r > R/2", title_fontsize=7)
+    last = r.groupby("run")["cycle"].transform("max")
+    seen = set()
     for (run, cyc), t in r.groupby(["run", "cycle"]):
-        ax[2].plot(t["wall_dist_d"], t["phi"], label=f"{run} cycle {cyc}")
+        s = run.split("_")[0]
+        end = cyc == last[t.index[0]]
+        lab = f"{s}, {'last cycle' if end else 'cycle 0'}" if (s, end) not in seen else None
+        seen.add((s, end))
+        ax[2].plot(t["wall_dist_d"], t["phi"], color=colour[s], alpha=1.0 if end else 0.35, lw=1.0, label=lab)
     ax[2].set_xlabel("distance from the tube wall (d)")
     ax[2].set_ylabel("solid fraction in the shell")
     ax[2].legend(fontsize=7)

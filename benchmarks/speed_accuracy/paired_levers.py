@@ -85,6 +85,7 @@ def main(argv=None):
     ap.add_argument("--pile", action="append", default=[], help="SCENE=PILE.npz")
     ap.add_argument("--reference", help="an ftlab ensemble folder: its piles, and its runs as the reference arm")
     ap.add_argument("--scene", action="append", help="with --reference: the ensemble's scenes to use")
+    ap.add_argument("--first", type=int, help="with --reference: only each scene's first N realisations")
     ap.add_argument("--setting", action="append", required=True, help='NAME="KEY=V KEY=V" (first = reference)')
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--table-only", action="store_true",
@@ -103,6 +104,8 @@ def main(argv=None):
             scene = rdir.parent.name
             pile = rdir / "out" / "pile" / "pile.npz"
             if (a.scene and scene not in a.scene) or not pile.exists():
+                continue
+            if a.first is not None and int(rdir.name[1:]) >= a.first:
                 continue
             k = len(piles)
             piles.append([scene, str(pile)])
