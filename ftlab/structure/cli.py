@@ -8,8 +8,10 @@ import argparse
 
 
 def register(subparsers) -> None:
-    """Add ``ftlab voronoi`` to the ``ftlab`` command."""
+    """Add ``ftlab voronoi`` and ``ftlab homogeneity`` to the ``ftlab`` command."""
     from ftlab.clihelp import HelpFormatter
+
+    _register_homogeneity(subparsers)
 
     p = subparsers.add_parser(
         "voronoi", formatter_class=HelpFormatter,
@@ -166,3 +168,107 @@ def _bulk_margin(given, snapshot):
 
         return float(FreezeThawConfig().bulk_margin), f"the freeze-thaw default, {scene} sets none"
     return 2.0, "default"
+
+
+def _register_homogeneity(subparsers) -> None:
+    from ftlab.clihelp import HelpFormatter
+
+    p = subparsers.add_parser(
+        "homogeneity", formatter_class=HelpFormatter,
+        help="is a run's compaction homogeneous? displacements against depth, a convection roll, wall layering",
+        description="Per cycle, the grains' vertical and horizontal displacements against depth in the core "
+                    "(r < R/2) and the ring (r > R/2); the roll measure (the core's mean vertical displacement "
+                    "minus the ring's over the bulk depths, mean over the cycles with a 95 %% interval: 0 for "
+                    "uniform compaction, one sign for a convection roll); the radial solid-fraction profile at "
+                    "the first and the last cycle (the wall layer). Writes displacement.csv, roll.csv, radial.csv "
+                    "and homogeneity.png in --out. Lengths in grain diameters d.")
+    p.add_argument("runs", metavar="RUN", nargs="+",
+                   help="run folders with snapshots/cycle_NNN.npz (`ftlab sim run`, or an ensemble's "
+                        "runs/SCENE/rNNN/out)")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the tables and the figure (created)")
+    p.add_argument("--tube-radius", type=float, metavar="R", help="tube radius, m (default: each RUN's scene.toml)")
+    p.add_argument("--margin", type=float, default=2.0, metavar="D",
+                   help="the roll measure leaves out D grain diameters below the top and above the floor")
+    p.add_argument("--points", type=int, default=400_000, metavar="N", help="sample points per radial profile")
+    p.add_argument("--no-plot", action="store_true", help="tables only")
+    p.set_defaults(func=_run_homogeneity)
+
+
+def _label(run):
+    """An ensemble's runs/SCENE/rNNN/out is 'SCENE/rNNN'; any other folder its name."""
+    from pathlib import Path
+
+    run = Path(run).resolve()
+    return f"{run.parent.parent.name}/{run.parent.name}" if run.name == "out" else run.name
+
+
+def _start(run, label):
+    """The colour group of a run in the figure: the scene's name, else the label's first part."""
+    from pathlib import Path
+
+    try:
+        import tomllib
+
+        return str(tomllib.loads((Path(run) / "scene.toml").read_text()).get("name") or label.split("/")[0])
+    except (OSError, ValueError):
+        return label.split("/")[0]
+
+
+def _run_homogeneity(args: argparse.Namespace) -> int:
+    import csv
+    from pathlib import Path
+
+    from ftlab.errors import InputError
+    from ftlab.structure import homogeneity as H
+
+    if args.points < 1000:
+        raise InputError(f"--points {args.points}: expected at least 1000 sample points")
+    if not args.margin >= 0:
+        raise InputError(f"--margin {args.margin}: expected a depth >= 0 (grain diameters)")
+    out = Path(args.out)
+    labels = [_label(r) for r in args.runs]
+    if len(set(labels)) < len(labels):
+        raise InputError("homogeneity: two RUN folders have the same name ({}); give distinct folders"
+                         .format(", ".join(sorted({x for x in labels if labels.count(x) > 1}))))
+    disp, rad, rolls = [], [], []
+    for run, lab in zip(args.runs, labels):
+        H.snapshots(run)  # a folder without snapshots is named before its scene
+        R = H.tube_radius(run, args.tube_radius)
+        rows = H.displacement_profile(run, R)
+        start = _start(run, lab)
+        disp += [{"run": lab, "start": start, **r} for r in rows]
+        ro = H.roll(rows, args.margin)
+        rolls.append({"run": lab, "start": start, **{k: v for k, v in ro.items() if k != "per_cycle"}})
+        snaps = H.snapshots(run)
+        for s in (snaps[0], snaps[-1]):
+            rad += [{"run": lab, "start": start, "cycle": int(s.stem.split("_")[1]), **r}
+                    for r in H.radial_profile(s, R, n_points=args.points)]
+    out.mkdir(parents=True, exist_ok=True)
+    for name, rows in (("displacement.csv", disp), ("roll.csv", rolls), ("radial.csv", rad)):
+        with open(out / name, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()} for r in rows)
+    if not args.no_plot:
+        from ftlab.structure.plot import plot_homogeneity
+
+        plot_homogeneity(disp, rad, out / "homogeneity.png")
+    print(f"core - ring over the bulk depths (d per cycle), mean [95 %], cycles with the core up; in {out}:")
+    for r in rolls:
+        print(f"  {r['run']}: {r['core_minus_ring_d']:+.4f} [{r['ci95_lo']:+.4f}, {r['ci95_hi']:+.4f}], "
+              f"{r['cycles_core_up']}/{r['cycles']}")
+    for (run, cyc), rows in _by(rad).items():
+        near = [r["phi"] for r in rows if r["wall_dist_d"] < 0.5]
+        core = [r["phi"] for r in rows if r["wall_dist_d"] > 2]
+        peak = max((r for r in rows if r["wall_dist_d"] < 1), key=lambda r: r["phi"])
+        print(f"  {run} cycle {cyc}: first wall peak phi {peak['phi']:.3f} at {peak['wall_dist_d']:.2f} d; "
+              f"within 0.5 d of the wall {sum(near) / max(len(near), 1):.3f}; "
+              f"core (r < R - 2 d) {sum(core) / max(len(core), 1):.3f}")
+    return 0
+
+
+def _by(rad):
+    g = {}
+    for r in rad:
+        g.setdefault((r["run"], r["cycle"]), []).append(r)
+    return g

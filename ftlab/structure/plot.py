@@ -129,3 +129,56 @@ def plot_sigma_eta(series, ax=None, *, grain_diameter=1.0, guide_k=(10.0, 14.0, 
     ax.set_ylabel(rf"$\sigma_v$ ({unit})")
     ax.legend(fontsize=8, frameon=False)
     return ax
+
+
+def plot_homogeneity(disp, rad, path):
+    """`ftlab homogeneity`'s figure: the mean vertical and horizontal displacement per cycle against depth,
+    core solid and ring dashed, one line per run coloured by its start; and the radial solid-fraction
+    profiles at the first cycle (light) and the last (dark). ``disp``/``rad``: the rows of
+    displacement.csv / radial.csv (with ``run`` and ``start``). Writes ``path`` and returns the figure."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    starts = list(dict.fromkeys(r["start"] for r in disp))
+    colour = {s: plt.get_cmap("tab10")(k % 10) for k, s in enumerate(starts)}
+    fig, ax = plt.subplots(1, 3, figsize=(13, 4.2))
+    groups = {}
+    for r in disp:
+        groups.setdefault((r["run"], r["start"], r["region"]), {}).setdefault(r["depth_d"], []).append(r)
+    seen = set()
+    for (run, start, reg), bins in groups.items():
+        depth = sorted(bins)
+        dz = [np.average([q["dz_mean_d"] for q in bins[k]], weights=[q["n"] for q in bins[k]]) for k in depth]
+        dxy = [np.mean([q["dxy_mean_d"] for q in bins[k]]) for k in depth]
+        kw = dict(color=colour[start], ls="-" if reg == "core" else "--", lw=1.0,
+                  label=f"{start} {reg}" if (start, reg) not in seen else None)
+        seen.add((start, reg))
+        ax[0].plot(dz, depth, **kw)
+        ax[1].plot(dxy, depth, **kw)
+    for a, xl in ((ax[0], "mean vertical displacement per cycle (d)"),
+                  (ax[1], "mean horizontal displacement per cycle (d)")):
+        a.invert_yaxis()
+        a.set_xlabel(xl)
+        a.set_ylabel("depth below the pile top (d)")
+    ax[0].axvline(0, color="0.6", lw=0.8)
+    ax[0].legend(fontsize=7, title="core r < R/2, ring r > R/2", title_fontsize=7)
+    prof = {}
+    for r in rad:
+        prof.setdefault((r["run"], r["start"]), {}).setdefault(r["cycle"], []).append(r)
+    seen = set()
+    for (run, start), cyc in prof.items():
+        last = max(cyc)
+        for c, rows in sorted(cyc.items()):
+            end = c == last
+            ax[2].plot([q["wall_dist_d"] for q in rows], [q["phi"] for q in rows], color=colour[start],
+                       alpha=1.0 if end else 0.35, lw=1.0,
+                       label=f"{start}, {'last cycle' if end else 'cycle 0'}" if (start, end) not in seen else None)
+            seen.add((start, end))
+    ax[2].set_xlabel("distance from the tube wall (d)")
+    ax[2].set_ylabel("solid fraction in the shell")
+    ax[2].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return fig
