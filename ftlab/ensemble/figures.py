@@ -4,6 +4,9 @@
   cycle with its 95 % interval as a band, and every realisation as a thin line.
 - :func:`plot_map`: per scene, the pairs (η_n, η_{n+1}), the fitted linear map
   F(η) against the diagonal, and its fixed point η* with its interval.
+- :func:`plot_increment`: the same pairs as the one-cycle change
+  η_{n+1} − η_n against η_n, where the map's line crosses zero at η*: the
+  departures from the diagonal, too small to see on the map, read directly.
 
 Both take the tables of the folder (``realisations.csv``, ``ensemble.csv``,
 ``summary.json``) and return the Axes; :func:`write_figures` writes them
@@ -53,12 +56,7 @@ def plot_map(real: pd.DataFrame, summary: dict, col: str = "eta_bulk", ax=None):
     lo, hi = np.inf, -np.inf
     for k, (scene, t) in enumerate(real.groupby("scene", sort=False)):
         colour = f"C{k % 10}"
-        x, y = [], []
-        for _, r in t.sort_values("cycle").groupby("realisation"):
-            v = r[col].to_numpy(float)
-            x.append(v[:-1])
-            y.append(v[1:])
-        x, y = np.concatenate(x), np.concatenate(y)
+        x, y = _pairs(t, col)
         ax.plot(x, y, "o", ms=2.5, color=colour, alpha=0.5)
         lo, hi = min(lo, x.min(), y.min()), max(hi, x.max(), y.max())
         s = summary.get("scenes", {}).get(scene, {})
@@ -75,6 +73,37 @@ def plot_map(real: pd.DataFrame, summary: dict, col: str = "eta_bulk", ax=None):
     ax.plot([lo - pad, hi + pad], [lo - pad, hi + pad], "k--", lw=0.8, label="diagonal")
     ax.set_xlabel(f"{col.replace('_', ' ')} at cycle n")
     ax.set_ylabel(f"{col.replace('_', ' ')} at cycle n + 1")
+    ax.legend(fontsize="x-small")
+    return ax
+
+
+def _pairs(t, col):
+    x, y = [], []
+    for _, r in t.sort_values("cycle").groupby("realisation"):
+        v = r[col].to_numpy(float)
+        x.append(v[:-1])
+        y.append(v[1:])
+    return np.concatenate(x), np.concatenate(y)
+
+
+def plot_increment(real: pd.DataFrame, summary: dict, col: str = "eta_bulk", ax=None):
+    """η_{n+1} − η_n against η_n per scene, the map's line a + (b − 1) η and η* (where it is 0) with its
+    interval. Returns the Axes."""
+    ax = _axes(ax)
+    for k, (scene, t) in enumerate(real.groupby("scene", sort=False)):
+        colour = f"C{k % 10}"
+        x, y = _pairs(t, col)
+        ax.plot(x, y - x, "o", ms=2.5, color=colour, alpha=0.5)
+        s = summary.get("scenes", {}).get(scene, {})
+        m, fp = s.get("map"), s.get("eta_inf_map", {})
+        if m and "value" in fp:
+            xs = np.linspace(min(x.min(), fp["value"]), max(x.max(), fp["value"]), 50)
+            ax.plot(xs, m["a"] + (m["b"] - 1.0) * xs, color=colour, lw=1.5, label=f"{scene}: map")
+            ax.errorbar([fp["value"]], [0.0], xerr=[[fp["value"] - fp["lo"]], [fp["hi"] - fp["value"]]],
+                        fmt="s", color=colour, ms=6, capsize=3, label=f"η* = {fp['value']:.4f}")
+    ax.axhline(0.0, color="k", ls="--", lw=0.8)
+    ax.set_xlabel(f"{col.replace('_', ' ')} at cycle n")
+    ax.set_ylabel("change over cycle n + 1")
     ax.legend(fontsize="x-small")
     return ax
 
@@ -110,8 +139,10 @@ def write_figures(out) -> list[Path]:
             plt.close(fig)
             written.append(out / "figures" / f"{col}.png")
     if real["cycle"].nunique() >= 2:
-        fig, ax = plt.subplots(figsize=(5.0, 5.0))
-        plot_map(real, summary, ax=ax)
+        fig, ax = plt.subplots(1, 2, figsize=(10.0, 4.6))
+        plot_map(real, summary, ax=ax[0])
+        plot_increment(real, summary, ax=ax[1])
+        fig.tight_layout()
         _save(fig, out / "figures" / "map")
         plt.close(fig)
         written.append(out / "figures" / "map.png")
