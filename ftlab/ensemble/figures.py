@@ -104,7 +104,8 @@ def plot_increment(real: pd.DataFrame, summary: dict, col: str = "eta_bulk", ax=
     ax.axhline(0.0, color="k", ls="--", lw=0.8)
     ax.set_xlabel(f"{col.replace('_', ' ')} at cycle n")
     ax.set_ylabel("change over cycle n + 1")
-    ax.legend(fontsize="x-small")
+    if ax.get_legend_handles_labels()[0]:  # no map fitted (too few pairs): no legend
+        ax.legend(fontsize="x-small")
     return ax
 
 
