@@ -193,7 +193,11 @@ def _reference(src, inner_cols, axis_col):
         raise InputError(f"{src.names[0]}: no frame of the series could be read ({first_reason})")
     if inner_cols is not None:
         return manual_tube(shape[1], shape[0], inner_cols, axis_col), shape
-    ref = np.median(np.stack(ref_imgs), axis=0) if len(ref_imgs) > 1 else ref_imgs[0]
+    if len(ref_imgs) == 3:  # the median of three, pixel by pixel, without sorting: np.median's value exactly
+        a, b, c = ref_imgs
+        ref = np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c))
+    else:
+        ref = np.median(np.stack(ref_imgs), axis=0) if len(ref_imgs) > 1 else ref_imgs[0]
     return detect_tube(ref, name=src.names[0]), shape
 
 
