@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import cv2
 import pandas as pd
 import pytest
 
@@ -563,6 +564,36 @@ def test_grain_top_is_the_bed_top_over_the_whole_width(repo_dir, tmp_path, monke
         assert m["grain_top_px"] == pytest.approx(tr["grain_row_px"], abs=0.3)
     plain = measure_interfaces(g, geo)
     assert np.isnan(plain["grain_top_px"]) and plain["grain_top_flag"] == ""
+
+
+def test_bead_mm_is_bead_px_through_the_scale(repo_dir, tmp_path, monkeypatch, capsys):
+    # --bead-mm D with the scale is --bead-px D / (mm per px): the same table, bit for bit, with grain_top_px
+    # read (beads 1 mm at 1/16 mm per px: 16 px); both given, or an impossible diameter, is one clear line
+    from ftlab.cli import main
+    from ftlab.errors import InputError
+
+    frames = [img for img, _, _ in _pile_frames(repo_dir, tmp_path, 16, (1.0, 1.0, 1.0), monkeypatch)]
+    kw = dict(mm_per_px=1.0 / 16, fps=1.0, segment=False)
+    by_mm = process_frames(frames, bead_mm=1.0, **kw)
+    by_px = process_frames(frames, bead_px=16.0, **kw)
+    pd.testing.assert_frame_equal(by_mm, by_px)
+    assert by_mm.attrs["options"]["bead_px"] == 16.0
+    assert np.isfinite(by_mm["grain_top_px"]).all()
+    with pytest.raises(InputError, match="give one"):
+        process_frames(frames, bead_mm=1.0, bead_px=16.0, **kw)
+    with pytest.raises(InputError, match="bead-mm"):
+        process_frames(frames, bead_mm=-1.0, **kw)
+    d = tmp_path / "frames"
+    d.mkdir()
+    for k, img in enumerate(frames):
+        cv2.imwrite(str(d / f"f{k:03d}.png"), img)
+    out = tmp_path / "h.csv"
+    assert main(["images", "process", str(d), "--out", str(out), "--mm-per-px", "0.0625", "--fps", "1",
+                 "--bead-mm", "1.0", "--bead-px", "16", "--quiet"]) == 2
+    assert "give one" in capsys.readouterr().err
+    assert main(["images", "process", str(d), "--out", str(out), "--mm-per-px", "0.0625", "--fps", "1",
+                 "--bead-mm", "1.0", "--quiet"]) == 0
+    assert np.isfinite(pd.read_csv(out)["grain_top_px"]).all()
 
 
 def test_blur_from_the_virtual_cameras_wall(repo_dir, tmp_path, monkeypatch):

@@ -23,6 +23,25 @@ def _bead_px(text: str):
         raise argparse.ArgumentTypeError(f"{text!r}: expected a bead diameter in px, 'auto' or 'none'") from None
 
 
+def _bead_size(args) -> dict:
+    """process_frames' bead size: --bead-mm (with the scale) or --bead-px; both named is refused."""
+    if args.bead_mm is None:
+        return {"bead_px": args.bead_px}
+    if args.bead_px_given:
+        from ftlab.errors import InputError
+
+        raise InputError("--bead-mm and --bead-px both give the bead size: give one")
+    return {"bead_mm": args.bead_mm}
+
+
+class _BeadPx(argparse.Action):
+    """--bead-px that remembers it was given (its default 'auto' is not a choice the user made)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        namespace.bead_px_given = True
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("images", help="frames of the back-lit tube -> heights -> eta(n)")
     sub = p.add_subparsers(dest="images_command", metavar="ACTION")
@@ -51,12 +70,16 @@ def register(subparsers) -> None:
     q.add_argument("--subpixel", choices=("gauss", "parabola", "centroid"), default="gauss",
                    help="sub-pixel edge estimator (docs/imaging.md compares them)")
     q.add_argument("--smooth-px", type=float, default=1.0, help="Gaussian smoothing (px) before the derivative")
-    q.add_argument("--bead-px", type=_bead_px, default="auto",
+    q.set_defaults(bead_px_given=False)
+    q.add_argument("--bead-px", type=_bead_px, default="auto", action=_BeadPx,
                    help="bead diameter (px), 'auto' (estimated in every frame from the bed's texture: bead_px_est) "
                         "or 'none': report grain_top_px, the bed top over the whole inner width, the wall columns "
                         "read and the edge bias taken off; empty with grain_top_flag where the top is smoother than "
                         "a 3-D bed's or the estimate is unsure (docs/imaging.md, 'Rough bed tops'); when at least half "
                         "the accepted frames have it, grain_row_px (and h_grain_mm) follow it: grain_row_source")
+    q.add_argument("--bead-mm", type=float, metavar="D",
+                   help="the beads' diameter (mm): the bead size in px is D / the scale, instead of --bead-px "
+                        "(the size you know, where the frame's texture cannot tell it: bead_px_flag)")
     q.add_argument("--roi-rows", type=int, nargs=2, metavar=("TOP", "BOTTOM"),
                    help="search only these rows (default: the whole frame)")
     q.add_argument("--no-track", action="store_true",
@@ -154,7 +177,8 @@ def _process(args) -> int:
                             inner_cols=args.inner_cols, axis_col=args.axis_col,
                             vertical_scale=args.vertical_scale, h_grain0_mm=args.h_grain0_mm,
                             h_water0_mm=args.h_water0_mm, col_step=args.col_step, subpixel=args.subpixel,
-                            smooth_px=args.smooth_px, bead_px=args.bead_px, roi_rows=tuple(args.roi_rows) if args.roi_rows else None,
+                            smooth_px=args.smooth_px, roi_rows=tuple(args.roi_rows) if args.roi_rows else None,
+                            **_bead_size(args),
                             workers=args.workers, progress=not args.quiet, track=not args.no_track)
     for w in caught:
         print(f"ftlab: warning: {w.message}", file=sys.stderr)

@@ -83,7 +83,7 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
                    vertical_scale: float = 1.0, h_grain0_mm: float | None = None,
                    h_water0_mm: float | None = None, options: DetectOptions | None = None,
                    segment: bool = True, workers: int = 1, progress: bool = False, track: bool = True,
-                   **detect_kw):
+                   bead_mm: float | None = None, **detect_kw):
     """Measure both interfaces in every frame of a series.
 
     Parameters
@@ -119,6 +119,11 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     track : bool
         Re-locate the tube's outer walls in every frame (camera drift and
         roll; :func:`ftlab.imaging.tube.track_tube`); off with a hand-set tube.
+    bead_mm : float, optional
+        The beads' diameter (mm): the bead size in px for ``grain_top_px`` is
+        then ``bead_mm`` / the scale, instead of ``bead_px`` (which must then
+        be left at its default); the size every lab knows, where the frame's
+        texture may not tell it (``bead_px_flag``).
 
     Returns
     -------
@@ -141,6 +146,14 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
         log = temperature if isinstance(temperature, pd.DataFrame) else read_temperature(temperature)
     geom, shape = _reference(src, inner_cols, axis_col)
     mpp, how = calibration(geom, mm_per_px, tube_outer_mm)
+    if bead_mm is not None:
+        if not (math.isfinite(bead_mm) and bead_mm > 0):
+            raise InputError(f"--bead-mm {bead_mm}: expected the beads' diameter in mm (> 0)")
+        if "bead_px" in detect_kw or (options is not None and options.bead_px is not None):
+            raise InputError("--bead-mm and --bead-px both give the bead size: give one")
+        from dataclasses import replace
+
+        opts = replace(opts, bead_px=float(bead_mm) / mpp)
     jobs = ((raw, reason, geom, opts, shape, track and inner_cols is None) for raw, reason in src.iter_raw())
     df = _table(src, t, _measure_all(jobs, len(src), workers, progress))
     _series_checks(df)
