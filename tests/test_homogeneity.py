@@ -103,7 +103,7 @@ def test_cli_writes_the_tables_and_refuses_bad_runs(tmp_path, capsys):
     frames = [p0 + [0, 0, -0.001 * D * k] for k in range(3)]
     run = _run(tmp_path, "cli", frames)
     assert main(["homogeneity", str(run), "--out", str(tmp_path / "h"), "--points", "20000"]) == 0
-    for f in ("displacement.csv", "roll.csv", "radial.csv", "homogeneity.png"):
+    for f in ("displacement.csv", "roll.csv", "radial.csv", "homogeneity.png", "homogeneity.json"):
         assert (tmp_path / "h" / f).is_file()
     import pandas as pd
 

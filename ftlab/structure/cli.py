@@ -180,8 +180,9 @@ def _register_homogeneity(subparsers) -> None:
                     "(r < R/2) and the ring (r > R/2); the roll measure (the core's mean vertical displacement "
                     "minus the ring's over the bulk depths, mean over the cycles with a 95 %% interval: 0 for "
                     "uniform compaction, one sign for a convection roll); the radial solid-fraction profile at "
-                    "the first and the last cycle (the wall layer). Writes displacement.csv, roll.csv, radial.csv "
-                    "and homogeneity.png in --out. Lengths in grain diameters d.")
+                    "the first and the last cycle (the wall layer). Writes displacement.csv, roll.csv, radial.csv, "
+                    "homogeneity.json (inputs, sampling seed, versions) and homogeneity.png in --out; an "
+                    "ensemble's realisations are coloured by scene. Lengths in grain diameters d.")
     p.add_argument("runs", metavar="RUN", nargs="+",
                    help="run folders with snapshots/cycle_NNN.npz (`ftlab sim run`, or an ensemble's "
                         "runs/SCENE/rNNN/out)")
@@ -203,15 +204,9 @@ def _label(run):
 
 
 def _start(run, label):
-    """The colour group of a run in the figure: the scene's name, else the label's first part."""
-    from pathlib import Path
-
-    try:
-        import tomllib
-
-        return str(tomllib.loads((Path(run) / "scene.toml").read_text()).get("name") or label.split("/")[0])
-    except (OSError, ValueError):
-        return label.split("/")[0]
+    """The colour group of a run in the figure: an ensemble's realisations (label SCENE/rNNN) are grouped by
+    their scene, any other run is its own group."""
+    return label.split("/")[0] if "/" in label else label
 
 
 def _run_homogeneity(args: argparse.Namespace) -> int:
@@ -249,6 +244,11 @@ def _run_homogeneity(args: argparse.Namespace) -> int:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
             w.writeheader()
             w.writerows({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()} for r in rows)
+    from ftlab.provenance import versions, write_json
+
+    write_json(out / "homogeneity.json", {"runs": [str(Path(r).resolve()) for r in args.runs], "labels": labels,
+                                          "tube_radius_m": args.tube_radius, "margin_d": args.margin,
+                                          "points": args.points, "seed": 0, "versions": versions()})
     if not args.no_plot:
         from ftlab.structure.plot import plot_homogeneity
 
