@@ -124,12 +124,12 @@ def write_dump(path, st):
 
 PEER_WRAP = """
 import sys, lammps
+_N = sys.argv.pop(1)  # the core count, before ft.py parses its own arguments
 _L = lammps.lammps
 def patched(*a, cmdargs=None, **kw):
-    return _L(*a, cmdargs=(cmdargs or []) + ["-sf", "omp", "-pk", "omp", sys.argv.pop(1)], **kw)
+    return _L(*a, cmdargs=(cmdargs or []) + ["-sf", "omp", "-pk", "omp", _N], **kw)
 lammps.lammps = patched
 sys.path.insert(0, {dir!r})
-sys.argv = [sys.argv[0]] + sys.argv[1:]
 import ft
 ft.main()
 """
