@@ -122,3 +122,18 @@ def test_cli_writes_the_tables_and_refuses_bad_runs(tmp_path, capsys):
         H.displacement_profile(other)
     assert main(["homogeneity", str(run), "--out", str(tmp_path / "h4"), "--tube-radius", "-1"]) == 2
     assert "tube radius" in capsys.readouterr().err
+
+
+def test_an_ensemble_folder_is_its_realisations(tmp_path, capsys):
+    # ENSEMBLE/runs/SCENE/rNNN/out: every realisation with two cycles or more, labelled SCENE/rNNN; one with a
+    # single snapshot (still pouring) is left out with a note
+    p0 = _lattice(layers=10)
+    ens = tmp_path / "ens"
+    for i, n in enumerate((3, 1)):
+        _run(ens / "runs" / "quick" / f"r{i:03d}", "out", [p0] * n)
+    (ens / "ensemble.toml").write_text("realisations = 2\n")
+    assert main(["homogeneity", str(ens), "--out", str(tmp_path / "h"), "--points", "20000", "--no-plot"]) == 0
+    import pandas as pd
+
+    assert list(pd.read_csv(tmp_path / "h" / "roll.csv")["run"]) == ["quick/r000"]
+    assert "1 of 2 realisations have fewer than two cycles" in capsys.readouterr().err

@@ -185,7 +185,7 @@ def _register_homogeneity(subparsers) -> None:
                     "ensemble's realisations are coloured by scene. Lengths in grain diameters d.")
     p.add_argument("runs", metavar="RUN", nargs="+",
                    help="run folders with snapshots/cycle_NNN.npz (`ftlab sim run`, or an ensemble's "
-                        "runs/SCENE/rNNN/out)")
+                        "runs/SCENE/rNNN/out), or an ensemble folder: its realisations with two cycles or more")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the tables and the figure (created)")
     p.add_argument("--tube-radius", type=float, metavar="R", help="tube radius, m (default: each RUN's scene.toml)")
     p.add_argument("--margin", type=float, default=2.0, metavar="D",
@@ -193,6 +193,31 @@ def _register_homogeneity(subparsers) -> None:
     p.add_argument("--points", type=int, default=400_000, metavar="N", help="sample points per radial profile")
     p.add_argument("--no-plot", action="store_true", help="tables only")
     p.set_defaults(func=_run_homogeneity)
+
+
+def _expand(runs):
+    """RUN folders as given, an ensemble folder (ensemble.toml) as its realisations that have two cycles or more
+    (runs/SCENE/rNNN/out), in scene and realisation order."""
+    import sys
+    from pathlib import Path
+
+    from ftlab.errors import InputError
+
+    out = []
+    for r in runs:
+        p = Path(r)
+        if (p / "ensemble.toml").is_file():
+            found = sorted(p.glob("runs/*/r[0-9][0-9][0-9]/out"))
+            ready = [q for q in found if len(list((q / "snapshots").glob("cycle_*.npz"))) >= 2]
+            if not ready:
+                raise InputError(f"{p}: an ensemble folder with no realisation of two cycles yet")
+            if len(ready) < len(found):
+                print(f"ftlab: note: {p}: {len(found) - len(ready)} of {len(found)} realisations have fewer than "
+                      "two cycles yet; left out", file=sys.stderr)
+            out += ready
+        else:
+            out.append(p)
+    return out
 
 
 def _label(run):
@@ -221,6 +246,7 @@ def _run_homogeneity(args: argparse.Namespace) -> int:
     if not args.margin >= 0:
         raise InputError(f"--margin {args.margin}: expected a depth >= 0 (grain diameters)")
     out = Path(args.out)
+    args.runs = _expand(args.runs)
     labels = [_label(r) for r in args.runs]
     if len(set(labels)) < len(labels):
         raise InputError("homogeneity: two RUN folders have the same name ({}); give distinct folders"
