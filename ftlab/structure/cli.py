@@ -228,7 +228,7 @@ def _label(run):
     return f"{run.parent.parent.name}/{run.parent.name}" if run.name == "out" else run.name
 
 
-def _start(run, label):
+def _group(label):
     """The colour group of a run in the figure: an ensemble's realisations (label SCENE/rNNN) are grouped by
     their scene, any other run is its own group."""
     return label.split("/")[0] if "/" in label else label
@@ -256,13 +256,13 @@ def _run_homogeneity(args: argparse.Namespace) -> int:
         H.snapshots(run)  # a folder without snapshots is named before its scene
         R = H.tube_radius(run, args.tube_radius)
         rows = H.displacement_profile(run, R)
-        start = _start(run, lab)
-        disp += [{"run": lab, "start": start, **r} for r in rows]
+        group = _group(lab)
+        disp += [{"run": lab, "group": group, **r} for r in rows]
         ro = H.roll(rows, args.margin)
-        rolls.append({"run": lab, "start": start, **{k: v for k, v in ro.items() if k != "per_cycle"}})
+        rolls.append({"run": lab, "group": group, **{k: v for k, v in ro.items() if k != "per_cycle"}})
         snaps = H.snapshots(run)
         for s in (snaps[0], snaps[-1]):
-            rad += [{"run": lab, "start": start, "cycle": int(s.stem.split("_")[1]), **r}
+            rad += [{"run": lab, "group": group, "cycle": int(s.stem.split("_")[1]), **r}
                     for r in H.radial_profile(s, R, n_points=args.points)]
     out.mkdir(parents=True, exist_ok=True)
     for name, rows in (("displacement.csv", disp), ("roll.csv", rolls), ("radial.csv", rad)):

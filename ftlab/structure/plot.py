@@ -133,28 +133,28 @@ def plot_sigma_eta(series, ax=None, *, grain_diameter=1.0, guide_k=(10.0, 14.0, 
 
 def plot_homogeneity(disp, rad, path):
     """`ftlab homogeneity`'s figure: the mean vertical and horizontal displacement per cycle against depth,
-    core solid and ring dashed, one line per run coloured by its start; and the radial solid-fraction
+    core solid and ring dashed, one line per run coloured by its group; and the radial solid-fraction
     profiles at the first cycle (light) and the last (dark). ``disp``/``rad``: the rows of
-    displacement.csv / radial.csv (with ``run`` and ``start``). Writes ``path`` and returns the figure."""
+    displacement.csv / radial.csv (with ``run`` and ``group``: an ensemble's scene, or the run itself). Writes ``path`` and returns the figure."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    starts = list(dict.fromkeys(r["start"] for r in disp))
-    colour = {s: plt.get_cmap("tab10")(k % 10) for k, s in enumerate(starts)}
+    groups_ = list(dict.fromkeys(r["group"] for r in disp))
+    colour = {s: plt.get_cmap("tab10")(k % 10) for k, s in enumerate(groups_)}
     fig, ax = plt.subplots(1, 3, figsize=(13, 4.2))
     groups = {}
     for r in disp:
-        groups.setdefault((r["run"], r["start"], r["region"]), {}).setdefault(r["depth_d"], []).append(r)
+        groups.setdefault((r["run"], r["group"], r["region"]), {}).setdefault(r["depth_d"], []).append(r)
     seen = set()
-    for (run, start, reg), bins in groups.items():
+    for (run, group, reg), bins in groups.items():
         depth = sorted(bins)
         dz = [np.average([q["dz_mean_d"] for q in bins[k]], weights=[q["n"] for q in bins[k]]) for k in depth]
         dxy = [np.mean([q["dxy_mean_d"] for q in bins[k]]) for k in depth]
-        kw = dict(color=colour[start], ls="-" if reg == "core" else "--", lw=1.0,
-                  label=f"{start} {reg}" if (start, reg) not in seen else None)
-        seen.add((start, reg))
+        kw = dict(color=colour[group], ls="-" if reg == "core" else "--", lw=1.0,
+                  label=f"{group} {reg}" if (group, reg) not in seen else None)
+        seen.add((group, reg))
         ax[0].plot(dz, depth, **kw)
         ax[1].plot(dxy, depth, **kw)
     for a, xl in ((ax[0], "mean vertical displacement per cycle (d)"),
@@ -166,16 +166,16 @@ def plot_homogeneity(disp, rad, path):
     ax[0].legend(fontsize=7, title="core r < R/2, ring r > R/2", title_fontsize=7)
     prof = {}
     for r in rad:
-        prof.setdefault((r["run"], r["start"]), {}).setdefault(r["cycle"], []).append(r)
+        prof.setdefault((r["run"], r["group"]), {}).setdefault(r["cycle"], []).append(r)
     seen = set()
-    for (run, start), cyc in prof.items():
+    for (run, group), cyc in prof.items():
         last = max(cyc)
         for c, rows in sorted(cyc.items()):
             end = c == last
-            ax[2].plot([q["wall_dist_d"] for q in rows], [q["phi"] for q in rows], color=colour[start],
+            ax[2].plot([q["wall_dist_d"] for q in rows], [q["phi"] for q in rows], color=colour[group],
                        alpha=1.0 if end else 0.35, lw=1.0,
-                       label=f"{start}, {'last cycle' if end else 'cycle 0'}" if (start, end) not in seen else None)
-            seen.add((start, end))
+                       label=f"{group}, {'last cycle' if end else 'cycle 0'}" if (group, end) not in seen else None)
+            seen.add((group, end))
     ax[2].set_xlabel("distance from the tube wall (d)")
     ax[2].set_ylabel("solid fraction in the shell")
     ax[2].legend(fontsize=7)
