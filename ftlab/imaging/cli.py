@@ -24,14 +24,12 @@ def _bead_px(text: str):
 
 
 def _bead_size(args) -> dict:
-    """process_frames' bead size: --bead-mm (with the scale) or --bead-px; both named is refused."""
-    if args.bead_mm is None:
-        return {"bead_px": args.bead_px}
-    if args.bead_px_given:
-        from ftlab.errors import InputError
-
-        raise InputError("--bead-mm and --bead-px both give the bead size: give one")
-    return {"bead_mm": args.bead_mm}
+    """process_frames' bead size: --bead-px (its default 'auto' only without --bead-mm) and --bead-mm;
+    process_frames refuses the two together."""
+    kw = {"bead_mm": args.bead_mm}
+    if args.bead_mm is None or args.bead_px_given:
+        kw["bead_px"] = args.bead_px
+    return kw
 
 
 class _BeadPx(argparse.Action):

@@ -271,7 +271,9 @@ def _phase_var(x, r, opts, dx_px) -> float:
     In full once the frame has moved ``grain_phase_ramp_px`` (0.1 px, some 30 times the tracked shift's own
     sd on a still camera's renders): a drifting camera's frames each carry their own phase, and the
     series' mean, the offset, is over all of them; (shift / ramp)^2 of it below, so tracking noise on a
-    still camera adds next to nothing."""
+    still camera adds next to nothing. Plus, always, ``grain_yphase_k`` times the same slope sum: the bed's
+    own sub-pixel row phase, new in every frame as the bed moves up or down between frames
+    (benchmarks/imaging/yphase_calibration.py: 0.034 gives a pooled z spread of 1 over 8 beds x 4 blurs)."""
     if r.size < 2:
         return 0.0
     adj = np.diff(x) == opts.col_step

@@ -133,6 +133,11 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     """
     import pandas as pd
 
+    if bead_mm is not None:
+        if not (math.isfinite(bead_mm) and bead_mm > 0):
+            raise InputError(f"--bead-mm {bead_mm}: expected the beads' diameter in mm (> 0)")
+        if "bead_px" in detect_kw or (options is not None and options.bead_px is not None):
+            raise InputError("--bead-mm and --bead-px both give the bead size: give one")
     opts = _options(options, detect_kw)
     if not vertical_scale > 0:
         raise InputError(f"vertical_scale={vertical_scale}: expected a positive ratio")
@@ -147,10 +152,6 @@ def process_frames(frames, *, times=None, fps: float | None = None, temperature=
     geom, shape = _reference(src, inner_cols, axis_col)
     mpp, how = calibration(geom, mm_per_px, tube_outer_mm)
     if bead_mm is not None:
-        if not (math.isfinite(bead_mm) and bead_mm > 0):
-            raise InputError(f"--bead-mm {bead_mm}: expected the beads' diameter in mm (> 0)")
-        if "bead_px" in detect_kw or (options is not None and options.bead_px is not None):
-            raise InputError("--bead-mm and --bead-px both give the bead size: give one")
         from dataclasses import replace
 
         opts = replace(opts, bead_px=float(bead_mm) / mpp)
