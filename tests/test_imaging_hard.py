@@ -906,3 +906,17 @@ def test_whole_width_rule_by_hand():
     assert _whole_width(few)["source"] == "kept_columns"
     np.testing.assert_array_equal(few["grain_row_px"], [10.0, 11.0, 12.0])
     assert list(few["grain_row_source"]) == ["kept_columns"] * 3
+
+
+def test_median3_is_np_median():
+    # the series' reference frame: the median of its first three frames by min/max, np.median's values and
+    # dtype exactly, ties included
+    from ftlab.imaging.process import median3
+
+    rng = np.random.default_rng(7)
+    for dt in (np.float32, np.float64):
+        a, b, c = (rng.random((40, 50)).astype(dt) for _ in range(3))
+        a[::5], c[1::7] = b[::5], a[1::7]
+        ref = np.median(np.stack([a, b, c]), axis=0)
+        m = median3(a, b, c)
+        assert m.dtype == ref.dtype and np.array_equal(m, ref)
