@@ -25,7 +25,8 @@ cols = ["run", "cycle", "eta_bulk", "eta_core", "rise_mm", "rise_bound_mm", "set
 with open("benchmarks/ice/water_probes.csv", "w", newline="") as f:
     w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
     w.writeheader()
-    for name in ("loose_water", "loose_water_murr0", "loose_water_wet", "loose_water_mu02"):
+    for name in ("loose_water", "loose_water_murr0", "loose_water_wet", "loose_water_mu02", "dense_water",
+                 "dense_water_murr0"):  # dense_water_murr0: water_probes_dense.sh
         for row in csv.DictReader(open(Path(sys.argv[1]) / name / "cycles.csv")):
             if int(row["cycle"]) <= 6:
                 w.writerow({**row, "run": name})
