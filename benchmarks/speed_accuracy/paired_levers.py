@@ -166,8 +166,9 @@ def main(argv=None):
             summary.append({"scene": scene, "setting": name, "keys": kv, "piles": n,
                             "cpu_s_per_run": float(c), "cost_vs_ref": float(c / c_ref),
                             "eta0_mean": float(np.mean([eta[(scene, k, name)][0] for k in ks])),
-                            "eta_last_mean": float(e.mean()), "eta_last_sd": float(e.std(ddof=1)),
-                            "diff_mean": float(d.mean()), "diff_ci95_half": float(half),
+                            "eta_last_mean": float(e.mean()),
+                            "eta_last_sd": float(e.std(ddof=1)) if n > 1 else None,  # one pile: no spread
+                            "diff_mean": float(d.mean()), "diff_ci95_half": float(half) if n > 1 else None,
                             "diffs": [float(x) for x in d]})
             for cyc in range(a.cycles + 1):
                 dc = np.array([eta[(scene, k, name)][cyc] - eta[(scene, k, ref)][cyc] for k in ks])
@@ -176,10 +177,13 @@ def main(argv=None):
     lines.append(f"| scene | setting | piles | CPU s/run | cost vs ref | η after {a.cycles} (mean ± sd) "
                  "| − ref, paired (mean ± 95 % half-width) |")
     lines.append("|---|---|---|---|---|---|---|")
+    def pm(v, fmt):  # "± v", or nothing with one pile (no spread to give)
+        return "" if v is None else f" ± {v:{fmt}}"
+
     for s in summary:
         lines.append(f"| {s['scene']} | {s['setting']} | {s['piles']} | {s['cpu_s_per_run']:.0f} | "
-                     f"{s['cost_vs_ref']:.2f} | {s['eta_last_mean']:.4f} ± {s['eta_last_sd']:.4f} | "
-                     f"{s['diff_mean']:+.4f} ± {s['diff_ci95_half']:.4f} |")
+                     f"{s['cost_vs_ref']:.2f} | {s['eta_last_mean']:.4f}{pm(s['eta_last_sd'], '.4f')} | "
+                     f"{s['diff_mean']:+.4f}{pm(s['diff_ci95_half'], '.4f')} |")
     out = Path(a.tables_out) if a.tables_out else out
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
