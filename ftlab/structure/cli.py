@@ -253,14 +253,13 @@ def _run_homogeneity(args: argparse.Namespace) -> int:
                          .format(", ".join(sorted({x for x in labels if labels.count(x) > 1}))))
     disp, rad, rolls = [], [], []
     for run, lab in zip(args.runs, labels):
-        H.snapshots(run)  # a folder without snapshots is named before its scene
+        snaps = H.snapshots(run)  # a folder without snapshots is named before its scene
         R = H.tube_radius(run, args.tube_radius)
         rows = H.displacement_profile(run, R)
         group = _group(lab)
         disp += [{"run": lab, "group": group, **r} for r in rows]
         ro = H.roll(rows, args.margin)
         rolls.append({"run": lab, "group": group, **{k: v for k, v in ro.items() if k != "per_cycle"}})
-        snaps = H.snapshots(run)
         for s in (snaps[0], snaps[-1]):
             rad += [{"run": lab, "group": group, "cycle": int(s.stem.split("_")[1]), **r}
                     for r in H.radial_profile(s, R, n_points=args.points)]
