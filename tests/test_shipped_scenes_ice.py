@@ -1,0 +1,71 @@
+"""The shipped freeze-thaw scenes keep the ice under its heave bound (issue 16).
+
+The bound: freezing expands the pore water below the top by alpha, so the
+top of a rigid-walled pile of incompressible grains can rise by at most
+(1 - eta) alpha H (docs/freeze_thaw.md, "Ice").  The fast test checks the
+growth each shipped scene asks for against what the ice of its voids may add;
+the slow one runs the quick scenes and compares the measured rise with the
+bound the run itself records.
+"""
+from __future__ import annotations
+
+import csv
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from ftlab.sim.freeze_thaw import FreezeThawConfig, ice_dilation
+from ftlab.sim.scene import load_scene
+
+REPO = Path(__file__).resolve().parents[1]
+ARCHIVED = "_d110"  # the dilation 1.10 scenes shipped until 2026-12-24, kept to reproduce that ensemble
+
+
+def _freeze_thaw_scenes():
+    for path in sorted((REPO / "scenes").glob("*.toml")):
+        if "freeze_thaw" in tomllib.loads(path.read_text()):
+            yield path
+
+
+def test_every_shipped_freeze_thaw_scene_grows_its_voids_as_ice_at_most():
+    paths = list(_freeze_thaw_scenes())
+    assert len(paths) >= 6  # quick x2, paper x3, the experiment's tube (and the archived ones)
+    alpha_checked = 0
+    for path in paths:
+        scene = load_scene(path)
+        cfg = FreezeThawConfig.from_table(scene.freeze_thaw, str(path))
+        # the void's own volume may grow at most by the water's expansion: F^3 <= 1 + alpha
+        # (void_growth "pore" hands every void the whole pore's expansion: more than its own)
+        F = ice_dilation(cfg, 1.0)
+        own = F ** 3 - 1.0
+        if path.stem.endswith(ARCHIVED):
+            assert cfg.void_growth == "dilation" and F == pytest.approx(1.10, abs=1e-12), path.name
+            assert "heaves" in path.read_text()  # its header says why it is not a default
+            continue
+        assert cfg.void_growth == "water", path.name
+        assert own == pytest.approx(cfg.water_expansion, rel=1e-12), path.name
+        alpha_checked += 1
+    assert alpha_checked >= 6
+
+
+def _rows(run):
+    with open(run / "cycles.csv") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("start", ["loose", "dense"])
+def test_quick_scene_rises_less_than_its_heave_bound(tmp_path, start):
+    # the shipped quick scene, poured by itself, two cycles: the top's rise during each freeze
+    # stays below the bound its run records (measured 0.65-0.80 of it, benchmarks/ice/quick_defaults.csv)
+    from ftlab.sim.freeze_thaw import run_protocol
+
+    out = tmp_path / start
+    run_protocol(REPO / "scenes" / f"quick_{start}.toml", out, quiet=True,
+                 overrides={"freeze_thaw.cycles": 2, "freeze_thaw.write_cells": False})
+    rows = [r for r in _rows(out) if int(r["cycle"]) > 0]
+    assert len(rows) == 2
+    for r in rows:
+        rise, bound = float(r["rise_mm"]), float(r["rise_bound_mm"])
+        assert 0.0 < rise < bound, (start, r["cycle"], rise, bound)
