@@ -140,8 +140,17 @@ def peer_cycle(dump, work, scene, cfg, cores, venv, like_ftlab):
     import csv
 
     out = Path(work) / f"peer_{cores}"
+    if cfg.void_growth == "pore":
+        sys.exit("bench_cycle.py --peer: void_growth = 'pore' sets the growth per cycle from the pile; "
+                 "the peer takes one fixed factor: use void_growth 'dilation' or 'water'")
+    from ftlab.sim.freeze_thaw import ice_dilation
+
+    F = ice_dilation(cfg, 1.0)  # 'dilation': the scene's factor; 'water': (1 + alpha)^(1/3)
+    if cfg.void_radius_fraction != 1.0:
+        print(f"bench_cycle.py: note: the peer inserts its voids at the full pore size; this scene's "
+              f"void_radius_fraction = {cfg.void_radius_fraction:g} is not passed on", file=sys.stderr)
     args = ["--dump", str(dump), "--out", str(out), "--cycles", "1",
-            "--D", repr(2 * scene.tube_radius), "--f", repr(cfg.dilation),
+            "--D", repr(2 * scene.tube_radius), "--f", repr(F),
             "--nup", str(cfg.freeze_steps), "--nhold", str(cfg.hold_steps),
             "--ndown", str(cfg.thaw_steps), "--tau-drag", repr(cfg.drag_time),
             "--dtdiv", repr(1.0 / scene.time.dt_fraction), "--mu", repr(scene.contact.friction),

@@ -234,6 +234,14 @@ def test_config_validation_of_the_new_keys():
                 {"voids_per_grain": -1.0}, {"voids_per_grain": 4.3, "void_merge": 0.1}):
         with pytest.raises(InputError, match=next(iter(bad))):
             FT.FreezeThawConfig.from_table(bad, "s.toml")
+    # a hand-set dilation that void_growth would ignore is refused, naming both keys;
+    # the default value (what every resolved scene.toml writes) passes
+    for growth in ("water", "pore"):
+        with pytest.raises(InputError, match=r"'dilation' = 1.03 .*void_growth = '" + growth):
+            FT.FreezeThawConfig.from_table({"void_growth": growth, "dilation": 1.03}, "s.toml")
+        cfg = FT.FreezeThawConfig.from_table({"void_growth": growth, "dilation": 1.10}, "s.toml")
+        assert cfg.dilation == 1.10
+    assert FT.FreezeThawConfig.from_table({"dilation": 1.03}, "s.toml").dilation == 1.03
 
 
 # ------------------------------------------------------------------ end to end

@@ -151,6 +151,11 @@ class FreezeThawConfig(FromTable):
             bad("drag_law", f"is {self.drag_law!r}; expected one of " + ", ".join(map(repr, DRAG_LAWS)))
         if self.void_growth not in VOID_GROWTH:
             bad("void_growth", f"is {self.void_growth!r}; expected one of " + ", ".join(map(repr, VOID_GROWTH)))
+        if self.void_growth != "dilation" and self.dilation != _DEFAULT_DILATION:
+            # the growth then follows from water_expansion: a hand-set dilation would be ignored silently
+            bad("dilation", f"= {self.dilation:g} is set, but void_growth = {self.void_growth!r} computes the "
+                "growth from water_expansion and ignores it: set void_growth = \"dilation\" to use it, "
+                "or leave dilation out")
         if self.voids_per_grain < 0:
             bad("voids_per_grain", "must be >= 0 (0 = off: void_merge sets the merging)")
         if self.voids_per_grain > 0 and self.void_merge > 0:
@@ -162,6 +167,7 @@ class FreezeThawConfig(FromTable):
 
 
 VOID_GROWTH = ("dilation", "water", "pore")
+_DEFAULT_DILATION = FreezeThawConfig.dilation  # what a resolved scene.toml writes when void_growth sets F
 DRAG_LAWS = ("mass", "uniform")
 # keys added after runs were made: a resumed run's scene.toml that lacks them
 # holds their defaults (see _same_but_cycles)
