@@ -1,7 +1,7 @@
 #!/bin/bash
 # The quick scenes' shipped ice (2026-12-24): rise against its bound, 3 cycles from each quick pile, one
 # thread.  The shipped scenes (void_growth "water", void_radius_fraction 0.99) against the plain water
-# ice (no gap) and a 2 % gap; then the shipped scenes' own 20-cycle runs (as `ftlab demo` runs them).
+# ice (no gap) and a 2 % gap; then the shipped scenes as they are (10 cycles).
 # Output: one run folder per setting under $OUT; quick_defaults.csv beside this file collects their
 # cycles.csv (python benchmarks/ice/collect_cycles.py, columns in its header).
 set -eu
@@ -20,6 +20,6 @@ for s in loose dense; do
   run $s ${s}_water098 --set freeze_thaw.void_radius_fraction=0.98
 done
 for s in loose dense; do
-  ftlab sim run scenes/quick_$s.toml --out $OUT/${s}_shipped20 --quiet
+  ftlab sim run scenes/quick_$s.toml --out $OUT/${s}_shipped --quiet
 done
-python benchmarks/ice/collect_cycles.py $OUT/*_water* $OUT/*_shipped20 > benchmarks/ice/quick_defaults.csv
+python benchmarks/ice/collect_cycles.py $OUT/*_water* $OUT/*_shipped > benchmarks/ice/quick_defaults.csv
