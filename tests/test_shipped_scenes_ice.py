@@ -19,34 +19,40 @@ from ftlab.sim.freeze_thaw import FreezeThawConfig, ice_dilation
 from ftlab.sim.scene import load_scene
 
 REPO = Path(__file__).resolve().parents[1]
-ARCHIVED = "_d110"  # the dilation 1.10 scenes shipped until 2026-12-24, kept to reproduce that ensemble
 
 
-def _freeze_thaw_scenes():
-    for path in sorted((REPO / "scenes").glob("*.toml")):
+def _freeze_thaw_scenes(folder):
+    for path in sorted(folder.glob("*.toml")):
         if "freeze_thaw" in tomllib.loads(path.read_text()):
             yield path
 
 
-def test_every_shipped_freeze_thaw_scene_grows_its_voids_as_ice_at_most():
-    paths = list(_freeze_thaw_scenes())
-    assert len(paths) >= 6  # quick x2, paper x3, the experiment's tube (and the archived ones)
-    alpha_checked = 0
+def _growth(path):
+    scene = load_scene(path)
+    cfg = FreezeThawConfig.from_table(scene.freeze_thaw, str(path))
+    return cfg, ice_dilation(cfg, 1.0)
+
+
+def test_every_shipped_freeze_thaw_scene_grows_its_voids_as_ice():
+    # a void's own volume grows by exactly the water's expansion: F^3 = 1 + alpha
+    # (void_growth "pore" would hand every void the whole pore's expansion, "dilation" a hand-set factor)
+    paths = list(_freeze_thaw_scenes(REPO / "scenes"))
+    assert len(paths) >= 6  # quick x2, paper x3, the experiment's tube
     for path in paths:
-        scene = load_scene(path)
-        cfg = FreezeThawConfig.from_table(scene.freeze_thaw, str(path))
-        # the void's own volume may grow at most by the water's expansion: F^3 <= 1 + alpha
-        # (void_growth "pore" hands every void the whole pore's expansion: more than its own)
-        F = ice_dilation(cfg, 1.0)
-        own = F ** 3 - 1.0
-        if path.stem.endswith(ARCHIVED):
-            assert cfg.void_growth == "dilation" and F == pytest.approx(1.10, abs=1e-12), path.name
-            assert "heaves" in path.read_text()  # its header says why it is not a default
-            continue
+        cfg, F = _growth(path)
         assert cfg.void_growth == "water", path.name
-        assert own == pytest.approx(cfg.water_expansion, rel=1e-12), path.name
-        alpha_checked += 1
-    assert alpha_checked >= 6
+        assert F ** 3 - 1.0 == pytest.approx(cfg.water_expansion, rel=1e-12), path.name
+
+
+def test_the_kept_1p10_scenes_are_what_they_say():
+    # benchmarks/scenes_d110: the scenes shipped until 2026-12-24, kept (not shipped) for their benchmarks
+    paths = list(_freeze_thaw_scenes(REPO / "benchmarks" / "scenes_d110"))
+    assert sorted(p.stem for p in paths) == ["paper_dense", "paper_loose", "quick_dense", "quick_loose"]
+    for path in paths:
+        cfg, F = _growth(path)
+        assert cfg.void_growth == "dilation" and F == 1.10, path.name
+        assert load_scene(path).name == path.stem  # the names their runs and ensembles carry
+        assert "heaves" in path.read_text()  # the header says why it is not a default
 
 
 def _rows(run):

@@ -9,10 +9,10 @@ OUT=${OUT:-runs_ice}
 export NUMBA_NUM_THREADS=1
 mkdir -p $OUT
 for s in loose dense; do
-  [ -f $OUT/pile_$s/pile.npz ] || ftlab sim pile scenes/quick_${s}_d110.toml --out $OUT/pile_$s --quiet
+  [ -f $OUT/pile_$s/pile.npz ] || ftlab sim pile benchmarks/scenes_d110/quick_$s.toml --out $OUT/pile_$s --quiet
 done
 run() { local s=$1 name=$2; shift 2
-  ftlab sim run scenes/quick_${s}_d110.toml --out $OUT/$name --quiet --set freeze_thaw.cycles=3 \
+  ftlab sim run benchmarks/scenes_d110/quick_$s.toml --out $OUT/$name --quiet --set freeze_thaw.cycles=3 \
     --set freeze_thaw.write_cells=false --set "freeze_thaw.pile=\"$OUT/pile_$s/pile.npz\"" "$@"; }
 for s in loose dense; do
   run $s ${s}_d110
@@ -23,7 +23,7 @@ run loose loose_vv --set freeze_thaw.void_void_contact=true
 run loose loose_vpg --set freeze_thaw.voids_per_grain=4.3
 # where the heave comes from: one cycle, physical ice, frozen snapshots written
 d() { local name=$1; shift
-  ftlab sim run scenes/quick_loose_d110.toml --out $OUT/diag_$name --quiet --set freeze_thaw.cycles=1 \
+  ftlab sim run benchmarks/scenes_d110/quick_loose.toml --out $OUT/diag_$name --quiet --set freeze_thaw.cycles=1 \
     --set freeze_thaw.write_cells=false --set freeze_thaw.write_frozen=true \
     --set 'freeze_thaw.void_growth="water"' --set "freeze_thaw.pile=\"$OUT/pile_loose/pile.npz\"" "$@"; }
 d water

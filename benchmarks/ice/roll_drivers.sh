@@ -8,7 +8,7 @@ set -e
 P=$RUNS/ens_paper/runs
 run() {  # start name --set ...
   local st=$1 name=$2; shift 2
-  NUMBA_NUM_THREADS=1 nice -n 5 python -m ftlab sim run scenes/paper_${st}_d110.toml \
+  NUMBA_NUM_THREADS=1 nice -n 5 python -m ftlab sim run benchmarks/scenes_d110/paper_$st.toml \
     --out "$RUNS/roll_drivers/${st}_$name" --quiet --resume \
     --set "freeze_thaw.pile=\"$P/paper_$st/r000/out/pile/pile.npz\"" --set freeze_thaw.cycles=2 "$@"
 }

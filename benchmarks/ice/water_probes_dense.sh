@@ -5,7 +5,7 @@
 set -e
 : "${RUNS:?set RUNS to the folder holding ens_paper}"
 P=$RUNS/ens_paper/runs
-NUMBA_NUM_THREADS=1 nice -n 5 python -m ftlab sim run scenes/paper_dense_d110.toml \
+NUMBA_NUM_THREADS=1 nice -n 5 python -m ftlab sim run benchmarks/scenes_d110/paper_dense.toml \
   --out "$RUNS/ice_paper/dense_water_murr0" --quiet --resume \
   --set "freeze_thaw.pile=\"$P/paper_dense/r000/out/pile/pile.npz\"" --set freeze_thaw.cycles=6 \
   --set 'freeze_thaw.void_growth="water"' --set contact.rolling_friction=0.0

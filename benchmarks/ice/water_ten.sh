@@ -8,7 +8,7 @@ set -e
 : "${RUNS:?set RUNS to the folder holding ens_paper}"
 P=$RUNS/ens_paper/runs
 for st in loose dense; do
-  NUMBA_NUM_THREADS=1 nice -n 5 python -m ftlab sim run scenes/paper_${st}_d110.toml \
+  NUMBA_NUM_THREADS=1 nice -n 5 python -m ftlab sim run benchmarks/scenes_d110/paper_$st.toml \
     --out "$RUNS/ice_paper/${st}_water" --quiet --resume \
     --set "freeze_thaw.pile=\"$P/paper_$st/r000/out/pile/pile.npz\"" --set freeze_thaw.cycles=10 \
     --set 'freeze_thaw.void_growth="water"'
