@@ -3,7 +3,10 @@
 Usage::
 
     NUMBA_NUM_THREADS=1 python benchmarks/ice/bench_ice_switches.py \\
-        --scene scenes/quick_loose.toml --pile PILE.npz [--repeat 3] [--csv out.csv]
+        --scene benchmarks/scenes_d110/quick_loose.toml --pile PILE.npz [--repeat 3] [--csv out.csv]
+
+(the 1.10 quick scene these figures were measured with: the settings below are
+switches on top of a scene whose own growth is `dilation`).
 
 Every setting runs `ftlab.sim.freeze_thaw.run_cycle` on the same pile
 ``--repeat`` times (one thread; a warm-up cycle compiles the kernels first).
