@@ -6,7 +6,7 @@ wet (buoyancy + Schiller–Naumann drag + hindered factor), interleaved
 cycle, per settle and per settle step; medians written as CSV.
 
     NUMBA_NUM_THREADS=1 nice -n 5 python benchmarks/water/bench_water_cost.py \
-        --scene scenes/quick_loose.toml --pile PILE.npz --repeats 3 --out results_cost.csv
+        --scene benchmarks/scenes_d110/quick_loose.toml --pile PILE.npz --repeats 3 --out results_cost.csv
 """
 import argparse
 import csv

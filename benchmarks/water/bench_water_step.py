@@ -6,7 +6,7 @@ The settle's engine on a poured pile, dry and with every water model on
 times; medians of CPU microseconds per step (`time.process_time`).
 
     NUMBA_NUM_THREADS=1 nice -n 5 python benchmarks/water/bench_water_step.py \
-        --scene scenes/quick_loose.toml --pile PILE.npz --steps 20000 --repeats 5
+        --scene benchmarks/scenes_d110/quick_loose.toml --pile PILE.npz --steps 20000 --repeats 5
 """
 import argparse
 import statistics
