@@ -25,10 +25,11 @@ from scipy import stats
 BAND = 0.002
 
 
-def etas(path):
+def etas(path, cycles):
+    """eta_bulk per cycle, and the CPU seconds of cycles 1..cycles."""
     rows = list(csv.DictReader(open(path)))
     return ({int(r["cycle"]): float(r["eta_bulk"]) for r in rows},
-            sum(float(r["cpu_s"] or 0) for r in rows if int(r["cycle"]) > 0))
+            sum(float(r["cpu_s"] or 0) for r in rows if 0 < int(r["cycle"]) <= cycles))
 
 
 def arm_runs(arms_dir, ref_dir, arm, cycles):
@@ -40,10 +41,9 @@ def arm_runs(arms_dir, ref_dir, arm, cycles):
         ref = Path(ref_dir) / "runs" / scene / f"r{idx}" / "out" / "cycles.csv"
         if not (d / "cycles.csv").is_file() or not ref.is_file():
             continue
-        a, ca = etas(d / "cycles.csv")
-        b, cb = etas(ref)
+        a, ca = etas(d / "cycles.csv", cycles)
+        b, cb = etas(ref, cycles)
         if all(c in a and c in b for c in range(cycles + 1)):
-            cb = sum(float(r["cpu_s"] or 0) for r in csv.DictReader(open(ref)) if 0 < int(r["cycle"]) <= cycles)
             out[(scene, int(idx))] = (a, b, ca, cb)
     return out
 
