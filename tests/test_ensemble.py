@@ -360,3 +360,65 @@ def test_progress_bar_starts_at_the_resumed_cycles(tmp_path):
     assert p.bar.initial == 8 and p.bar.n == 8
     assert p._scan() == (8, 80.0, 1)
     p.close()
+
+
+def test_piles_from_cycles_the_same_piles_bit_for_bit(reference, tmp_path):
+    # --piles-from: each realisation starts from the pile its namesake poured in the reference
+    # ensemble, without pouring. The same scene then repeats the reference's cycles bit for bit
+    # (the pile file holds the whole state the cycles start from); only cycle 0's step count and
+    # time differ (no pour). A setting changed with --set starts from the very same packing.
+    sc, ref, _ = reference
+    out = tmp_path / "again"
+    res = _ftlab("ensemble", sc, "--realisations", R_SMALL, "--out", out, "--workers", 2, "--quiet",
+                 "--piles-from", ref)
+    assert res.returncode == 0, res.stderr[-3000:]
+    a = pd.read_csv(out / "realisations.csv")
+    b = pd.read_csv(ref / "realisations.csv")
+    assert len(a) == len(b) == R_SMALL * (C_SHORT + 1)
+    for col in COMPARE:
+        if col == "steps":
+            later = a["cycle"] > 0
+            assert np.array_equal(a.loc[later, col], b.loc[later, col]), col
+            assert (a.loc[~later, col] == 0).all()
+        else:
+            assert np.array_equal(a[col].to_numpy(), b[col].to_numpy(), equal_nan=True), col
+    assert "piles_from" in (out / "ensemble.toml").read_text()
+    pile = (ref / "runs" / "tiny_loose" / "r001" / "out" / "pile" / "pile.npz").resolve()
+    assert str(pile) in (out / "runs" / "tiny_loose" / "r001" / "scene.toml").read_text()
+    assert not (out / "runs" / "tiny_loose" / "r001" / "out" / "pile").exists()
+    # chained: an ensemble of piles-from ensembles finds the original pours
+    out2 = tmp_path / "chained"
+    res = _ftlab("ensemble", sc, "--realisations", 2, "--cycles", 1, "--out", out2, "--workers", 2, "--quiet",
+                 "--piles-from", out, "--set", "contact.friction=0.3")
+    assert res.returncode == 0, res.stderr[-3000:]
+    c = pd.read_csv(out2 / "realisations.csv")
+    c0, b0 = c[c["cycle"] == 0], b[(b["cycle"] == 0) & (b["realisation"] < 2)]
+    assert np.array_equal(c0["eta_bulk"].to_numpy(), b0["eta_bulk"].to_numpy())
+    assert str(pile) in (out2 / "runs" / "tiny_loose" / "r001" / "scene.toml").read_text()
+    # a resume must name the same source
+    res = _ftlab("ensemble", sc, "--realisations", R_SMALL, "--out", out, "--resume", "--quiet")
+    assert res.returncode == 2 and "a resume must repeat --piles-from" in res.stderr
+
+
+def test_piles_from_bad_input_one_line(reference, tmp_path, capsys):
+    sc, ref, _ = reference
+    other = _scene(tmp_path / "other.toml", name="tiny_other")
+    wide = tmp_path / "wide.toml"
+    wide.write_text(sc.read_text().replace("diameter = 0.005", "diameter = 0.006"))
+    cases = [
+        ((sc, "--realisations", 2, "--piles-from", tmp_path), "not an ensemble folder"),
+        ((other, "--realisations", 2, "--piles-from", ref), "no scene named 'tiny_other'"),
+        ((sc, "--realisations", R_SMALL + 1, "--piles-from", ref), f"realisation {R_SMALL} of 'tiny_loose'"),
+        ((wide, "--realisations", 2, "--piles-from", ref), "has another [container]"),
+    ]
+    for args, msg in cases:
+        out = tmp_path / "o"
+        code = main(["ensemble", *map(str, args), "--out", str(out), "--quiet"])
+        err = capsys.readouterr().err
+        assert code == 2 and msg in err and len(err.strip().splitlines()) == 1, err
+        assert not out.exists()  # nothing written when refused
+    # a resume must say where its piles come from, as the first call did
+    code = main(["ensemble", str(sc), "--realisations", str(R_SMALL), "--out", str(ref), "--resume",
+                 "--quiet", "--piles-from", str(ref)])
+    err = capsys.readouterr().err
+    assert code == 2 and "is the --out folder itself" in err

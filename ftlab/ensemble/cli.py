@@ -1,4 +1,4 @@
-"""`ftlab ensemble SCENE [SCENE ...] --realisations N --out DIR [--cycles C] [--set KEY=VALUE ...] [--workers K | --scheduler ADDRESS] [--resume]`."""
+"""`ftlab ensemble SCENE [SCENE ...] --realisations N --out DIR [--cycles C] [--set KEY=VALUE ...] [--workers K | --scheduler ADDRESS] [--piles-from ENSEMBLE] [--resume]`."""
 from __future__ import annotations
 
 import argparse
@@ -28,6 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--workers", type=int, default=None, metavar="K", help="local worker processes (default: CPU count)")
     g.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="dask.distributed scheduler, e.g. tcp://host:8786 (the workers must see --out)")
+    p.add_argument("--piles-from", default=None, metavar="ENSEMBLE",
+                   help="start realisation i of each scene from the pile of realisation i of the scene of the "
+                        "same name in this ensemble folder, instead of pouring (same grains and tube; the "
+                        "settings compared from the same starts, without the pours' cost)")
     p.add_argument("--resume", action="store_true",
                    help="continue (or extend, with more realisations or cycles) the ensemble in --out")
     p.add_argument("--retries", type=int, default=None,
@@ -52,7 +56,7 @@ def _main(args) -> int:
     summary = run_ensemble(args.scenes, args.out, args.realisations, cycles=args.cycles,
                            workers=args.workers, scheduler=args.scheduler, resume=args.resume,
                            quiet=args.quiet, retries=retries, n_boot=args.bootstrap,
-                           overrides=parse_sets(args.sets))
+                           overrides=parse_sets(args.sets), piles_from=args.piles_from)
     for name, s in summary["scenes"].items():
         parts = []
         for key in ("eta_inf_mehta", "eta_inf_map"):

@@ -44,13 +44,16 @@ class EnsembleScene:
     raw: dict = field(repr=False)
     cycles: int
 
-    def realisation(self, index: int) -> dict:
-        """The scene dict of realisation `index`: its own seed and the ensemble's cycles."""
+    def realisation(self, index: int, pile: str | None = None) -> dict:
+        """The scene dict of realisation `index`: its own seed and the ensemble's
+        cycles (and, with `pile`, the start pile it cycles instead of pouring one)."""
         import copy
 
         d = copy.deepcopy(self.raw)
         d["seed"] = realisation_seed(self.raw.get("seed", 1), index)
         d["freeze_thaw"]["cycles"] = self.cycles
+        if pile:
+            d["freeze_thaw"]["pile"] = str(pile)
         return d
 
 
@@ -110,15 +113,62 @@ def _scene_key(raw: dict) -> dict:
     return d
 
 
-def plan_toml(scenes, realisations: int) -> str:
-    """``ensemble.toml``: what was asked (scenes resolved as given, realisations, cycles, seed rule)."""
+def plan_toml(scenes, realisations: int, piles_from: Path | None = None) -> str:
+    """``ensemble.toml``: what was asked (scenes resolved as given, realisations, cycles, seed rule,
+    and the ensemble whose piles the realisations start from, if any)."""
     import tomli_w
 
     from ftlab import __version__
 
-    return tomli_w.dumps({
-        "ftlab": __version__, "realisations": realisations, "seed_rule": SEED_RULE,
-        "scenes": [{"name": s.name, "file": str(s.path), "cycles": s.cycles, "scene": s.raw} for s in scenes]})
+    d = {"ftlab": __version__, "realisations": realisations, "seed_rule": SEED_RULE}
+    if piles_from is not None:
+        d["piles_from"] = str(piles_from)
+    d["scenes"] = [{"name": s.name, "file": str(s.path), "cycles": s.cycles, "scene": s.raw} for s in scenes]
+    return tomli_w.dumps(d)
+
+
+def source_piles(piles_from, scenes, realisations: int) -> dict:
+    """The start pile of every realisation, from the ensemble in `piles_from`.
+
+    Realisation i of scene S starts from the pile that realisation i of the
+    scene named S in `piles_from` started from: the one it poured
+    (``runs/S/rNNN/out/pile/pile.npz``), or the one it was given in turn.
+    The two scenes must have the same grains and container (the pile must
+    fit); everything else (contact, freeze_thaw, water) may differ, which is
+    the point: settings compared from the same starts.  Returns
+    {(scene name, i): absolute path}; InputError naming what is missing.
+    """
+    from ftlab.sim.scene import scene_from_dict
+
+    src = Path(piles_from).resolve()
+    plan = read_plan(src)
+    old = {s["name"]: s for s in plan.get("scenes", [])}
+    out = {}
+    for s in scenes:
+        if s.name not in old:
+            raise InputError(f"--piles-from {src}: has no scene named '{s.name}' (it has "
+                             f"{', '.join(sorted(old)) or 'none'}); the piles are matched by scene name")
+        a = scene_from_dict(old[s.name]["scene"], f"{src}/ensemble.toml")
+        b = scene_from_dict(s.raw, str(s.path))
+        for table in ("grains", "container"):
+            if getattr(a, table) != getattr(b, table):
+                raise InputError(f"--piles-from {src}: scene '{s.name}' has another [{table}] there "
+                                 f"({getattr(a, table)}) than in {s.path} ({getattr(b, table)}); "
+                                 "its piles do not fit this scene")
+        for i in range(realisations):
+            rd = run_dir(src, s.name, i)
+            try:
+                given = tomllib.loads((rd / "scene.toml").read_text(encoding="utf-8")).get(
+                    "freeze_thaw", {}).get("pile", "")
+            except (FileNotFoundError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+                given = ""
+            pile = Path(given) if given else rd / "out" / "pile" / "pile.npz"
+            done = bool(given) or (rd / "out" / "pile" / "manifest.json").is_file()
+            if not done or not pile.is_file():
+                raise InputError(f"--piles-from {src}: realisation {i} of '{s.name}' has no finished pile "
+                                 f"({pile}); run that ensemble that far first, or ask for fewer --realisations")
+            out[(s.name, i)] = str(pile.resolve())
+    return out
 
 
 def read_plan(out) -> dict:
@@ -133,7 +183,7 @@ def read_plan(out) -> dict:
                          "the folder's plan is damaged: start a new --out") from None
 
 
-def check_folder(out, scenes, resume: bool) -> None:
+def check_folder(out, scenes, resume: bool, piles_from: Path | None = None) -> None:
     """Refuse an output folder that holds something else, or a different ensemble."""
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -145,7 +195,13 @@ def check_folder(out, scenes, resume: bool) -> None:
     if not resume:
         raise InputError(f"--out {out}: already holds an ensemble; add --resume to continue or extend it, "
                          "or choose another --out")
-    old = {s["name"]: s for s in read_plan(out).get("scenes", [])}
+    plan = read_plan(out)
+    had = plan.get("piles_from", "")
+    if had != (str(piles_from) if piles_from is not None else ""):
+        raise InputError(f"--out {out}: its realisations start from "
+                         + (f"the piles of {had}" if had else "their own pours")
+                         + "; a resume must " + (f"repeat --piles-from {had}" if had else "leave out --piles-from"))
+    old = {s["name"]: s for s in plan.get("scenes", [])}
     for s in scenes:
         if s.name in old and _scene_key(old[s.name]["scene"]) != _scene_key(s.raw):
             raise InputError(f"--out {out}: holds a different ensemble (scene '{s.name}' differs from the one "
@@ -156,8 +212,12 @@ def run_dir(out, scene_name: str, index: int) -> Path:
     return Path(out) / "runs" / scene_name / f"r{index:03d}"
 
 
-def prepare(out, scenes, realisations: int, resume: bool) -> list[tuple[EnsembleScene, int, int, Path]]:
+def prepare(out, scenes, realisations: int, resume: bool,
+            piles_from=None) -> list[tuple[EnsembleScene, int, int, Path]]:
     """Check everything, then write the plan and every realisation's scene.
+
+    With `piles_from` (an ensemble folder) every realisation starts from the
+    pile of the same realisation there (`source_piles`) instead of pouring.
 
     Returns (scene, index, seed, run folder) of every realisation. Nothing is
     written when anything is refused.
@@ -176,14 +236,18 @@ def prepare(out, scenes, realisations: int, resume: bool) -> list[tuple[Ensemble
     for n in names:
         if not n or os.sep in n or n.startswith(".") or (os.altsep and os.altsep in n):
             raise InputError(f"scene name {n!r}: used as a folder name; use letters, digits, '_' or '-'")
-    check_folder(out, scenes, resume)
+    src = Path(piles_from).resolve() if piles_from is not None else None
+    if src is not None and src == Path(out).resolve():
+        raise InputError(f"--piles-from {src}: is the --out folder itself; name the ensemble whose piles to reuse")
+    check_folder(out, scenes, resume, src)
+    piles = source_piles(src, scenes, realisations) if src is not None else {}
     planned = []
     for s in scenes:
         for i in range(realisations):
-            d = s.realisation(i)
+            d = s.realisation(i, piles.get((s.name, i)))
             validate_scene(d, "protocol", f"{s.path} (realisation {i})")
             planned.append((s, i, d["seed"], run_dir(out, s.name, i), tomli_w.dumps(d)))
-    atomic_write_text(Path(out) / "ensemble.toml", plan_toml(scenes, realisations))
+    atomic_write_text(Path(out) / "ensemble.toml", plan_toml(scenes, realisations, src))
     out_list = []
     for s, i, seed, rd, text in planned:
         sp = rd / "scene.toml"

@@ -84,7 +84,7 @@ class Progress:
 def run_ensemble(scene_paths, out, realisations: int, *, cycles: int | None = None,
                  workers: int | None = None, scheduler: str | None = None, client=None,
                  resume: bool = False, quiet: bool = False, retries: int = DEFAULT_RETRIES,
-                 n_boot: int = 400, overrides: dict | None = None) -> dict:
+                 n_boot: int = 400, overrides: dict | None = None, piles_from=None) -> dict:
     """Run (or continue) an ensemble and write its tables.
 
     Parameters
@@ -112,6 +112,11 @@ def run_ensemble(scene_paths, out, realisations: int, *, cycles: int | None = No
         {dotted key: value} set on every scene (``--set``), e.g.
         ``{"contact.rolling_friction": 0.02}``; part of what identifies the
         ensemble, so a resume must repeat them.
+    piles_from : path, optional
+        An ensemble folder whose realisations' start piles this one cycles
+        (realisation i of scene S from realisation i of the scene named S
+        there) instead of pouring its own: settings compared from the same
+        starts, paired, without the pours' cost. A resume must repeat it.
 
     Returns
     -------
@@ -122,7 +127,7 @@ def run_ensemble(scene_paths, out, realisations: int, *, cycles: int | None = No
 
         raise InputError(f"--bootstrap {n_boot}: use at least 50 replicates (the default is 400)")
     scenes = [F.load_scene_for_ensemble(p, cycles, overrides) for p in scene_paths]
-    runs = F.prepare(out, scenes, realisations, resume)
+    runs = F.prepare(out, scenes, realisations, resume, piles_from)
     # realisation-major: with fewer workers than runs, every scene gains
     # realisations at the same rate, so a stopped ensemble stays balanced
     todo = sorted((r for r in runs if not F.is_complete(r[3], r[0].cycles)), key=lambda r: r[1])
@@ -165,7 +170,8 @@ def run_ensemble(scene_paths, out, realisations: int, *, cycles: int | None = No
             failures.append({"scene": s.name, "realisation": i, "seed": seed, "state": st.get("state"),
                              "error": st.get("error", "did not finish")})
     where = "dask " + str(scheduler or "client") if client is not None else f"{n_parallel} local worker(s)"
-    extra = {"workers": where, "threads_per_run_unless_scene_sets": threads, "retries": retries,
+    extra = {"piles_from": str(Path(piles_from).resolve()) if piles_from is not None else None,
+             "workers": where, "threads_per_run_unless_scene_sets": threads, "retries": retries,
              "this_call": {"wall_s": time.time() - t0, "driver_cpu_s": time.process_time() - c0,
                            "realisations_run": len(tasks)}}
     summary = write_tables(out, complete, n_boot=n_boot, failures=failures, extra=extra)
