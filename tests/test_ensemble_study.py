@@ -1,0 +1,124 @@
+"""A study over settings (`ftlab.ensemble.study`) on constructed ensembles whose
+answer is known: every setting starts from the same piles, η∞ falls linearly
+with the knob, both starts share it."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ftlab.ensemble.study import collect, markdown, summarise_study
+from ftlab.errors import InputError
+
+REPO = Path(__file__).resolve().parents[1]
+VALUES = (0.0, 0.05, 0.1)
+SLOPE = -0.10                 # d eta_inf / d value, every start
+ETA_INF0 = 0.600              # at value 0
+R, K, B = 10, 20, 0.75        # realisations, cycles, contraction of the one-cycle map
+STARTS = {"loose": 0.55, "dense": 0.615}
+
+
+def _ensemble(root: Path, value: float, short: dict | None = None) -> Path:
+    """One setting's ensemble folder: both starts, R realisations; realisation i has
+    the same start packing and the same pile offset of eta_inf in every setting
+    (those come from rng seeded by i), only the per-cycle noise is the setting's own."""
+    import tomli_w
+
+    ens = root / f"v{value}"
+    plan = {"realisations": R, "scenes": [{"name": s, "cycles": K, "scene": {}} for s in STARTS]}
+    ens.mkdir(parents=True)
+    (ens / "ensemble.toml").write_text(tomli_w.dumps(plan))
+    noise = np.random.default_rng(int(value * 1000) + 1)
+    for j, (start, eta0) in enumerate(STARTS.items()):
+        for i in range(R):
+            pile = np.random.default_rng(100 * j + i)
+            e0 = eta0 + pile.normal(0, 0.004)
+            inf = ETA_INF0 + SLOPE * value + pile.normal(0, 0.003)   # the pile's own level, paired
+            eta = [e0]
+            for _ in range(K):
+                eta.append(inf + B * (eta[-1] - inf) + noise.normal(0, 0.0008))
+            n = (short or {}).get((start, i), K)
+            rd = ens / "runs" / start / f"r{i:03d}"
+            (rd / "out").mkdir(parents=True)
+            (rd / "scene.toml").write_text(f"seed = {1000 + 10 * j + i}\n")
+            lines = ["cycle,eta_bulk,eta_height,sigma_v,rise_mm,rise_bound_mm,cpu_s"]
+            for c in range(n + 1):
+                lines.append(f"{c},{eta[c]!r},{eta[c] - 0.05!r},0.05,{'' if c == 0 else 0.4},"
+                             f"{'' if c == 0 else 0.8},{70.0 if c else 0.0}")
+            (rd / "out" / "cycles.csv").write_text("\n".join(lines) + "\n")
+    return ens
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("study")
+    # realisation 3 of the loose start has only 12 cycles in the middle setting: left out of every setting
+    ens = [(f"v{v}", _ensemble(root, v, {("loose", 3): 12} if v == 0.05 else None), v) for v in VALUES]
+    table, k = collect(ens)
+    return ens, table, k, summarise_study(table, n_boot=120)
+
+
+def test_collect_keeps_the_realisations_every_setting_has(study):
+    ens, table, k, _ = study
+    assert k == K
+    n = table[table["cycle"] == 0].groupby(["setting", "start"]).size()
+    assert (n.xs("loose", level="start") == R - 1).all() and (n.xs("dense", level="start") == R).all()
+    assert 3 not in set(table[(table["start"] == "loose")]["realisation"])
+    # with 12 cycles asked for, realisation 3 is back
+    t12, k12 = collect(ens, cycles=12)
+    assert k12 == 12 and len(t12[(t12["cycle"] == 0) & (t12["start"] == "loose")]) == 3 * R
+
+
+def test_slope_recovers_the_constructed_one(study):
+    # constructed: d eta_inf / d value = -0.10 exactly, noise per cycle 0.0008, pile offsets 0.003
+    # that cancel between settings; the fixed point of the map is unbiased here (no noise on eta_inf)
+    *_, s = study
+    for start in STARTS:
+        for est in ("eta_inf_map", "eta_inf_mehta"):
+            v = s["slope"][start][est]
+            assert v["lo"] < SLOPE < v["hi"], (start, est, v)
+            assert v["hi"] - v["lo"] < 0.03, (start, est, v)   # paired: the 0.003 pile offsets cancel
+
+
+def test_levels_heave_and_common_test(study):
+    *_, s = study
+    rows = {(r["start"], r["setting"]): r for r in s["rows"]}
+    for v in VALUES:
+        for start in STARTS:
+            r = rows[(start, f"v{v}")]
+            truth = ETA_INF0 + SLOPE * v
+            assert r["eta_inf_map_lo"] - 0.002 < truth < r["eta_inf_map_hi"] + 0.002, r   # sd of the mean ~0.001
+            assert r["rise_over_bound_median"] == pytest.approx(0.5, abs=1e-12)
+            assert r["cpu_s_per_cycle"] == 70.0
+        t = s["settings"][f"v{v}"]["common_eta_inf"]["eta_inf_map"]
+        assert abs(t["value"] - (ETA_INF0 + SLOPE * v)) < 0.004
+    # paired differences at the last cycle: v0.1 - v0 is about -0.01 (slope x 0.1)
+    p = {(q["a"].split("@")[1], q["b"].split("@")[1], q["a"].split("@")[0]): q for q in s["paired_last_cycle"]}
+    for start in STARTS:
+        q = p[("v0.0", "v0.1", start)]
+        assert q["lo"] < SLOPE * 0.1 < q["hi"]
+    assert "dη∞/d(value)" in markdown(s)
+
+
+def test_refusals(study, tmp_path):
+    ens, *_ = study
+    with pytest.raises(InputError, match="given twice"):
+        collect([ens[0], ens[0]])
+    with pytest.raises(InputError, match="not an ensemble folder"):
+        collect([ens[0], ("x", tmp_path, 1.0)])
+    with pytest.raises(InputError, match="two settings with different values"):
+        from ftlab.ensemble.study import slope_replicates
+
+        slope_replicates([np.zeros((2, 4))], [0.0], np.zeros((3, 2), int), "map")
+
+
+def test_collate_script_writes_its_tables(study, tmp_path):
+    ens, *_ = study
+    args = [a for lab, d, v in ens for a in ("--ensemble", f"{lab}={d}:{v}")]
+    res = subprocess.run([sys.executable, str(REPO / "benchmarks/ensembles/physics/collate.py"), *args,
+                          "--out", str(tmp_path / "o"), "--bootstrap", "60"], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-2000:]
+    s = json.loads((tmp_path / "o" / "study.json").read_text())
+    assert set(s["slope"]) == set(STARTS) and (tmp_path / "o" / "study.csv").stat().st_size > 200
