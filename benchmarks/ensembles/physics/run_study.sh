@@ -1,0 +1,27 @@
+#!/bin/bash
+# Issue 16 item 2: the physical ice (void_growth "water", as shipped) on the paper scenes, ensembles of
+# 10 realisations x 20 cycles per start, for mu_r in {0, 0.02, 0.05, 0.1}, dry and wet (buoyancy +
+# Schiller-Naumann drag + Richardson-Zaki hindering in the settle). Every setting starts from the same
+# piles: the 1.10 paper ensemble's pours (--piles-from), so settings compare pile by pile.
+#
+#   RUNS=/path/to/runs SOURCE=$RUNS/ens_paper [ONLY="mur0_dry mur0_wet"] [WORKERS=2] \
+#       nohup nice -n 15 bash benchmarks/ensembles/physics/run_study.sh &
+#
+# Rerun the same command to go on after any interruption (--resume). Collate what is there with
+#   python benchmarks/ensembles/physics/collate.py --ensemble mur0_dry=$RUNS/ens16_mur0_dry:0 ... --out DEST
+# Cost on the AMD EPYC of 2026-12-24: ~65-80 CPU s per realisation-cycle dry, ~1.5x wet (docs/freeze_thaw.md,
+# "Water"), so ~7-9 CPU h per dry setting (400 realisation-cycles), ~11-13 wet.
+set -e
+cd "$(dirname "$0")/../../.."
+RUNS=${RUNS:?set RUNS to the folder of long runs}
+SOURCE=${SOURCE:-$RUNS/ens_paper}
+WORKERS=${WORKERS:-2}
+ORDER="mur0_dry mur0_wet mur0.05_dry mur0.1_dry mur0.02_dry mur0.05_wet mur0.1_wet mur0.02_wet"
+WET=(--set water.buoyancy=true --set 'water.drag="schiller_naumann"' --set water.hindered=true)
+for s in ${ONLY:-$ORDER}; do
+  mur=${s#mur}; mur=${mur%_*}; [[ $mur == *.* ]] || mur=$mur.0
+  extra=(); [[ $s == *_wet ]] && extra=("${WET[@]}")
+  NUMBA_NUM_THREADS=1 python -m ftlab ensemble scenes/paper_loose.toml scenes/paper_dense.toml \
+    --realisations 10 --cycles 20 --set contact.rolling_friction=$mur "${extra[@]}" \
+    --piles-from "$SOURCE" --out "$RUNS/ens16_$s" --workers "$WORKERS" --resume --quiet
+done
