@@ -7,6 +7,7 @@ on); this writes the same three tables now, over the realisations that
 have reached ``--cycles K`` cycles, each cut at cycle K:
 
     python benchmarks/ensembles/partial_tables.py ENSEMBLE_DIR --out DEST [--cycles K] [--bootstrap B]
+        [--min-realisations M]
 
 DEST gets realisations.csv, ensemble.csv, summary.json (with "partial":
 the cycles used and, per scene, how many realisations had reached them)
@@ -29,6 +30,9 @@ def main() -> int:
     ap.add_argument("--cycles", type=int, default=None,
                     help="cycles to use (default: the largest K that at least 2 realisations of every scene reached)")
     ap.add_argument("--bootstrap", type=int, default=400)
+    ap.add_argument("--min-realisations", type=int, default=2,
+                    help="realisations of every scene that must reach the cycles (default 2, what the "
+                         "statistics need; 1 writes the rows of a first realisation, its statistics refused by name)")
     a = ap.parse_args()
     plan = F.read_plan(a.ensemble)
     scenes = [(s["name"], s["cycles"]) for s in plan["scenes"]]
@@ -42,10 +46,12 @@ def main() -> int:
         ks = []
         for name, _ in scenes:
             c = sorted((v for (n, _), v in done.items() if n == name), reverse=True)
-            ks.append(c[1] if len(c) >= 2 else -1)
+            m = a.min_realisations
+            ks.append(c[m - 1] if len(c) >= m else -1)
         a.cycles = min(ks)
     if a.cycles < 1:
-        print(f"{a.ensemble}: fewer than 2 realisations of some scene have a cycle yet", file=sys.stderr)
+        print(f"{a.ensemble}: fewer than {a.min_realisations} realisation(s) of some scene have a cycle yet",
+              file=sys.stderr)
         return 2
     import tomllib
 
