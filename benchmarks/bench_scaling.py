@@ -2,6 +2,11 @@
 
     python benchmarks/bench_scaling.py PILE.npz [--sizes 1850 25000 100000] [--steps 1000]
         [--repeats 3] [--scene scenes/experiment_tube.toml] [--json out.json]
+    python benchmarks/bench_scaling.py --as-is SCENE.toml=PILE.npz [--as-is ...] [--steps 500]
+
+``--as-is``: each pile run as it is, in its own scene (e.g. a settled
+paper-scene pile and the experiment tube's own settled 25 000-grain pile),
+instead of the built stacks below.
 
 ``PILE.npz``: a settled pile of 1 mm grains in a tube (e.g. cycle 0 of a
 paper-scene run).  For each size N it builds a pile of the scene's grains
@@ -52,12 +57,12 @@ def build(pile, n, d, tube_radius):
     return P[o], A[o], tube_radius
 
 
-def time_one(scene, pos, rad, tube_radius, steps, repeats):
+def time_one(scene, pos, rad, tube_radius, steps, repeats, state=None):
     from ftlab.sim.engine import Engine
     from ftlab.sim.state import State
 
-    st = State.spheres(pos, rad, scene.grains.density, seed=1)
-    sc = replace(scene, container=replace(scene.container, radius=tube_radius))
+    st = state if state is not None else State.spheres(pos, rad, scene.grains.density, seed=1)
+    sc = scene if state is not None else replace(scene, container=replace(scene.container, radius=tube_radius))
     eng = Engine(st, sc.engine_params(), threads=1, sort_every=1000)
     eng.run(200)
     cpu, wall = [], []
@@ -82,7 +87,9 @@ def main(argv=None):
     from ftlab.sim.scene import load_scene
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("pile")
+    ap.add_argument("pile", nargs="?")
+    ap.add_argument("--as-is", action="append", default=[], metavar="SCENE=PILE",
+                    help="time this pile as it is, in its own scene (repeatable; no built stacks)")
     ap.add_argument("--scene", default="scenes/experiment_tube.toml")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1850, 25000, 100000])
     ap.add_argument("--steps", type=int, default=1000)
@@ -90,6 +97,29 @@ def main(argv=None):
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     numba.set_num_threads(1)
+    if a.as_is:
+        from bench_cycle import cpu_model
+
+        out = {"cpu": cpu_model(), "as_is": a.as_is, "runs": []}
+        for item in a.as_is:
+            sp, _, pp = item.partition("=")
+            sc = load_scene(sp)
+            st, _ = load_snapshot(pp)
+            st = st.select(st.kind == 0)
+            r = time_one(sc, None, None, sc.tube_radius, a.steps, a.repeats, state=st)
+            r["scene"], r["pile"] = sp, pp
+            out["runs"].append(r)
+            print(json.dumps(r), flush=True)
+        if a.json:
+            with open(a.json, "w") as f:
+                json.dump(out, f, indent=1)
+        print(f"CPU: {out['cpu']}")
+        for r in out["runs"]:
+            print(f"| {r['scene']} | {r['n']} | {r['tube_diameter_mm']:.1f} | {r['us_per_particle_step_cpu']:.3f} | "
+                  f"{r['us_per_particle_step_wall']:.3f} | {r['contacts_per_grain']:.2f} |")
+        return
+    if a.pile is None:
+        ap.error("give a PILE (or --as-is SCENE=PILE)")
     scene = load_scene(a.scene)
     pile, _ = load_snapshot(a.pile)
     pile = pile.select(pile.kind == 0)
