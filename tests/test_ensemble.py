@@ -391,10 +391,14 @@ def test_piles_from_cycles_the_same_piles_bit_for_bit(reference, tmp_path):
     res = _ftlab("ensemble", sc, "--realisations", 2, "--cycles", 1, "--out", out2, "--workers", 2, "--quiet",
                  "--piles-from", out, "--set", "contact.friction=0.3")
     assert res.returncode == 0, res.stderr[-3000:]
+    # another contact: the pile, poured at friction 0.5, is resettled at 0.3 first (as its own pour
+    # would have been), so cycle 0 has steps; the same contact (above) resettles nothing
     c = pd.read_csv(out2 / "realisations.csv")
-    c0, b0 = c[c["cycle"] == 0], b[(b["cycle"] == 0) & (b["realisation"] < 2)]
-    assert np.array_equal(c0["eta_bulk"].to_numpy(), b0["eta_bulk"].to_numpy())
-    assert str(pile) in (out2 / "runs" / "tiny_loose" / "r001" / "scene.toml").read_text()
+    c0 = c[c["cycle"] == 0]
+    assert (c0["steps"] > 0).all() and (a.loc[a["cycle"] == 0, "steps"] == 0).all()
+    text = (out2 / "runs" / "tiny_loose" / "r001" / "scene.toml").read_text()
+    assert str(pile) in text and "pile_resettle = true" in text
+    assert "pile_resettle" not in (out / "runs" / "tiny_loose" / "r001" / "scene.toml").read_text()
     # a resume must name the same source
     res = _ftlab("ensemble", sc, "--realisations", R_SMALL, "--out", out, "--resume", "--quiet")
     assert res.returncode == 2 and "a resume must repeat --piles-from" in res.stderr

@@ -44,9 +44,10 @@ class EnsembleScene:
     raw: dict = field(repr=False)
     cycles: int
 
-    def realisation(self, index: int, pile: str | None = None) -> dict:
+    def realisation(self, index: int, pile: str | None = None, resettle: bool = False) -> dict:
         """The scene dict of realisation `index`: its own seed and the ensemble's
-        cycles (and, with `pile`, the start pile it cycles instead of pouring one)."""
+        cycles (and, with `pile`, the start pile it cycles instead of pouring one,
+        resettled first at this scene's contact when `resettle`)."""
         import copy
 
         d = copy.deepcopy(self.raw)
@@ -54,6 +55,8 @@ class EnsembleScene:
         d["freeze_thaw"]["cycles"] = self.cycles
         if pile:
             d["freeze_thaw"]["pile"] = str(pile)
+            if resettle:
+                d["freeze_thaw"]["pile_resettle"] = True
         return d
 
 
@@ -135,8 +138,12 @@ def source_piles(piles_from, scenes, realisations: int) -> dict:
     (``runs/S/rNNN/out/pile/pile.npz``), or the one it was given in turn.
     The two scenes must have the same grains and container (the pile must
     fit); everything else (contact, freeze_thaw, water) may differ, which is
-    the point: settings compared from the same starts.  Returns
-    {(scene name, i): absolute path}; InputError naming what is missing.
+    the point: settings compared from the same starts.  A pile poured
+    (and resettled) at another ``[contact]`` than this scene's is not static
+    at this one (a loose pile held by rolling resistance collapses without
+    it), so such a realisation resettles it first at this scene's contact,
+    as its own pour would have (``freeze_thaw.pile_resettle``).  Returns
+    {(scene name, i): (absolute path, resettle)}; InputError naming what is missing.
     """
     from ftlab.sim.scene import scene_from_dict
 
@@ -167,8 +174,20 @@ def source_piles(piles_from, scenes, realisations: int) -> dict:
             if not done or not pile.is_file():
                 raise InputError(f"--piles-from {src}: realisation {i} of '{s.name}' has no finished pile "
                                  f"({pile}); run that ensemble that far first, or ask for fewer --realisations")
-            out[(s.name, i)] = str(pile.resolve())
+            out[(s.name, i)] = (str(pile.resolve()), _poured_at_another_contact(pile, b))
     return out
+
+
+def _poured_at_another_contact(pile: Path, scene) -> bool:
+    """Whether the pour that made `pile` (its folder's resolved ``scene.toml``) ended at
+    another contact law than `scene`'s; a pile of unknown origin counts as another."""
+    from ftlab.sim.scene import scene_from_dict
+
+    made = Path(pile).parent / "scene.toml"
+    try:
+        return scene_from_dict(tomllib.loads(made.read_text(encoding="utf-8")), str(made)).contact != scene.contact
+    except (FileNotFoundError, tomllib.TOMLDecodeError, UnicodeDecodeError, InputError):
+        return True
 
 
 def read_plan(out) -> dict:
@@ -244,7 +263,7 @@ def prepare(out, scenes, realisations: int, resume: bool,
     planned = []
     for s in scenes:
         for i in range(realisations):
-            d = s.realisation(i, piles.get((s.name, i)))
+            d = s.realisation(i, *piles.get((s.name, i), (None, False)))
             validate_scene(d, "protocol", f"{s.path} (realisation {i})")
             planned.append((s, i, d["seed"], run_dir(out, s.name, i), tomli_w.dumps(d)))
     atomic_write_text(Path(out) / "ensemble.toml", plan_toml(scenes, realisations, src))

@@ -71,6 +71,7 @@ class FreezeThawConfig(FromTable):
 
     cycles: int = 20                    # freeze–thaw cycles after the initial pile (cycle 0)
     pile: str = ""                      # start from this pile (ftlab .npz, LAMMPS/LIGGGHTS dump, .gz, extended XYZ), relative to the scene file; "" = prepare one
+    pile_resettle: bool = False         # with pile: settle it at the scene's contact first, as a pour's resettle does (cycle 0 is the result)
     dilation: float = 1.10              # linear growth factor of void radii at full freeze (1.03 = +9.3 % volume; see docs/reproduction.md for why 1.10)
     void_radius_fraction: float = 1.0   # void radius / largest radius that fits in its pore
     void_min_radius: float = 0.05       # d; smaller voids are dropped
@@ -172,7 +173,7 @@ DRAG_LAWS = ("mass", "uniform")
 # keys added after runs were made: a resumed run's scene.toml that lacks them
 # holds their defaults (see _same_but_cycles)
 _NEW_KEYS = ("water_expansion", "void_growth", "void_void_contact", "voids_per_grain", "drag_law",
-             "void_weight_own")
+             "void_weight_own", "pile_resettle")
 
 
 def void_phase_drag(cfg, mass, m_grain):
@@ -686,6 +687,35 @@ def _start_pile(scene, cfg, scene_path):
     return st
 
 
+def resettle_pile(st, scene, *, quiet: bool = True, threads=None):
+    """Settle a given pile at the scene's contact law, as the pour's resettle
+    does (`ftlab.sim.pile`): chunks of ``prep.check_every`` steps until KE per
+    grain < ``prep.ke_threshold`` m g d, within ``max(prep.max_time,
+    prep.settle_time_after)`` s of simulated time. For a pile made at another
+    contact (e.g. poured and resettled with rolling resistance and cycled
+    without): it is not static at this one, and its first settle would
+    otherwise be part of cycle 1. Returns (state, steps); warns (stderr) when
+    it did not get static."""
+    from ftlab.sim.engine import Engine
+    from ftlab.sim.pile import settle as pile_settle
+
+    params = scene.engine_params()
+    if scene.water is not None and scene.water.pour:
+        from ftlab.sim.water import wet_params
+
+        params = wet_params(params, scene, scene.water)
+    eng = Engine(st, params, threads=threads or None, sort_every=1000)
+    s0 = int(eng.state.step)
+    p = scene.prep
+    static, ke = pile_settle(eng, scene, max_time=max(p.max_time, p.settle_time_after), chunk=p.check_every,
+                             threshold=p.ke_threshold, quiet=quiet, desc=f"resettle mu={scene.contact.friction:g}")
+    if not static:
+        print(f"ftlab: warning: freeze_thaw.pile_resettle: the pile is not static after "
+              f"{max(p.max_time, p.settle_time_after):g} s at the scene's contact (KE per grain {ke:.3g} m g d > "
+              f"prep.ke_threshold {p.ke_threshold:g}); cycle 0 is where it got to", file=sys.stderr)
+    return eng.state, int(eng.state.step) - s0
+
+
 def _run_cycles(scene, cfg, scene_path, out, toml, resume, pile, quiet, threads):
     from ftlab.sim.io import load_snapshot, save_snapshot
     from ftlab.sim.runfolder import check_cycles, read_cycle_rows, read_manifest
@@ -730,6 +760,8 @@ def _run_cycles(scene, cfg, scene_path, out, toml, resume, pile, quiet, threads)
         if pile is not None:
             st = pile
             pile_steps = 0
+            if cfg.pile_resettle:
+                st, pile_steps = resettle_pile(st, scene, quiet=quiet, threads=threads)
         else:
             from ftlab.sim.pile import make_pile
 
