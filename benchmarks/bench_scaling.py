@@ -97,48 +97,40 @@ def main(argv=None):
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     numba.set_num_threads(1)
-    if a.as_is:
-        from bench_cycle import cpu_model
+    from bench_cycle import cpu_model
 
-        out = {"cpu": cpu_model(), "as_is": a.as_is, "runs": []}
+    # (label, scene, positions, radii, tube radius, state): built stacks, or piles as they are
+    jobs = []
+    if a.as_is:
         for item in a.as_is:
             sp, _, pp = item.partition("=")
             sc = load_scene(sp)
             st, _ = load_snapshot(pp)
-            st = st.select(st.kind == 0)
-            r = time_one(sc, None, None, sc.tube_radius, a.steps, a.repeats, state=st)
-            r["scene"], r["pile"] = sp, pp
-            out["runs"].append(r)
-            print(json.dumps(r), flush=True)
-        if a.json:
-            with open(a.json, "w") as f:
-                json.dump(out, f, indent=1)
-        print(f"CPU: {out['cpu']}")
-        for r in out["runs"]:
-            print(f"| {r['scene']} | {r['n']} | {r['tube_diameter_mm']:.1f} | {r['us_per_particle_step_cpu']:.3f} | "
-                  f"{r['us_per_particle_step_wall']:.3f} | {r['contacts_per_grain']:.2f} |")
-        return
-    if a.pile is None:
-        ap.error("give a PILE (or --as-is SCENE=PILE)")
-    scene = load_scene(a.scene)
-    pile, _ = load_snapshot(a.pile)
-    pile = pile.select(pile.kind == 0)
-    from bench_cycle import cpu_model
-
-    out = {"cpu": cpu_model(), "scene": a.scene, "pile": a.pile, "runs": []}
-    for n in a.sizes:
-        pos, rad, R = build(pile, n, scene.grains.diameter, scene.tube_radius)
-        r = time_one(scene, pos, rad, R, a.steps, a.repeats)
+            jobs.append((sp, sc, None, None, sc.tube_radius, st.select(st.kind == 0)))
+        out = {"cpu": cpu_model(), "as_is": a.as_is, "runs": []}
+    else:
+        if a.pile is None:
+            ap.error("give a PILE (or --as-is SCENE=PILE)")
+        scene = load_scene(a.scene)
+        pile, _ = load_snapshot(a.pile)
+        pile = pile.select(pile.kind == 0)
+        for n in a.sizes:
+            pos, rad, R = build(pile, n, scene.grains.diameter, scene.tube_radius)
+            jobs.append((a.scene, scene, pos, rad, R, None))
+        out = {"cpu": cpu_model(), "scene": a.scene, "pile": a.pile, "runs": []}
+    for label, sc, pos, rad, R, st in jobs:
+        r = time_one(sc, pos, rad, R, a.steps, a.repeats, state=st)
+        r["scene"] = label
         out["runs"].append(r)
         print(json.dumps(r), flush=True)
     if a.json:
         with open(a.json, "w") as f:
             json.dump(out, f, indent=1)
     print(f"CPU: {out['cpu']}")
-    print("| grains | tube mm | µs per particle-step (CPU, median) | wall | contacts per grain |")
-    print("|---|---|---|---|---|")
+    print("| scene | grains | tube mm | µs per particle-step (CPU, median) | wall | contacts per grain |")
+    print("|---|---|---|---|---|---|")
     for r in out["runs"]:
-        print(f"| {r['n']} | {r['tube_diameter_mm']:.1f} | {r['us_per_particle_step_cpu']:.3f} | "
+        print(f"| {r['scene']} | {r['n']} | {r['tube_diameter_mm']:.1f} | {r['us_per_particle_step_cpu']:.3f} | "
               f"{r['us_per_particle_step_wall']:.3f} | {r['contacts_per_grain']:.2f} |")
 
 

@@ -9,8 +9,8 @@
 #
 # Rerun the same command to go on after any interruption (--resume). Collate what is there with
 #   python benchmarks/ensembles/physics/collate.py --ensemble mur0_dry=$RUNS/ens16_mur0_dry:0 ... --out DEST
-# Cost on the AMD EPYC of 2026-12-24: ~65-80 CPU s per realisation-cycle dry, ~1.5x wet (docs/freeze_thaw.md,
-# "Water"), so ~7-9 CPU h per dry setting (400 realisation-cycles), ~11-13 wet.
+# Cost on the AMD EPYC of 2026-12-24: 48-55 CPU s per dry realisation-cycle at mu_r 0 (medians of the first runs),
+# ~1.5x that wet (the quick scene's +53 %, docs/freeze_thaw.md "Water"): ~6 CPU h per dry setting, ~9 wet.
 set -e
 cd "$(dirname "$0")/../../.."
 RUNS=${RUNS:?set RUNS to the folder of long runs}
