@@ -28,7 +28,8 @@ import pandas as pd
 
 from ftlab.ensemble import folder as F
 from ftlab.ensemble import stats as S
-from ftlab.ensemble.tables import BOOT_SEED, common_tests, paired_table, realisation_table, scene_summary
+from ftlab.ensemble.tables import (BOOT_SEED, _frame, common_tests, paired_table, realisation_table,
+                                   scene_summary)
 from ftlab.errors import FtlabError, InputError, NumericalError
 
 
@@ -107,10 +108,6 @@ def collect(settings, cycles: int | None = None, starts=None) -> tuple[pd.DataFr
     return pd.concat(frames, ignore_index=True), cycles
 
 
-def _matrix(table, scene, col="eta_bulk"):
-    return table[table["scene"] == scene].pivot(index="realisation", columns="cycle", values=col)
-
-
 def slope_replicates(etas, values, idx, estimator: str) -> tuple[float, np.ndarray]:
     """Least-squares slope of η∞ against ``values`` over the settings, and its
     bootstrap replicates.
@@ -160,7 +157,7 @@ def summarise_study(table: pd.DataFrame, *, n_boot: int = 400) -> dict:
         for j, st in enumerate(starts):
             sc = f"{st}@{lab}"
             t = table[table["scene"] == sc]
-            eta = _matrix(table, sc).to_numpy(float)
+            eta = _frame(table, sc, "eta_bulk").to_numpy(float)
             s = scene_summary(eta, n_boot, BOOT_SEED + 100 * k + j)
             later = t[t["cycle"] > 0]
             ratio = (pd.to_numeric(later.get("rise_mm"), errors="coerce")
@@ -183,7 +180,7 @@ def summarise_study(table: pd.DataFrame, *, n_boot: int = 400) -> dict:
     have_values = [lab for lab in settings if np.isfinite(values[lab])]
     if len({values[lab] for lab in have_values}) >= 2:
         for j, st in enumerate(starts):
-            etas = [_matrix(table, f"{st}@{lab}").to_numpy(float) for lab in have_values]
+            etas = [_frame(table, f"{st}@{lab}", "eta_bulk").to_numpy(float) for lab in have_values]
             r = etas[0].shape[0]
             idx = S.resample_indices(r, n_boot, BOOT_SEED + 7 + j)
             slopes[st] = {}
