@@ -122,3 +122,37 @@ def test_collate_script_writes_its_tables(study, tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     s = json.loads((tmp_path / "o" / "study.json").read_text())
     assert set(s["slope"]) == set(STARTS) and (tmp_path / "o" / "study.csv").stat().st_size > 200
+
+
+def test_paired_ensembles_script_pairs_by_pile(study, tmp_path):
+    # benchmarks/speed_accuracy/paired_ensembles.py: v0.05 against v0.0 on the same piles; constructed
+    # difference at cycle K: SLOPE x 0.05 x (1 - B^K) = -0.005 (per-cycle noise 0.0008 each, stationary
+    # sd 0.0012, so the 10-pile interval is about +-0.0013 wide): contains it, excludes 0, not equivalent
+    ens, *_ = study
+    script = str(REPO / "benchmarks/speed_accuracy/paired_ensembles.py")
+    res = subprocess.run([sys.executable, script, "--reference", f"base={ens[0][1]}", "--arm", f"a={ens[1][1]}",
+                          "--out", str(tmp_path / "p")], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-2000:]
+    import pandas as pd
+
+    p = pd.read_csv(tmp_path / "p" / "paired_cycles.csv")
+    want = SLOPE * 0.05 * (1 - B**K)
+    for start in STARTS:
+        last = p[(p["start"] == start) & (p["cycle"] == K)].iloc[0]
+        assert last["diff_lo"] < want < last["diff_hi"] and last["diff_hi"] < 0 and not last["equivalent"]
+        first = p[(p["start"] == start) & (p["cycle"] == 0)].iloc[0]
+        assert first["diff_mean"] == 0.0    # the same piles: cycle 0 bit for bit
+    assert "| loose | a |" in (tmp_path / "p" / "paired.md").read_text()
+    # another pile in one realisation: refused, naming it
+    import shutil
+
+    other = tmp_path / "other"
+    shutil.copytree(ens[1][1], other)
+    f = other / "runs" / "dense" / "r004" / "out" / "cycles.csv"
+    lines = f.read_text().splitlines()
+    c = lines[1].split(",")
+    c[1] = repr(float(c[1]) + 1e-6)
+    f.write_text("\n".join([lines[0], ",".join(c)] + lines[2:]) + "\n")
+    res = subprocess.run([sys.executable, script, "--reference", f"base={ens[0][1]}", "--arm", f"a={other}"],
+                         capture_output=True, text=True)
+    assert res.returncode == 2 and "r004" in res.stderr and "not the same piles" in res.stderr
