@@ -44,6 +44,30 @@ def test_every_shipped_freeze_thaw_scene_grows_its_voids_as_ice():
         assert F ** 3 - 1.0 == pytest.approx(cfg.water_expansion, rel=1e-12), path.name
 
 
+def test_every_shipped_freeze_thaw_scene_has_one_push():
+    # docs/freeze_thaw.md, "One push for every tube": the pore-scale model is the same in every tube. Voids inserted
+    # at g = void_radius_fraction of the radius that fits push their grains by (F g - 1) r, and the rise follows in
+    # proportion; the worst free-field rise measured at g = 1 was 1.24x the bound (quick dense pile), so g must
+    # make (F g - 1)/(F - 1) <= 1/1.24 to keep it under
+    gaps = {}
+    for path in _freeze_thaw_scenes(REPO / "scenes"):
+        cfg, F = _growth(path)
+        gaps[path.stem] = cfg.void_radius_fraction
+        assert (F * cfg.void_radius_fraction - 1) / (F - 1) <= 1 / 1.24, path.name
+    assert set(gaps.values()) == {0.99}, gaps
+
+
+def test_the_kept_gap1_scenes_are_the_shipped_ones_but_for_the_gap():
+    # benchmarks/scenes_gap1: the paper scenes as shipped before the gap, kept so that the ensembles started with
+    # them resume (an ensemble compares a scene's content)
+    for path in sorted((REPO / "benchmarks" / "scenes_gap1").glob("*.toml")):
+        kept = tomllib.loads(path.read_text())
+        shipped = tomllib.loads((REPO / "scenes" / path.name).read_text())
+        assert "void_radius_fraction" not in kept["freeze_thaw"], path.name
+        assert shipped["freeze_thaw"].pop("void_radius_fraction") == 0.99
+        assert kept == shipped, path.name
+
+
 def test_the_kept_1p10_scenes_are_what_they_say():
     # benchmarks/scenes_d110: the scenes shipped until 2026-12-24, kept (not shipped) for their benchmarks
     paths = list(_freeze_thaw_scenes(REPO / "benchmarks" / "scenes_d110"))

@@ -11,7 +11,7 @@ from pathlib import Path
 
 COLS = ["cycle", "eta_bulk", "eta_height", "H_top_mm", "rise_mm", "rise_ramp_mm", "rise_bound_mm",
         "void_pore_fraction", "dilation_used", "overlap_freeze_d", "overlap_hold_d", "voids_per_grain",
-        "settle_steps", "cpu_s"]
+        "settle_steps", "cpu_s", "H_thaw_mm"]
 
 
 def main(argv):

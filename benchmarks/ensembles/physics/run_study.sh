@@ -4,8 +4,14 @@
 # Schiller-Naumann drag + Richardson-Zaki hindering in the settle). Every setting starts from the same
 # piles: the 1.10 paper ensemble's pours (--piles-from), so settings compare pile by pile.
 #
-#   RUNS=/path/to/runs SOURCE=$RUNS/ens_paper [ONLY="mur0_dry mur0_wet"] [WORKERS=2] \
+#   RUNS=/path/to/runs SOURCE=$RUNS/ens_paper [ONLY="mur0_dry mur0_wet"] [WORKERS=2] [CYCLES=20] \
+#       [EXTRA="--set freeze_thaw.void_dt_factor=4 ..."] [PREFIX=ens16_g099_] \
 #       nohup nice -n 15 bash benchmarks/ensembles/physics/run_study.sh &
+#
+# The shipped scenes since the fifth session of 2026-12-24 (voids 1 % inside their pore): outputs
+# $RUNS/${PREFIX}SETTING. The mu_r 0 dry ensemble run before, with voids at the full radius
+# (benchmarks/scenes_gap1/, RUNS/ens16_mur0_dry), is kept as the study's measure of the push
+# (benchmarks/speed_accuracy/paired_dt4_water_ice.sh resumes it).
 #
 # Rerun the same command to go on after any interruption (--resume). Collate what is there with
 #   python benchmarks/ensembles/physics/collate.py --ensemble mur0_dry=$RUNS/ens16_mur0_dry:0 ... --out DEST
@@ -16,12 +22,15 @@ cd "$(dirname "$0")/../../.."
 RUNS=${RUNS:?set RUNS to the folder of long runs}
 SOURCE=${SOURCE:-$RUNS/ens_paper}
 WORKERS=${WORKERS:-2}
+CYCLES=${CYCLES:-20}
+PREFIX=${PREFIX:-ens16_g099_}
+read -r -a EXTRA_ARGS <<< "${EXTRA:-}"
 ORDER="mur0_dry mur0_wet mur0.05_dry mur0.1_dry mur0.02_dry mur0.05_wet mur0.1_wet mur0.02_wet"
 WET=(--set water.buoyancy=true --set 'water.drag="schiller_naumann"' --set water.hindered=true)
 for s in ${ONLY:-$ORDER}; do
   mur=${s#mur}; mur=${mur%_*}; [[ $mur == *.* ]] || mur=$mur.0
   extra=(); [[ $s == *_wet ]] && extra=("${WET[@]}")
   NUMBA_NUM_THREADS=1 python -m ftlab ensemble scenes/paper_loose.toml scenes/paper_dense.toml \
-    --realisations 10 --cycles 20 --set contact.rolling_friction=$mur "${extra[@]}" \
-    --piles-from "$SOURCE" --out "$RUNS/ens16_$s" --workers "$WORKERS" --resume --quiet
+    --realisations 10 --cycles "$CYCLES" --set contact.rolling_friction=$mur "${extra[@]}" "${EXTRA_ARGS[@]}" \
+    --piles-from "$SOURCE" --out "$RUNS/$PREFIX$s" --workers "$WORKERS" --resume --quiet
 done
