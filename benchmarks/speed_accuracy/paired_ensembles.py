@@ -12,7 +12,8 @@ least 2 of every start reached): d_n = eta_arm(n) - eta_ref(n) per cycle, its me
 inside +-0.002 (``EQUIVALENCE_MARGIN``, the criterion of docs/speed_accuracy.md), the mean of d over
 the first and the second half of the cycles (a cheaper cycle that runs the same path faster changes
 sign between the halves), and the CPU of the arm's cycles 1..K against the reference's on the same
-piles. DEST gets paired_cycles.csv (every start, arm and cycle) and paired.md (the table printed).
+piles. DEST gets paired_cycles.csv (every start, arm and cycle), paired.md (the table printed) and
+paired.png (d per pile and cycle, the mean with its interval, the +-0.002 band).
 """
 import argparse
 import sys
@@ -53,7 +54,37 @@ def pair(table, start, ref, arm, cycles):
     for lab in (ref, arm):
         c = _frame(t[t["setting"] == lab], f"{start}@{lab}", "cpu_s")
         cpu[lab] = float(c.loc[:, [k for k in c.columns if 0 < k <= cycles]].to_numpy(float).sum())
-    return d, cpu[arm] / cpu[ref], list(a.index), b.to_numpy(float)[:, cycles] - a.to_numpy(float)[:, cycles]
+    return d, cpu[arm] / cpu[ref], list(a.index), b.to_numpy(float) - a.to_numpy(float)
+
+
+def plot(curves, k, path):
+    """One panel per start: every pile's d_n (thin), the mean and its 95 % interval, the +-margin band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    starts = list(dict.fromkeys(st for st, _ in curves))
+    fig, axes = plt.subplots(1, len(starts), figsize=(5.2 * len(starts), 3.8), squeeze=False, sharey=True)
+    for ax, st in zip(axes[0], starts):
+        ax.axhspan(-EQUIVALENCE_MARGIN, EQUIVALENCE_MARGIN, color="0.9", label=f"±{EQUIVALENCE_MARGIN}")
+        for j, ((s2, arm), (d, per)) in enumerate(curves.items()):
+            if s2 != st:
+                continue
+            c = f"C{j % 10}"
+            x = np.arange(k + 1)
+            for row in per:
+                ax.plot(x, row, color=c, lw=0.6, alpha=0.4)
+            ax.plot(x, d["mean"], color=c, lw=2, label=f"{arm} − reference ({len(per)} piles)")
+            ax.fill_between(x, d["lo"], d["hi"], color=c, alpha=0.2)
+        ax.axhline(0, color="k", lw=0.6)
+        ax.set_title(st)
+        ax.set_xlabel("cycle")
+        ax.legend(fontsize=8)
+    axes[0][0].set_ylabel("paired difference of η_bulk")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def main(argv=None) -> int:
@@ -75,11 +106,13 @@ def main(argv=None) -> int:
              "| start | arm | piles | CPU vs reference | d after K, per pile | mean [95 %] | equivalent | "
              f"mean d, cycles 1–{half} / {half + 1}–{k} |",
              "|---|---|---|---|---|---|---|---|"]
-    rows = []
+    rows, curves = [], {}
     for start in dict.fromkeys(table["start"]):
         for arm, _, _ in a.arm:
             try:
-                d, ratio, idx, last = pair(table, start, ref, arm, k)
+                d, ratio, idx, per = pair(table, start, ref, arm, k)
+                last = per[:, k]
+                curves[(start, arm)] = (d, per)
             except InputError as exc:
                 print(f"paired_ensembles: {exc}", file=sys.stderr)
                 return 2
@@ -99,6 +132,7 @@ def main(argv=None) -> int:
         a.out.mkdir(parents=True, exist_ok=True)
         pd.DataFrame(rows).to_csv(a.out / "paired_cycles.csv", index=False)
         (a.out / "paired.md").write_text(md)
+        plot(curves, k, a.out / "paired.png")
     return 0
 
 
