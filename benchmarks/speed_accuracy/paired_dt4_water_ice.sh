@@ -19,7 +19,7 @@ S="benchmarks/scenes_gap1/paper_loose.toml benchmarks/scenes_gap1/paper_dense.to
 for arm in ${ARM:-ref dt4}; do
   case $arm in
     ref) python -m ftlab ensemble $S --realisations 10 --cycles 10 --set contact.rolling_friction=0.0 \
-           --piles-from "$SOURCE" --out "$RUNS/ens16_mur0_dry" --workers 1 --resume --quiet & ;;
+           --piles-from "$SOURCE" --out "$RUNS/ens16_mur0_dry" --workers "${WORKERS:-1}" --resume --quiet & ;;
     dt4) python -m ftlab ensemble $S --realisations 10 --cycles 10 --set contact.rolling_friction=0.0 \
            --set freeze_thaw.void_dt_factor=4 --set freeze_thaw.settle_dt_factor=4 \
            --piles-from "$SOURCE" --out "$RUNS/ens16_mur0_dry_dt4" --workers 1 --resume --quiet & ;;
