@@ -57,7 +57,7 @@ def test_every_shipped_freeze_thaw_scene_has_one_push():
     assert set(gaps.values()) == {0.99}, gaps
 
 
-def test_the_kept_gap1_scenes_are_the_shipped_ones_but_for_the_gap():
+def test_the_kept_gap1_scenes_are_the_shipped_ones_but_for_the_gap_and_the_step():
     # benchmarks/scenes_gap1: the paper scenes as shipped before the gap, kept so that the ensembles started with
     # them resume (an ensemble compares a scene's content)
     for path in sorted((REPO / "benchmarks" / "scenes_gap1").glob("*.toml")):
@@ -65,6 +65,9 @@ def test_the_kept_gap1_scenes_are_the_shipped_ones_but_for_the_gap():
         shipped = tomllib.loads((REPO / "scenes" / path.name).read_text())
         assert "void_radius_fraction" not in kept["freeze_thaw"], path.name
         assert shipped["freeze_thaw"].pop("void_radius_fraction") == 0.99
+        # and for the time step the shipped scenes took after (docs/speed_accuracy.md, t_c/12.5)
+        assert "void_dt_factor" not in kept["freeze_thaw"] and "settle_dt_factor" not in kept["freeze_thaw"]
+        assert shipped["freeze_thaw"].pop("void_dt_factor") == shipped["freeze_thaw"].pop("settle_dt_factor") == 4
         assert kept == shipped, path.name
 
 

@@ -13,8 +13,10 @@ RUNS=${RUNS:?set RUNS to the folder of long runs}
 OUT=$RUNS/heave_push
 E=$RUNS/ens16_mur0_dry/runs
 export NUMBA_NUM_THREADS=1
+# at t_c/50, as measured (the shipped scenes run at t_c/12.5 since; docs/speed_accuracy.md)
 run() { local scene=$1 name=$2 pile=$3; shift 3
   ftlab sim run "$scene" --out "$OUT/$name" --quiet --resume --set freeze_thaw.threads=1 \
+    --set freeze_thaw.void_dt_factor=1.0 --set freeze_thaw.settle_dt_factor=1.0 \
     --set "freeze_thaw.pile=\"$pile\"" "$@"; }
 for st in loose dense; do
   p=$E/paper_$st/r000/out/snapshots/cycle_000.npz
