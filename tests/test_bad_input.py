@@ -17,6 +17,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -261,8 +262,9 @@ def test_live_lock_names_the_other_process(files, tmp_path, capsys):
     run = finished_run(files, tmp_path)
     other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
+        # written after the process started, as a real lock is
         (run / ".lock").write_text(json.dumps({"pid": other.pid, "host": socket.gethostname(),
-                                               "started": 0.0}))
+                                               "started": time.time()}))
         rc = main(["sim", "run", str(files / "two_cycles.toml"), "--out", str(run), "--resume"])
         lines = capsys.readouterr().err.strip().splitlines()
     finally:
@@ -285,6 +287,69 @@ def test_stale_lock_is_taken_over(tmp_path):
     with run_lock(tmp_path):
         assert json.loads((tmp_path / ".lock").read_text())["pid"] == os.getpid()
     assert not (tmp_path / ".lock").exists()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_lock_of_a_zombie_or_of_a_reused_pid_is_taken_over(tmp_path):
+    """An ensemble killed with ``kill -9`` leaves its runs' processes unreaped
+    wherever init does not reap (containers): ``kill(pid, 0)`` finds the
+    zombie, yet it writes nothing. And a live process that started after the
+    lock was written cannot have written it (its pid was reused). Both locks
+    are taken over; a lock of that same live process written after it started
+    is not (test_live_lock_names_the_other_process)."""
+    import socket
+
+    from ftlab.sim.runfolder import run_lock
+
+    host = socket.gethostname()
+    zombie = subprocess.Popen([sys.executable, "-c", "pass"])
+    deadline = time.time() + 30
+    while time.time() < deadline:  # exited, and not waited for: a zombie of ours
+        with open(f"/proc/{zombie.pid}/stat") as f:
+            if f.read().rsplit(")", 1)[1].split()[0] == "Z":
+                break
+        time.sleep(0.02)
+    else:
+        pytest.fail("the child did not become a zombie")
+    try:
+        os.kill(zombie.pid, 0)  # the old test of life says alive
+        (tmp_path / ".lock").write_text(json.dumps({"pid": zombie.pid, "host": host,
+                                                    "started": time.time()}))
+        with run_lock(tmp_path):
+            assert json.loads((tmp_path / ".lock").read_text())["pid"] == os.getpid()
+    finally:
+        zombie.wait()
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (tmp_path / ".lock").write_text(json.dumps({"pid": live.pid, "host": host,
+                                                    "started": time.time() - 3600.0}))
+        with run_lock(tmp_path):
+            assert json.loads((tmp_path / ".lock").read_text())["pid"] == os.getpid()
+    finally:
+        live.kill()
+        live.wait()
+    assert not (tmp_path / ".lock").exists()
+    assert not list(tmp_path.glob(".lock*.tmp"))  # the lock's temporary file is gone too
+
+
+def test_empty_lock_is_taken_over_only_when_old(tmp_path):
+    """An empty lock (a writer killed between creating and filling it, by an
+    older ftlab) names nobody: taken over when older than a minute, refused
+    while it may be a writer about to fill it."""
+    from ftlab.errors import InputError
+    from ftlab.sim.runfolder import run_lock
+
+    lock = tmp_path / ".lock"
+    lock.write_text("")
+    with pytest.raises(InputError, match="another ftlab process"):
+        with run_lock(tmp_path):
+            pass
+    assert lock.exists() and lock.read_text() == ""
+    old = time.time() - 120.0
+    os.utime(lock, (old, old))
+    with run_lock(tmp_path):
+        assert json.loads(lock.read_text())["pid"] == os.getpid()
+    assert not lock.exists()
 
 
 def test_failed_start_does_not_block_the_corrected_scene(files, tmp_path):

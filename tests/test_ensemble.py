@@ -314,7 +314,7 @@ def test_killed_worker_and_killed_ensemble_resume_to_the_same_numbers(reference,
     assert json.loads((first / "status.json").read_text())["attempt"] == 2
     assert not (out / "summary.json").exists()
     res = _ftlab("ensemble", sc, "--realisations", R_SMALL, "--out", out, "--resume", "--quiet")
-    assert res.returncode == 0, res.stderr[-3000:]
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     assert json.loads((hit[0] / "status.json").read_text())["resumed"] is True
     a = pd.read_csv(out / "realisations.csv")
     b = pd.read_csv(ref / "realisations.csv")

@@ -156,14 +156,45 @@ def check_cycles(out: Path, done: int, planned: int) -> None:
 
 
 # ----------------------------------------------------------------- the lock
-def _alive(pid: int) -> bool:
+def _alive(pid: int, since=None) -> bool:
+    """Whether the process that wrote a lock at time ``since`` (s since the
+    epoch) can still be running as ``pid``.
+
+    A zombie is not alive: a run killed with its parent (``kill -9`` of an
+    ensemble) waits unreaped wherever the system's init does not reap, and
+    ``kill(pid, 0)`` still finds it. Neither is a process that started after
+    the lock was written: the pid was reused. Both are read from
+    ``/proc/PID/stat`` where there is one."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:  # exists, owned by someone else
-        return True
+        pass
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return True  # no /proc (or it vanished while read): kill(pid, 0) is the answer
+    if fields[0] in ("Z", "X"):
+        return False
+    if isinstance(since, (int, float)):
+        try:
+            with open("/proc/stat", encoding="ascii") as f:
+                boot = next(float(line.split()[1]) for line in f if line.startswith("btime "))
+            started = boot + int(fields[19]) / os.sysconf("SC_CLK_TCK")
+        except (OSError, ValueError, IndexError, StopIteration):
+            return True
+        if started > since + 2.0:  # btime and the tick count are whole seconds and ticks
+            return False
     return True
+
+
+def _age(path: Path) -> float:
+    try:
+        return time.time() - path.stat().st_mtime
+    except OSError:
+        return 0.0
 
 
 def _read_lock(path: Path) -> dict:
@@ -174,31 +205,60 @@ def _read_lock(path: Path) -> dict:
         return {}
 
 
+def _create_with(path: Path, text: str) -> None:
+    """Create ``path`` holding ``text``, or raise FileExistsError: the text is
+    written to a temporary file first and hard-linked into place, so a process
+    killed at any moment leaves no lock, or a whole one (never an empty lock
+    that names nobody). Where the file system has no hard links, an exclusive
+    create and a write."""
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    try:
+        os.fchmod(fd, 0o644)
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            raise
+        except OSError:  # no hard links here
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.write(text)
+    finally:
+        os.unlink(tmp)
+
+
 @contextmanager
 def run_lock(out: Path):
     """Hold ``out/.lock`` while the body runs (``out`` must exist).
 
     A lock whose process is gone (same host, pid not running) is taken
-    over; a live one raises InputError naming its pid and host.
+    over (a zombie, or a pid reused by a later process, counts as gone); a
+    live one raises InputError naming its pid and host.
     """
     path = out / LOCK
     me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
     for _ in range(3):
         try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            _create_with(path, json.dumps(me))
         except FileExistsError:
             other = _read_lock(path)
             pid, host = other.get("pid"), other.get("host")
-            if isinstance(pid, int) and host == me["host"] and not _alive(pid):
+            if isinstance(pid, int) and host == me["host"] and not _alive(pid, other.get("started")):
                 path.unlink(missing_ok=True)  # stale: its process is gone
+                continue
+            if not other and _age(path) > 60.0:
+                # an empty lock that names nobody, left by a process killed between creating
+                # it and writing it (releases before this one created it so)
+                path.unlink(missing_ok=True)
                 continue
             since = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(other["started"])) \
                 if isinstance(other.get("started"), (int, float)) else "an unknown time"
             raise InputError(f"--out {out}: another ftlab process (pid {pid}, host {host}, since "
                              f"{since}) is writing this run; wait for it to end or stop it; if it is "
                              f"gone, remove {path}") from None
-        with os.fdopen(fd, "w") as f:
-            json.dump(me, f)
         break
     else:  # pragma: no cover - three stale locks in a row: another process races us
         raise InputError(f"--out {out}: could not take the lock {path}; try again")
