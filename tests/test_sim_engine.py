@@ -603,3 +603,30 @@ def test_wall_tangential_spring_first_step_and_switched_off(wall_kt):
         assert st.vel[0, 2] == v0 and not st.omega.any()
     else:
         assert st.omega[0, 1] != 0.0            # the spring's torque spins it
+
+
+def test_force_setup_draw_handed_to_the_first_step_same_bits():
+    # Reference: the same run with the inner list drawn a second time at the
+    # first step (hand_off_draw False, the path before the hand-off). A
+    # jostling box of frictional grains in a cylinder whose radii change
+    # before every short run (as the voids of a freeze ramp do): every run
+    # starts with a force set-up, so every run saves one draw, and at one
+    # thread the trajectories agree to the bit (the inner list holds every
+    # pair within the inner skin: the contacts and their order are the same).
+    def go(hand_off):
+        st = _shuffled_box_of_grains(n_side=4, seed=7)
+        eng = Engine(st, params(50, 0.5, mu=0.5, g=(0, 0, -9.81),
+                                container=Container(kind="cylinder", radius=3.0 * D)), threads=1)
+        eng.hand_off_draw = hand_off
+        r0 = st.radius.copy()
+        for c in range(40):
+            eng.set_radii(r0 * (1.0 + 0.002 * (c + 1)))
+            eng.run(7)
+        return st, eng.stats["inner_builds"]
+
+    (a, na), (b, nb) = go(True), go(False)
+    for f in ("pos", "vel", "omega"):
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    # at most one draw fewer per run: a step that must rebuild the outer list draws anyway, and
+    # a handed-off list counts its displacements from one drift earlier (it may expire a step sooner)
+    assert 20 <= nb - na <= 40, (na, nb)

@@ -175,8 +175,8 @@ def draw_inner(model, use_t, inner_skin, parts, nl, inner, walls, law, counters)
 
 
 @njit(cache=True, error_model="numpy")
-def advance(nsteps, first, pending, dt, skin, inner_skin, model, use_t, use_r, use_drag, use_fluid,
-            parts, nl, inner, walls, bonds, law, bufs):
+def advance(nsteps, first, pending, drawn, npair_in, nwall_in, dt, skin, inner_skin, model, use_t,
+            use_r, use_drag, use_fluid, parts, nl, inner, walls, bonds, law, bufs):
     """Take up to ``nsteps`` velocity-Verlet steps.
 
     ``first``: force/torque are current and the buffers empty (start of a
@@ -188,12 +188,22 @@ def advance(nsteps, first, pending, dt, skin, inner_skin, model, use_t, use_r, u
     that saw it); 3 the inner list needs counters[3] pair and counters[4]
     wall slots. Codes 1 and 3: grow, call again with pending=True.
     counters[0] / [1] count the neighbour-list / inner-list builds. The
-    histories are in the neighbour-list slots on return."""
+    histories are in the neighbour-list slots on return. ``drawn``: the
+    inner list holds ``npair_in`` / ``nwall_in`` entries drawn at the current
+    positions and radii with nothing changed since (the force set-up's draw,
+    `Engine._forces_now`): it is used as it is, not drawn again; its
+    displacements count from that draw.
+
+    The inner list holds every pair within ``inner_skin`` of contact, so a
+    list drawn a step earlier holds the same contacts in the same order, and
+    the pairs it holds besides them add nothing: one thread's forces are the
+    same to the bit. With several threads the blocks a thread takes can
+    shift, and with them the order of the buffer sums (round-off)."""
     s = 0
     code = 0
-    npair = 0
-    nwall = 0
-    built = False
+    npair = npair_in if drawn else 0
+    nwall = nwall_in if drawn else 0
+    built = drawn
     counters = bufs.counters
     while s < nsteps:
         if not pending:

@@ -159,6 +159,10 @@ class Engine:
                               disp=np.zeros((n, 3)), dmax=np.full(T, np.inf), scal=np.zeros(1),
                               rbuild=s.radius.copy())
         self._inner = None       # inner contact-list blocks, allocated on first use
+        self._drawn = None       # (pairs, walls) of an inner list drawn by the force set-up, unused yet
+        # the force set-up's inner list goes to the first step (False: drawn again, as before;
+        # the same numbers at one thread, tests/test_engine_inner_handoff.py)
+        self.hand_off_draw = True
         self._inv_mass = 1.0 / s.mass
         self._inv_inertia = 1.0 / s.inertia
         self._hist_pending = True
@@ -499,10 +503,13 @@ class Engine:
             bufs.fbuf[:] = 0.0
             bufs.tbuf[:] = 0.0
         self._count_builds()
+        return int(npair), int(nwall)
 
     def _setup_forces(self):
-        self._forces_now(collect=True)
+        """The forces at the current state; returns (pairs, walls) of the inner list it drew."""
+        drawn = self._forces_now(collect=True)
         self._forces_ok = True
+        return drawn
 
     @contextlib.contextmanager
     def _threads_set(self):
@@ -533,7 +540,9 @@ class Engine:
         with self._threads_set():
             while done < nsteps:
                 self._bufs.ovmax[:] = 0
-                k, code = KI.advance(nsteps - done, True, pending, p.dt, p.skin, self.inner_skin,
+                drawn, self._drawn = self._drawn, None
+                k, code = KI.advance(nsteps - done, True, pending, drawn is not None,
+                                     *(drawn or (0, 0)), p.dt, p.skin, self.inner_skin,
                                      self._model, self._use_t, self._use_r, self._use_drag,
                                      self._use_fluid, self._parts(), self._nl, self._inner, self._walls,
                                      self._bonds, self._law, self._bufs)
@@ -547,6 +556,7 @@ class Engine:
                     self._grow_inner(int(c[3] * 1.25) + 64, int(c[4] * 1.25) + 64)
                 elif code == 2:
                     break
+        self._drawn = None
         self._count_builds()
         return done, code
 
@@ -576,8 +586,11 @@ class Engine:
             self._sorted_once = True
             self.sort_spatially()
         if not self._forces_ok or self._hist_pending:
-            self._setup_forces()
+            drawn = self._setup_forces()
             self._check(0, initial=True)
+            # nothing moves between this draw and the first step: the step uses it
+            # (`KI.advance`, ``drawn``) rather than drawing the same list again
+            self._drawn = drawn if self.hand_off_draw else None
         bar = None
         if progress:
             from tqdm.auto import tqdm
@@ -608,6 +621,7 @@ class Engine:
                     if callback(self):
                         break
         finally:
+            self._drawn = None  # a draw is handed to the step right after it, never later
             if bar is not None:
                 bar.close()
             self.stats["wall_s"] += _time.perf_counter() - t0
