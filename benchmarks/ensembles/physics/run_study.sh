@@ -17,7 +17,7 @@
 #   python benchmarks/ensembles/physics/collate.py --ensemble mur0_dry=$RUNS/ens16_mur0_dry:0 ... --out DEST
 # Cost on the AMD EPYC of 2026-12-24: 48-55 CPU s per dry realisation-cycle at mu_r 0 (medians of the first runs),
 # ~1.5x that wet (the quick scene's +53 %, docs/freeze_thaw.md "Water"): ~6 CPU h per dry setting, ~9 wet.
-# Since the fifth session the shipped paper scenes run at t_c/12.5: 0.32-0.33 of that, ~2 CPU h per dry setting.
+# Since the fifth session the shipped paper scenes run at t_c/12.5: 0.32 of that, ~2 CPU h per dry setting.
 set -e
 cd "$(dirname "$0")/../../.."
 RUNS=${RUNS:?set RUNS to the folder of long runs}
