@@ -288,8 +288,44 @@ def _wait_for(pred, proc, timeout=600):
     return None
 
 
+@pytest.fixture
+def hold_orphans():
+    """This process adopts the orphans of its children and does not reap them
+    (PR_SET_CHILD_SUBREAPER), as a container's init that never reaps does:
+    the workers of a killed ensemble then stay zombies, which ``kill(pid, 0)``
+    still finds (the CI failure of 2026-12-24, fifth stop). Afterwards the
+    adopted zombies are reaped and the setting is undone."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(36, 1, 0, 0, 0) != 0:  # PR_SET_CHILD_SUBREAPER
+        pytest.skip("prctl(PR_SET_CHILD_SUBREAPER) refused here")
+    try:
+        yield
+    finally:
+        libc.prctl(36, 0, 0, 0, 0)
+        for pid in _zombies_of(os.getpid()):
+            try:
+                os.waitpid(pid, os.WNOHANG)
+            except ChildProcessError:
+                pass
+
+
+def _zombies_of(ppid):
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                f = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except (OSError, IndexError):
+                continue
+            if f[0] == "Z" and int(f[1]) == ppid:
+                out.append(int(d.name))
+    return out
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-def test_killed_worker_and_killed_ensemble_resume_to_the_same_numbers(reference, tmp_path):
+def test_killed_worker_and_killed_ensemble_resume_to_the_same_numbers(reference, tmp_path, hold_orphans):
     # 1) SIGKILL the worker of the first realisation after its pour: only it is retried
     #    (attempt 2, resumed), the ensemble goes on; 2) SIGKILL the whole ensemble while
     #    a later realisation is in its cycles; 3) --resume. Every realisation then equals
@@ -313,6 +349,12 @@ def test_killed_worker_and_killed_ensemble_resume_to_the_same_numbers(reference,
             os.killpg(proc.pid, signal.SIGKILL)
     assert json.loads((first / "status.json").read_text())["attempt"] == 2
     assert not (out / "summary.json").exists()
+    # the killed run's worker is a zombie now (held, unreaped) and its lock names it
+    deadline = time.time() + 30
+    while hit[1] not in _zombies_of(os.getpid()) and time.time() < deadline:
+        time.sleep(0.05)
+    assert hit[1] in _zombies_of(os.getpid())
+    assert json.loads((hit[0] / "out" / ".lock").read_text())["pid"] == hit[1]
     res = _ftlab("ensemble", sc, "--realisations", R_SMALL, "--out", out, "--resume", "--quiet")
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     assert json.loads((hit[0] / "status.json").read_text())["resumed"] is True
