@@ -161,7 +161,8 @@ class Engine:
         self._inner = None       # inner contact-list blocks, allocated on first use
         self._drawn = None       # (pairs, walls) of an inner list drawn by the force set-up, unused yet
         # the force set-up's inner list goes to the first step (False: drawn again, as before;
-        # the same numbers at one thread, tests/test_engine_inner_handoff.py)
+        # the same numbers at one thread: tests/test_sim_engine.py,
+        # test_force_setup_draw_handed_to_the_first_step_same_bits)
         self.hand_off_draw = True
         self._inv_mass = 1.0 / s.mass
         self._inv_inertia = 1.0 / s.inertia

@@ -250,8 +250,8 @@ def run_lock(out: Path):
                 path.unlink(missing_ok=True)  # stale: its process is gone
                 continue
             if not other and _age(path) > 60.0:
-                # an empty lock that names nobody, left by a process killed between creating
-                # it and writing it (releases before this one created it so)
+                # an empty lock that names nobody: a process killed between creating it and
+                # writing it (ftlab before the sixth session of 2026-12-24 wrote it in two steps)
                 path.unlink(missing_ok=True)
                 continue
             since = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(other["started"])) \
