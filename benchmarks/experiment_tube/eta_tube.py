@@ -21,14 +21,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from ftlab.fit.core import fit_law  # noqa: E402
+from ftlab.sim.runfolder import read_cycle_rows  # noqa: E402
 
 PAPER = {"experiment (paper, loose)": (0.592, 0.019, 3.5), "simulation (paper, loose)": (0.594, 0.019, 9.7)}
 
 
 def rows(run: Path, k: int):
-    with open(run / "cycles.csv") as f:
-        r = [x for x in csv.DictReader(f) if int(x["cycle"]) <= k]
-    return r
+    """The run's cycles 0..k (read and checked as a resume reads them)."""
+    return [x for x in read_cycle_rows(run / "cycles.csv", columns=("cycle", "eta_bulk", "eta_height"))
+            if int(x["cycle"]) <= k]
 
 
 def one(label, r, col):
@@ -50,7 +51,7 @@ def main():
     a = ap.parse_args()
     K = a.cycles
     tube = rows(a.tube, K)
-    if int(tube[-1]["cycle"]) < K:
+    if not tube or int(tube[-1]["cycle"]) < K:
         sys.exit(f"{a.tube}: {tube[-1]['cycle']} cycles, fewer than --cycles {K}")
     out, series = [], {}
     for col in ("eta_bulk", "eta_height"):
@@ -58,10 +59,7 @@ def main():
         out.append(row)
         series[("experiment_tube", col)] = xy
     for rd in sorted(a.paper.glob("r[0-9][0-9][0-9]")):
-        try:
-            r = rows(rd / "out", K)
-        except FileNotFoundError:
-            continue
+        r = rows(rd / "out", K)  # no cycles.csv yet: no rows
         if not r or int(r[-1]["cycle"]) < K:
             continue
         for col in ("eta_bulk", "eta_height"):
