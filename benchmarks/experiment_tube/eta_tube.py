@@ -1,10 +1,11 @@
 """The experiment's tube (D/d = 36.8) against the paper scene (D/d = 10) and the paper's experiment.
 
     python benchmarks/experiment_tube/eta_tube.py --tube RUNS/experiment_tube_shipped \\
+        [--tube dense=RUNS/experiment_tube_dense] \\
         --paper RUNS/ens16_g099_mur0_dry/runs/paper_loose [--cycles 10] --out benchmarks/experiment_tube
 
-Fits the Mehta law eta_inf - delta_eta exp(-n/tau) (lmfit, unweighted) to the tube's eta_bulk and
-eta_height over its cycles 0..K, and to each paper-scene loose realisation that has reached K cycles,
+Fits the Mehta law eta_inf - delta_eta exp(-n/tau) (lmfit, unweighted) to each tube's eta_bulk and
+eta_height over its cycles 0..K (``--tube [LABEL=]RUN``, repeatable; the first one's cycles.csv is copied), and to each paper-scene loose realisation that has reached K cycles,
 cut at K (the same shipped settings: the physical ice, voids 1 % inside their pore, t_c/12.5, mu_r 0, dry).
 Writes fits.csv (one row per series and measure), eta_tube.png (eta_bulk(n) of each, with the paper's
 experimental loose fit beside: eta_inf 0.592, delta_eta 0.019, tau 3.5, and its simulation's: 0.594, 0.019,
@@ -44,20 +45,26 @@ def one(label, r, col):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--tube", type=Path, required=True)
+    ap.add_argument("--tube", action="append", required=True, metavar="[LABEL=]RUN",
+                    help="a tube run folder; LABEL defaults to experiment_tube (repeatable)")
     ap.add_argument("--paper", type=Path, required=True, help="folder of paper-scene loose realisations rNNN/out")
     ap.add_argument("--cycles", type=int, default=10)
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args()
     K = a.cycles
-    tube = rows(a.tube, K)
-    if not tube or int(tube[-1]["cycle"]) < K:
-        sys.exit(f"{a.tube}: {tube[-1]['cycle']} cycles, fewer than --cycles {K}")
+    tubes = []
+    for spec in a.tube:
+        lab, _, path = spec.rpartition("=")
+        tubes.append((f"experiment_tube_{lab}" if lab else "experiment_tube", Path(path)))
     out, series = [], {}
-    for col in ("eta_bulk", "eta_height"):
-        row, xy = one("experiment_tube", tube, col)
-        out.append(row)
-        series[("experiment_tube", col)] = xy
+    for lab, path in tubes:
+        tube = rows(path, K)
+        if not tube or int(tube[-1]["cycle"]) < K:
+            sys.exit(f"{path}: {int(tube[-1]['cycle']) if tube else 'no'} cycles, fewer than --cycles {K}")
+        for col in ("eta_bulk", "eta_height"):
+            row, xy = one(lab, tube, col)
+            out.append(row)
+            series[(lab, col)] = xy
     for rd in sorted(a.paper.glob("r[0-9][0-9][0-9]")):
         r = rows(rd / "out", K)  # no cycles.csv yet: no rows
         if not r or int(r[-1]["cycle"]) < K:
@@ -72,7 +79,7 @@ def main():
         w.writeheader()
         for r in out:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    shutil.copy(a.tube / "cycles.csv", a.out / "tube_cycles.csv")
+    shutil.copy(tubes[0][1] / "cycles.csv", a.out / "tube_cycles.csv")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -83,9 +90,11 @@ def main():
     for (lab, col), (n, y) in series.items():
         if col != "eta_bulk":
             continue
-        tube_s = lab == "experiment_tube"
-        ax.plot(n, y, "o-" if tube_s else ".-", color="C3" if tube_s else "C0", alpha=1 if tube_s else 0.45,
-                lw=2 if tube_s else 1, label="tube D/d 36.8 (eta_bulk)" if tube_s else None)
+        tube_s = lab.startswith("experiment_tube")
+        k = [t for t, _ in tubes].index(lab) if tube_s else 0
+        ax.plot(n, y, "o-" if tube_s else ".-", color=f"C{3 + k}" if tube_s else "C0",
+                alpha=1 if tube_s else 0.45, lw=2 if tube_s else 1,
+                label=f"tube D/d 36.8, {lab} (eta_bulk)" if tube_s else None)
     ax.plot([], [], ".-", color="C0", alpha=0.6, label="paper scene D/d 10, realisations (eta_bulk)")
     for (lab, (ei, de, tau)), st in zip(PAPER.items(), ("--", ":")):
         ax.plot(nn, ei - de * np.exp(-nn / tau), st, color="k", label=f"{lab}: tau {tau}")
@@ -95,7 +104,7 @@ def main():
     fig.tight_layout()
     fig.savefig(a.out / "eta_tube.png", dpi=120)
     for r in out:
-        print(f"{r['series']:24s} {r['measure']:10s} eta_0 {r['eta_0']:.4f} eta_{K} {r['eta_K']:.4f}  "
+        print(f"{r['series']:28s} {r['measure']:10s} eta_0 {r['eta_0']:.4f} eta_{K} {r['eta_K']:.4f}  "
               f"eta_inf {r['eta_inf']:.4f} ± {r['eta_inf_err']:.4f}  delta {r['delta_eta']:.4f} ± "
               f"{r['delta_eta_err']:.4f}  tau {r['tau']:.2f} ± {r['tau_err']:.2f}")
 
