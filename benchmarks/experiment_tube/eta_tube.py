@@ -39,7 +39,7 @@ def one(label, r, col):
     rep = fit_law(n, y, law="mehta", label=label)
     p = rep.params
     return {"series": label, "measure": col, "cycles": int(n.max()), "eta_0": y[0], "eta_K": y[-1],
-            **{f"{k}": p[k].value for k in ("eta_inf", "delta_eta", "tau")},
+            **{k: p[k].value for k in ("eta_inf", "delta_eta", "tau")},
             **{f"{k}_err": p[k].stderr for k in ("eta_inf", "delta_eta", "tau")}}, (n, y)
 
 
