@@ -365,6 +365,7 @@ def test_killed_worker_and_killed_ensemble_resume_to_the_same_numbers(reference,
         assert np.array_equal(a[col].to_numpy(), b[col].to_numpy(), equal_nan=True), col  # eta_core: empty in a pile this small
 
 
+@pytest.mark.slow   # 17 s; the sweep's dask test (test_sweep.py) runs by default
 def test_on_a_dask_cluster_the_same_numbers(reference, tmp_path):
     # the same ensemble on a dask.distributed LocalCluster (two worker processes):
     # each realisation equals the local pool's bit for bit (same seeds, one thread)

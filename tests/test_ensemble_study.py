@@ -118,7 +118,7 @@ def test_collate_script_writes_its_tables(study, tmp_path):
     ens, *_ = study
     args = [a for lab, d, v in ens for a in ("--ensemble", f"{lab}={d}:{v}")]
     res = subprocess.run([sys.executable, str(REPO / "benchmarks/ensembles/physics/collate.py"), *args,
-                          "--out", str(tmp_path / "o"), "--bootstrap", "60"], capture_output=True, text=True)
+                          "--out", str(tmp_path / "o"), "--bootstrap", "10"], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-2000:]
     s = json.loads((tmp_path / "o" / "study.json").read_text())
     assert set(s["slope"]) == set(STARTS) and (tmp_path / "o" / "study.csv").stat().st_size > 200

@@ -320,6 +320,7 @@ def test_dry_run_lists_a_small_sweep_and_elides_the_rest(tmp_path, capsys):
     assert "ABOVE" in capsys.readouterr().out
 
 
+@pytest.mark.slow   # 37 s; a worker killed every time (test_a_run_that_keeps_killing_its_worker_fails_alone) runs by default
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_a_dying_worker_costs_only_its_own_run(tmp_path):
     # defect 4: SIGKILL one of two local workers while it runs a point. Only that run is
