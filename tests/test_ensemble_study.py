@@ -117,10 +117,17 @@ def test_refusals(study, tmp_path):
 def test_collate_script_writes_its_tables(study, tmp_path):
     ens, *_ = study
     args = [a for lab, d, v in ens for a in ("--ensemble", f"{lab}={d}:{v}")]
+    args += ["--ensemble", f"off_line={ens[0][1]}"]     # a setting with no knob value (as 'wet'): value NaN
     res = subprocess.run([sys.executable, str(REPO / "benchmarks/ensembles/physics/collate.py"), *args,
                           "--out", str(tmp_path / "o"), "--bootstrap", "10"], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-2000:]
-    s = json.loads((tmp_path / "o" / "study.json").read_text())
+
+    def refuse(c):
+        raise AssertionError(f"study.json holds {c}: not strict JSON")
+
+    s = json.loads((tmp_path / "o" / "study.json").read_text(), parse_constant=refuse)
+    # a NaN (the off-line setting's value; a flat start's eta_inf) comes out as null
+    assert [r["value"] for r in s["rows"] if r["setting"] == "off_line"] == [None, None]
     assert set(s["slope"]) == set(STARTS) and (tmp_path / "o" / "study.csv").stat().st_size > 200
 
 

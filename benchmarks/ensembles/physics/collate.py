@@ -27,6 +27,25 @@ def parse(text):
     return label, Path(path), (float(value) if value else None)
 
 
+def _nulls(o):
+    """``o`` with every non-finite float (NaN: not identifiable, not given) as None."""
+    import math
+
+    import numpy as np
+
+    if isinstance(o, dict):
+        return {k: _nulls(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_nulls(v) for v in o]
+    if isinstance(o, (float, np.floating)):
+        return float(o) if math.isfinite(o) else None
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    return o
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ensemble", action="append", required=True, type=parse, metavar="LABEL=DIR[:VALUE]")
@@ -41,7 +60,8 @@ def main() -> int:
     import pandas as pd
 
     pd.DataFrame(s["rows"]).to_csv(a.out / "study.csv", index=False)
-    (a.out / "study.json").write_text(json.dumps(s, indent=1, default=float) + "\n")
+    # strict JSON: what is not identifiable (a flat start's eta_inf, a setting with no knob value) is null
+    (a.out / "study.json").write_text(json.dumps(_nulls(s), indent=1, default=float, allow_nan=False) + "\n")
     md = markdown(s)
     (a.out / "study.md").write_text(md)
     print(md)
