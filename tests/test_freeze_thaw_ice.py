@@ -251,7 +251,7 @@ def test_switches_off_reproduce_today_bit_for_bit(pile_dir):
     a = FT.run_protocol(_scene(pile_dir, "absent", cycles=1), pile_dir / "run_absent", quiet=True)
     b = FT.run_protocol(_scene(pile_dir, "off", cycles=1, water_expansion=0.09,
                                void_growth="dilation", void_void_contact=False,
-                               voids_per_grain=0.0),
+                               voids_per_grain=0.0, freeze_front="none", front_width=0.25),
                         pile_dir / "run_off", quiet=True)
     assert a == b
     ra, rb = _rows(pile_dir / "run_absent"), _rows(pile_dir / "run_off")
@@ -300,3 +300,58 @@ def test_a_run_made_before_the_new_keys_still_resumes():
     assert FT._same_but_cycles(old) == FT._same_but_cycles(new)
     changed = FT.resolved_toml(sc, FT.FreezeThawConfig(void_growth="water"))
     assert FT._same_but_cycles(old) != FT._same_but_cycles(changed)
+
+
+# ------------------------------------------------------------------ a freezing front
+def test_front_progress_by_hand():
+    # p = clip((s - (1 - w) u) / w, 0, 1), worked by hand at w = 0.25
+    u = np.array([0.0, 0.5, 1.0])
+    assert FT.front_progress(u, 0.0, 0.25).tolist() == [0.0, 0.0, 0.0]
+    assert FT.front_progress(u, 0.1, 0.25) == pytest.approx([0.4, 0.0, 0.0], abs=1e-15)
+    assert FT.front_progress(u, 0.5, 0.25) == pytest.approx([1.0, 0.5, 0.0], abs=1e-15)   # (0.5 - 0.375) / 0.25
+    assert FT.front_progress(u, 0.8, 0.25) == pytest.approx([1.0, 1.0, 0.2], abs=1e-15)   # (0.8 - 0.75) / 0.25
+    assert FT.front_progress(u, 1.0, 0.25).tolist() == [1.0, 1.0, 1.0]                    # every void at full size
+    s = np.linspace(0, 1, 11)
+    assert all(FT.front_progress(u, x, 1.0).tolist() == [x, x, x] for x in s)             # width 1: no front
+    # each void's progress never falls as the ramp goes on
+    p = np.array([FT.front_progress(np.linspace(0, 1, 50), x, 0.3) for x in np.linspace(0, 1, 101)])
+    assert (np.diff(p, axis=0) >= 0).all()
+
+
+def test_front_coordinate_by_hand():
+    R, H = 0.005, 0.02
+    c = np.array([[R, 0.0, 0.0], [0.0, 0.0, H], [0.0, 0.5 * R, 0.25 * H], [0.6 * R, 0.8 * R, 0.5 * H]])
+    assert FT.front_coordinate("wall", c, R, H) == pytest.approx([0.0, 1.0, 0.5, 0.0], abs=1e-15)
+    assert FT.front_coordinate("bottom", c, R, H) == pytest.approx([0.0, 1.0, 0.25, 0.5], abs=1e-15)
+    assert FT.front_coordinate("top", c, R, H) == pytest.approx([1.0, 0.0, 0.75, 0.5], abs=1e-15)
+    with pytest.raises(InputError, match="freeze_front"):
+        FT.FreezeThawConfig.from_table({"freeze_front": "side"}, "s.toml")
+    for w in (0.0, 1.5):
+        with pytest.raises(InputError, match="front_width"):
+            FT.FreezeThawConfig.from_table({"freeze_front": "wall", "front_width": w}, "s.toml")
+
+
+def test_a_front_grows_the_same_ice_in_another_order(pile_dir):
+    # one cycle from the same pile, the voids growing at once and behind a front from the wall: at the end
+    # of the hold every void has the same radius (r0 F: the same ice), but the grains were pushed in another
+    # order, so the cycle differs. With link_rest "grow" (per-link rest lengths from two voids' factors)
+    # too. The front off ("none") is the default path: test_switches_off_reproduce_today_bit_for_bit.
+    from ftlab.sim.io import load_snapshot
+    from ftlab.sim.state import VOID
+
+    frozen = {}
+    rows = {}
+    for front, rest in (("none", "fixed"), ("wall", "fixed"), ("bottom", "grow")):
+        name = f"front_{front}_{rest}"
+        run = pile_dir / f"run_{name}"
+        FT.run_protocol(_scene(pile_dir, name, cycles=1, void_growth="water", freeze_front=front,
+                               link_rest=rest, write_frozen=True), run, quiet=True)
+        st, _ = load_snapshot(run / "snapshots" / "frozen_001.npz")
+        v = st.kind == VOID
+        frozen[front] = dict(zip(st.id[v].tolist(), st.radius[v].tolist()))
+        rows[front] = _rows(run)[1]
+    assert frozen["wall"] == frozen["none"] == frozen["bottom"]          # the same voids, the same final radii
+    assert rows["wall"]["n_voids"] == rows["none"]["n_voids"]
+    assert float(rows["wall"]["dilation_used"]) == float(rows["none"]["dilation_used"])
+    assert rows["wall"]["rise_mm"] != rows["none"]["rise_mm"]            # another push: another trajectory
+    assert rows["wall"]["eta_bulk"] != rows["none"]["eta_bulk"]

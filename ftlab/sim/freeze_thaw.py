@@ -107,6 +107,8 @@ class FreezeThawConfig(FromTable):
     void_growth: str = "dilation"       # "dilation": radii x dilation; "water": each void's volume x (1 + alpha); "pore": the voids add alpha x all the pore water
     void_void_contact: bool = False     # unlinked void pairs touch by contact (the LAMMPS peer's rule); linked pairs never (bonded only)
     voids_per_grain: float = 0.0        # > 0: merge voids toward this count per grain (bisected merge distance; replaces void_merge)
+    freeze_front: str = "none"          # "none": every void grows at once; "wall" / "bottom" / "top": a front crosses the pile from there in each ramp (freeze and thaw)
+    front_width: float = 0.25           # with freeze_front: the share of a ramp over which one void grows (or shrinks); 1 = no front
 
     TABLE = "freeze_thaw"
 
@@ -159,6 +161,10 @@ class FreezeThawConfig(FromTable):
                 "or leave dilation out")
         if self.voids_per_grain < 0:
             bad("voids_per_grain", "must be >= 0 (0 = off: void_merge sets the merging)")
+        if self.freeze_front not in FREEZE_FRONTS:
+            bad("freeze_front", f"is {self.freeze_front!r}; expected one of " + ", ".join(map(repr, FREEZE_FRONTS)))
+        if not 0.0 < self.front_width <= 1.0:
+            bad("front_width", f"is {self.front_width}; expected a share of the ramp in (0, 1]")
         if self.voids_per_grain > 0 and self.void_merge > 0:
             bad("voids_per_grain", f"= {self.voids_per_grain:g} and void_merge = {self.void_merge:g} are both "
                 "set; the target count sets the merge distance: leave void_merge out")
@@ -168,12 +174,13 @@ class FreezeThawConfig(FromTable):
 
 
 VOID_GROWTH = ("dilation", "water", "pore")
+FREEZE_FRONTS = ("none", "wall", "bottom", "top")
 _DEFAULT_DILATION = FreezeThawConfig.dilation  # what a resolved scene.toml writes when void_growth sets F
 DRAG_LAWS = ("mass", "uniform")
 # keys added after runs were made: a resumed run's scene.toml that lacks them
 # holds their defaults (see _same_but_cycles)
 _NEW_KEYS = ("water_expansion", "void_growth", "void_void_contact", "voids_per_grain", "drag_law",
-             "void_weight_own", "pile_resettle")
+             "void_weight_own", "pile_resettle", "freeze_front", "front_width")
 
 
 def void_phase_drag(cfg, mass, m_grain):
@@ -192,6 +199,41 @@ def void_phase_drag(cfg, mass, m_grain):
     if cfg.drag_law == "mass":
         return np.full(len(mass), c)
     return np.column_stack([c * m_grain / np.asarray(mass, np.float64), np.zeros(len(mass))])
+
+
+# ----------------------------------------------------------------- freezing front
+def front_coordinate(front, centres, tube_radius, H):
+    """Where each void lies along a freezing front's path, u in [0, 1]: 0 where
+    the front starts, 1 where it ends.
+
+    ``"wall"``: u = 1 - rho / R (rho the void centre's distance from the tube
+    axis): the heat leaves through the tube wall, the ice forms there first
+    and grows inward. ``"bottom"``: u = z / H. ``"top"``: u = 1 - z / H
+    (H: the pile top). Clipped to [0, 1].
+    """
+    c = np.asarray(centres, np.float64)
+    if front == "wall":
+        u = 1.0 - np.hypot(c[:, 0], c[:, 1]) / tube_radius
+    elif front == "bottom":
+        u = c[:, 2] / H
+    elif front == "top":
+        u = 1.0 - c[:, 2] / H
+    else:
+        raise ValueError(f"front_coordinate: no front {front!r}")
+    return np.clip(u, 0.0, 1.0)
+
+
+def front_progress(u, s, width):
+    """Each void's own progress through a ramp whose overall progress is s in
+    [0, 1], for a front that crosses u = 0 -> 1 at constant speed:
+    p = clip((s - (1 - width) u) / width, 0, 1).
+
+    The void at u starts at s = (1 - width) u and ends ``width`` later, so
+    every void starts at its insertion size (p = 0 at s = 0) and ends at the
+    full ramp (p = 1 at s = 1): the front changes when each void grows, not by
+    how much. ``width = 1`` is no front (p = s for every void).
+    """
+    return np.clip((s - (1.0 - width) * np.asarray(u, np.float64)) / width, 0.0, 1.0)
 
 
 # ----------------------------------------------------------------- ice accounting
@@ -449,10 +491,14 @@ def run_cycle(state, scene, cfg, *, threads=None):
     grain_r = st.radius.copy()
     t_voids = _time.perf_counter() - t0
 
+    # a freezing front: each void's growth follows the front's passage (front_progress)
+    u_front = (front_coordinate(cfg.freeze_front, vd.centres, R, H0) if cfg.freeze_front != "none" else None)
+
     def set_factor(f):
         eng.set_radii(np.concatenate([grain_r, r0 * f]))
         if cfg.link_rest == "grow" and len(rest0):
-            eng.bonds_r0[:] = rest0 * f
+            # per-void factors (a front): a link's rest length grows with the mean of its two voids'
+            eng.bonds_r0[:] = rest0 * (f if np.ndim(f) == 0 else 0.5 * (f[vd.links[:, 0]] + f[vd.links[:, 1]]))
 
     chunk = _steps(cfg.ramp_chunk, fv, least=1)
     n_freeze, n_hold, n_thaw = (_steps(cfg.freeze_steps, fv, 1), _steps(cfg.hold_steps, fv),
@@ -464,7 +510,10 @@ def run_cycle(state, scene, cfg, *, threads=None):
         done = 0
         for c in range(nch):
             k = min(chunk, nsteps - done)
-            set_factor(f_from + (f_to - f_from) * (c + 1) / nch)
+            if u_front is None:
+                set_factor(f_from + (f_to - f_from) * (c + 1) / nch)
+            else:
+                set_factor(f_from + (f_to - f_from) * front_progress(u_front, (c + 1) / nch, cfg.front_width))
             eng.run(k)
             done += k
 

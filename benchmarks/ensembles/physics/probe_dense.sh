@@ -11,6 +11,9 @@
 #   mur0.1   rolling resistance 0.1 (the study's largest)
 #   d1.06    void_growth = "dilation" at 1.06 (radii; +19 % void volume), with the shipped gap
 #   d1.10    void_growth = "dilation" at 1.10 (+33 %, the paper scenes' ice until 2026-12-24), with the gap
+#   wall     freeze_front = "wall": the shipped ice grown behind a front from the tube wall inward (the heat
+#            leaves through the wall; only a few per cent of the water freezes at the supercooled nucleation)
+#   top      freeze_front = "top": a front from the pile top down
 #
 #   RUNS=/path/to/runs [ONLY="pore slow"] [WORKERS=1] nohup nice -n 5 bash benchmarks/ensembles/physics/probe_dense.sh &
 #
@@ -25,7 +28,7 @@ SOURCE=${SOURCE:-$RUNS/ens_paper}
 WORKERS=${WORKERS:-1}
 CYCLES=${CYCLES:-6}
 N=${N:-3}
-for s in ${ONLY:-pore slow vv43 mur0.1 d1.06 d1.10}; do
+for s in ${ONLY:-pore slow vv43 mur0.1 d1.06 d1.10 wall top}; do
   case $s in
     pore) set_=(--set 'freeze_thaw.void_growth="pore"') ;;
     slow) set_=(--set freeze_thaw.freeze_steps=40000 --set freeze_thaw.hold_steps=8000) ;;
@@ -33,6 +36,8 @@ for s in ${ONLY:-pore slow vv43 mur0.1 d1.06 d1.10}; do
     mur0.1) set_=(--set contact.rolling_friction=0.1) ;;
     d1.06) set_=(--set 'freeze_thaw.void_growth="dilation"' --set freeze_thaw.dilation=1.06) ;;
     d1.10) set_=(--set 'freeze_thaw.void_growth="dilation"' --set freeze_thaw.dilation=1.10) ;;
+    wall) set_=(--set 'freeze_thaw.freeze_front="wall"') ;;
+    top) set_=(--set 'freeze_thaw.freeze_front="top"') ;;
     *) echo "unknown probe $s" >&2; exit 2 ;;
   esac
   NUMBA_NUM_THREADS=1 python -m ftlab ensemble scenes/paper_dense.toml \
