@@ -163,3 +163,23 @@ def test_paired_ensembles_script_pairs_by_pile(study, tmp_path):
     res = subprocess.run([sys.executable, script, "--reference", f"base={ens[0][1]}", "--arm", f"a={other}"],
                          capture_output=True, text=True)
     assert res.returncode == 2 and "r004" in res.stderr and "not the same piles" in res.stderr
+
+
+def test_probe_figure_script_pairs_by_pile(study, tmp_path):
+    # benchmarks/ensembles/physics/probe_figure.py: the dense start of v0.05 against v0.0, paired by pile;
+    # constructed difference at cycle K: SLOPE x 0.05 x (1 - B^K) = -0.005 (see the test above)
+    ens, *_ = study
+    script = str(REPO / "benchmarks/ensembles/physics/probe_figure.py")
+    res = subprocess.run([sys.executable, script, "--reference", f"ref={ens[0][1]}", "--probe", f"a={ens[1][1]}",
+                          "--start", "dense", "--out", str(tmp_path / "f")], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-2000:]
+    import pandas as pd
+
+    p = pd.read_csv(tmp_path / "f" / "probes.csv")
+    want = SLOPE * 0.05 * (1 - B**K)
+    last = p[p["cycle"] == K].iloc[0]
+    assert last["n"] == R and last["diff_lo"] < want < last["diff_hi"] < 0
+    assert p[p["cycle"] == 0]["diff_mean"].iloc[0] == 0.0          # the same piles
+    t = pd.read_csv(tmp_path / "f" / "probes_last.csv")
+    # the constructed files' rise 0.4 mm on a 0.8 mm bound at every cycle
+    assert (t["rise_over_bound"] == 0.5).all() and (tmp_path / "f" / "probes.png").stat().st_size > 10_000
