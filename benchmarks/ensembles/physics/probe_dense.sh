@@ -14,6 +14,9 @@
 #   wall     freeze_front = "wall": the shipped ice grown behind a front from the tube wall inward (the heat
 #            leaves through the wall; only a few per cent of the water freezes at the supercooled nucleation)
 #   top      freeze_front = "top": a front from the pile top down
+#   buoy     the water, buoyancy only (no drag): which part of the water loosens the dense start (the wet
+#            mu_r 0 ensemble's r000 loses 0.0034 in 20 cycles where the dry one holds); CYCLES=12 for these
+#   drag     the water's drag only (Schiller-Naumann with the hindered factor), no buoyancy
 #
 #   RUNS=/path/to/runs [ONLY="pore slow"] [WORKERS=1] nohup nice -n 5 bash benchmarks/ensembles/physics/probe_dense.sh &
 #
@@ -38,6 +41,8 @@ for s in ${ONLY:-pore slow vv43 mur0.1 d1.06 d1.10 wall top}; do
     d1.10) set_=(--set 'freeze_thaw.void_growth="dilation"' --set freeze_thaw.dilation=1.10) ;;
     wall) set_=(--set 'freeze_thaw.freeze_front="wall"') ;;
     top) set_=(--set 'freeze_thaw.freeze_front="top"') ;;
+    buoy) set_=(--set water.buoyancy=true) ;;
+    drag) set_=(--set 'water.drag="schiller_naumann"' --set water.hindered=true) ;;
     *) echo "unknown probe $s" >&2; exit 2 ;;
   esac
   NUMBA_NUM_THREADS=1 python -m ftlab ensemble scenes/paper_dense.toml \
