@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_cycle.py --scene scenes/paper_loose.toml \\
+    python benchmarks/bench_cycle.py --scene benchmarks/scenes_dry/paper_loose.toml \\
         --pile RUN/snapshots/cycle_000.npz [--threads 1 2] [--repeats 1] \\
         [--set void_dt_factor=2 ...] [--peer] [--peer-venv /work/lmpvenv] [--json out.json]
 
@@ -270,7 +270,9 @@ def table(res) -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--scene", default="scenes/paper_loose.toml")
+    # the dry paper scene (shipped until the seventh session of 2026-12-24): the peer has no water, and every
+    # recorded side-by-side ran it; the shipped scene settles in water (+13 % per cycle, docs/freeze_thaw.md)
+    ap.add_argument("--scene", default="benchmarks/scenes_dry/paper_loose.toml")
     ap.add_argument("--pile", default=None, help="settled pile snapshot (.npz) of the scene")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--repeats", type=int, default=1)

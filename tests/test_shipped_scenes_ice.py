@@ -68,7 +68,29 @@ def test_the_kept_gap1_scenes_are_the_shipped_ones_but_for_the_gap_and_the_step(
         # and for the time step the shipped scenes took after (docs/speed_accuracy.md, t_c/12.5)
         assert "void_dt_factor" not in kept["freeze_thaw"] and "settle_dt_factor" not in kept["freeze_thaw"]
         assert shipped["freeze_thaw"].pop("void_dt_factor") == shipped["freeze_thaw"].pop("settle_dt_factor") == 4
+        # and for the water the shipped scenes took in the seventh session (dry until then)
+        assert "water" not in kept and shipped.pop("water") == WET
         assert kept == shipped, path.name
+
+
+WET = {"buoyancy": True, "drag": "schiller_naumann", "hindered": True}   # run_study.sh's wet settings
+
+
+def test_the_shipped_paper_scenes_settle_in_water_and_the_kept_dry_ones_are_them_dry():
+    # since the seventh session of 2026-12-24 the paper scenes and the experiment's tube settle in water; the dry
+    # scenes shipped until then are kept in benchmarks/scenes_dry/ so that the dry ensembles and probes resume
+    # (an ensemble compares a scene's content): the same scene but for the [water] table
+    kept = sorted((REPO / "benchmarks" / "scenes_dry").glob("*.toml"))
+    assert [p.stem for p in kept] == ["experiment_tube", "paper_brlp", "paper_dense", "paper_loose"]
+    for path in kept:
+        dry = tomllib.loads(path.read_text())
+        shipped = tomllib.loads((REPO / "scenes" / path.name).read_text())
+        assert "water" not in dry and shipped.pop("water") == WET, path.name
+        assert dry == shipped, path.name
+        sc = load_scene(REPO / "scenes" / path.name)
+        assert sc.water.on and not sc.water.pour     # the pour stays dry: the start piles are unchanged
+    for name in ("quick_loose", "quick_dense"):      # the quick scenes stay dry (the demo's, and their tests')
+        assert "water" not in tomllib.loads((REPO / "scenes" / f"{name}.toml").read_text())
 
 
 def test_the_kept_1p10_scenes_are_what_they_say():

@@ -21,10 +21,10 @@ run() { local scene=$1 name=$2 pile=$3; shift 3
 for st in loose dense; do
   p=$E/paper_$st/r000/out/snapshots/cycle_000.npz
   run benchmarks/scenes_gap1/paper_$st.toml paper_${st}_g1 "$p" --set freeze_thaw.cycles=1 --set freeze_thaw.write_frozen=true
-  run scenes/paper_$st.toml paper_${st}_g099 "$p" --set freeze_thaw.cycles=3
+  run benchmarks/scenes_dry/paper_$st.toml paper_${st}_g099 "$p" --set freeze_thaw.cycles=3
 done
 T=$RUNS/experiment_tube/pile/pile.npz
-run scenes/experiment_tube.toml tube_g099 "$T" --set freeze_thaw.cycles=1 --set freeze_thaw.write_frozen=true
+run benchmarks/scenes_dry/experiment_tube.toml tube_g099 "$T" --set freeze_thaw.cycles=1 --set freeze_thaw.write_frozen=true
 # the tube at g = 1 is the tube's own run (its cycle 1; the scene as shipped until the fifth session, no gap)
 python benchmarks/ice/collect_cycles.py $OUT/paper_* $OUT/tube_* $RUNS/experiment_tube > benchmarks/ice/heave_push.csv
 python benchmarks/ice/heave_diag.py $OUT/paper_*_g1 $OUT/tube_g099 > benchmarks/ice/heave_push_diag.md

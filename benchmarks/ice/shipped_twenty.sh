@@ -4,12 +4,14 @@
 # trajectory, not an interval).  The folders are water_probes.sh's / water_probes_dense.sh's "murr0" runs
 # (the same resolved scene: the old file with --set contact.rolling_friction=0.0 and void_growth "water"),
 # continued from their 6 cycles with --resume.  Rows: shipped_twenty.csv beside this file.
+# Since the seventh session of 2026-12-24 this runs the dry scenes of that time (benchmarks/scenes_dry/, the same
+# runs); the shipped ones settle in water.
 #   RUNS=/path/to/runs [CYCLES=10] bash benchmarks/ice/shipped_twenty.sh
 set -e
 : "${RUNS:?set RUNS to the folder holding ens_paper}"
 P=$RUNS/ens_paper/runs
 for st in loose dense; do
-  NUMBA_NUM_THREADS=1 nice -n 5 python -m ftlab sim run scenes/paper_$st.toml \
+  NUMBA_NUM_THREADS=1 nice -n 5 python -m ftlab sim run benchmarks/scenes_dry/paper_$st.toml \
     --out "$RUNS/ice_paper/${st}_water_murr0" --quiet --resume \
     --set "freeze_thaw.pile=\"$P/paper_$st/r000/out/pile/pile.npz\"" --set freeze_thaw.cycles=${CYCLES:-20}
 done

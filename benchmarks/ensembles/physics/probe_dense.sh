@@ -3,7 +3,8 @@
 # dense start loosens, in the paper scene or the experiment's tube, where the experiment's dense start loses
 # 0.021 and the paper's simulation 0.005. Which physics could loosen it, and does it stay under the heave bound?
 # A probe, not the study: the dense start only, the first 3 piles of the 1.10 ensemble (--piles-from, the
-# study's piles), 6 cycles, one key changed at a time from the shipped paper_dense.toml:
+# study's piles), 6 cycles, one key changed at a time from the dry paper_dense.toml shipped until the seventh session of 2026-12-24
+# (benchmarks/scenes_dry/; the shipped one is wet since):
 #
 #   pore     void_growth = "pore": the voids carry the expansion of all the pore water (the bound's volume)
 #   slow     a 4x slower freeze ramp and hold (7.4 ms -> 29.6 ms; the pile's fall time is ~67 ms)
@@ -45,7 +46,7 @@ for s in ${ONLY:-pore slow vv43 mur0.1 d1.06 d1.10 wall top}; do
     drag) set_=(--set 'water.drag="schiller_naumann"' --set water.hindered=true) ;;
     *) echo "unknown probe $s" >&2; exit 2 ;;
   esac
-  NUMBA_NUM_THREADS=1 python -m ftlab ensemble scenes/paper_dense.toml \
+  NUMBA_NUM_THREADS=1 python -m ftlab ensemble benchmarks/scenes_dry/paper_dense.toml \
     --realisations "$N" --cycles "$CYCLES" "${set_[@]}" \
     --piles-from "$SOURCE" --out "$RUNS/probe16_$s" --workers "$WORKERS" --resume --quiet
 done

@@ -30,8 +30,10 @@ ORDER="mur0_dry mur0_wet mur0.05_dry mur0.1_dry mur0.02_dry mur0.05_wet mur0.1_w
 WET=(--set water.buoyancy=true --set 'water.drag="schiller_naumann"' --set water.hindered=true)
 for s in ${ONLY:-$ORDER}; do
   mur=${s#mur}; mur=${mur%_*}; [[ $mur == *.* ]] || mur=$mur.0
-  extra=(); [[ $s == *_wet ]] && extra=("${WET[@]}")
-  NUMBA_NUM_THREADS=1 python -m ftlab ensemble scenes/paper_loose.toml scenes/paper_dense.toml \
+  # the dry settings from the dry scenes shipped until the seventh session (benchmarks/scenes_dry/), the wet ones from
+  # the shipped scenes, wet since then (the same [water] switches as WET: the same ensembles either way)
+  extra=(); SC=benchmarks/scenes_dry; [[ $s == *_wet ]] && { extra=("${WET[@]}"); SC=scenes; }
+  NUMBA_NUM_THREADS=1 python -m ftlab ensemble "$SC/paper_loose.toml" "$SC/paper_dense.toml" \
     --realisations 10 --cycles "$CYCLES" --set contact.rolling_friction=$mur "${extra[@]}" "${EXTRA_ARGS[@]}" \
     --piles-from "$SOURCE" --out "$RUNS/$PREFIX$s" --workers "$WORKERS" --resume --quiet
 done
