@@ -42,29 +42,32 @@ def main() -> int:
 
     ref_lab, ref_dir = a.reference
     rows, last = [], []
-    try:
-        for lab, d in a.probe:
+    for lab, d in a.probe:
+        try:
             t, k = collect([(ref_lab, ref_dir, None), (lab, d, None)], a.cycles, starts=[a.start])
-            piv = {s: g.pivot(index="realisation", columns="cycle", values="eta_bulk").sort_index()
-                   for s, g in t.groupby("setting")}
-            pdiff = S.paired_difference(piv[ref_lab].to_numpy(), piv[lab].to_numpy())
-            n = len(piv[lab])
-            for c in range(k + 1):
-                rows.append({"probe": lab, "cycle": c, "n": n, "diff_mean": float(pdiff["mean"][c]),
-                             "diff_lo": float(pdiff["lo"][c]), "diff_hi": float(pdiff["hi"][c])})
-            for s in (ref_lab, lab):
-                g = t[(t["setting"] == s) & (t["cycle"] > 0)]
-                ratio = float(np.median(g["rise_mm"] / g["rise_bound_mm"]))
-                e = piv[s].to_numpy()
-                last.append({"probe": lab, "setting": s, "n": n, "cycles": k, "eta0": float(e[:, 0].mean()),
-                             "eta_last": float(e[:, -1].mean()), "loss": float((e[:, 0] - e[:, -1]).mean()),
-                             "loss_sd": float((e[:, 0] - e[:, -1]).std(ddof=1)) if n > 1 else np.nan,
-                             "rise_over_bound": ratio,
-                             "diff_last": rows[-1]["diff_mean"] if s == lab else 0.0,
-                             "diff_lo": rows[-1]["diff_lo"] if s == lab else np.nan,
-                             "diff_hi": rows[-1]["diff_hi"] if s == lab else np.nan})
-    except FtlabError as exc:
-        print(f"probe_figure: {exc}", file=sys.stderr)
+        except FtlabError as exc:   # a probe that has not reached the cycles on 2 piles yet: left out, named
+            print(f"probe_figure: probe '{lab}' left out: {exc}", file=sys.stderr)
+            continue
+        piv = {s: g.pivot(index="realisation", columns="cycle", values="eta_bulk").sort_index()
+               for s, g in t.groupby("setting")}
+        pdiff = S.paired_difference(piv[ref_lab].to_numpy(), piv[lab].to_numpy())
+        n = len(piv[lab])
+        for c in range(k + 1):
+            rows.append({"probe": lab, "cycle": c, "n": n, "diff_mean": float(pdiff["mean"][c]),
+                         "diff_lo": float(pdiff["lo"][c]), "diff_hi": float(pdiff["hi"][c])})
+        for s in (ref_lab, lab):
+            g = t[(t["setting"] == s) & (t["cycle"] > 0)]
+            ratio = float(np.median(g["rise_mm"] / g["rise_bound_mm"]))
+            e = piv[s].to_numpy()
+            last.append({"probe": lab, "setting": s, "n": n, "cycles": k, "eta0": float(e[:, 0].mean()),
+                         "eta_last": float(e[:, -1].mean()), "loss": float((e[:, 0] - e[:, -1]).mean()),
+                         "loss_sd": float((e[:, 0] - e[:, -1]).std(ddof=1)) if n > 1 else np.nan,
+                         "rise_over_bound": ratio,
+                         "diff_last": rows[-1]["diff_mean"] if s == lab else 0.0,
+                         "diff_lo": rows[-1]["diff_lo"] if s == lab else np.nan,
+                         "diff_hi": rows[-1]["diff_hi"] if s == lab else np.nan})
+    if not rows:
+        print("probe_figure: no probe has 2 piles at the cycles asked for", file=sys.stderr)
         return 2
     a.out.mkdir(parents=True, exist_ok=True)
     pr = pd.DataFrame(rows)
