@@ -18,6 +18,8 @@
 # Cost on the AMD EPYC of 2026-12-24: 48-55 CPU s per dry realisation-cycle at mu_r 0 (medians of the first runs),
 # ~1.5x that wet (the quick scene's +53 %, docs/freeze_thaw.md "Water"): ~6 CPU h per dry setting, ~9 wet.
 # Since the fifth session the shipped paper scenes run at t_c/12.5: 0.32 of that, ~2 CPU h per dry setting.
+# Since the seventh session of 2026-12-24 the shipped paper scenes are wet (the mu_r 0 wet setting's [water]): the dry
+# settings run benchmarks/scenes_dry/ (the scenes shipped until then), so every ensemble of the study resumes as it began.
 set -e
 cd "$(dirname "$0")/../../.."
 RUNS=${RUNS:?set RUNS to the folder of long runs}
