@@ -28,7 +28,8 @@ WORKERS=${WORKERS:-2}
 CYCLES=${CYCLES:-20}
 PREFIX=${PREFIX:-ens16_g099_}
 read -r -a EXTRA_ARGS <<< "${EXTRA:-}"
-ORDER="mur0_dry mur0_wet mur0.05_dry mur0.1_dry mur0.02_dry mur0.05_wet mur0.1_wet mur0.02_wet"
+# the wet mu_r scan first since the seventh session of 2026-12-24 (the shipped scenes are wet), then the dry one
+ORDER="mur0_dry mur0_wet mur0.05_wet mur0.1_wet mur0.02_wet mur0.05_dry mur0.1_dry mur0.02_dry"
 WET=(--set water.buoyancy=true --set 'water.drag="schiller_naumann"' --set water.hindered=true)
 for s in ${ONLY:-$ORDER}; do
   mur=${s#mur}; mur=${mur%_*}; [[ $mur == *.* ]] || mur=$mur.0
