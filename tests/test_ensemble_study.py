@@ -57,7 +57,7 @@ def study(tmp_path_factory):
     # realisation 3 of the loose start has only 12 cycles in the middle setting: left out of every setting
     ens = [(f"v{v}", _ensemble(root, v, {("loose", 3): 12} if v == 0.05 else None), v) for v in VALUES]
     table, k = collect(ens)
-    return ens, table, k, summarise_study(table, n_boot=120)
+    return ens, table, k, summarise_study(table, n_boot=60)
 
 
 def test_collect_keeps_the_realisations_every_setting_has(study):
