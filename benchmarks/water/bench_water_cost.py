@@ -44,8 +44,8 @@ def main():
     sc = load_scene(a.scene)
     cfg = FreezeThawConfig.from_table(sc.freeze_thaw, a.scene)
     pile, _ = load_snapshot(a.pile)
-    scenes = {"dry": sc, "wet": replace(sc, water=WET)}
-    one(sc, cfg, pile)   # warm-up: numba compiles / loads its cache
+    scenes = {"dry": replace(sc, water=None), "wet": replace(sc, water=WET)}   # whatever [water] the scene has
+    one(scenes["dry"], cfg, pile)   # warm-up: numba compiles / loads its cache
     rows = []
     for r in range(a.repeats):
         for name, s in scenes.items():
