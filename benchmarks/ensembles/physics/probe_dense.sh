@@ -17,7 +17,8 @@
 #   top      freeze_front = "top": a front from the pile top down
 #   buoy     the water, buoyancy only (no drag): which part of the water loosens the dense start (the wet
 #            mu_r 0 ensemble's r000 loses 0.0034 in 20 cycles where the dry one holds); CYCLES=12 for these
-#   drag     the water's drag only (Schiller-Naumann with the hindered factor), no buoyancy
+#   drag     the water's drag only (Schiller-Naumann with the hindered factor), no buoyancy: a decomposition,
+#            not a physical state (the hindered factor is the one that makes buoyant grains settle at RZ's speed)
 #
 #   RUNS=/path/to/runs [ONLY="pore slow"] [WORKERS=1] nohup nice -n 5 bash benchmarks/ensembles/physics/probe_dense.sh &
 #
