@@ -90,9 +90,11 @@ def main() -> int:
     import matplotlib.pyplot as plt
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
+    colour = {ref_lab: "k"}
     for lab, g in pr.groupby("probe", sort=False):
-        ax.plot(g["cycle"], g["diff_mean"], marker="o", ms=3, label=f"{lab} (n={g['n'].iloc[0]})")
-        ax.fill_between(g["cycle"], g["diff_lo"], g["diff_hi"], alpha=0.15)
+        line, = ax.plot(g["cycle"], g["diff_mean"], marker="o", ms=3, label=f"{lab} (n={g['n'].iloc[0]})")
+        colour[lab] = line.get_color()     # the same colour for the probe in both panels
+        ax.fill_between(g["cycle"], g["diff_lo"], g["diff_hi"], alpha=0.15, color=colour[lab])
     ax.axhline(0, color="k", lw=0.8)
     ax.set_xlabel("cycle")
     ax.set_ylabel(f"η_bulk − η_bulk[{ref_lab}], same pile")
@@ -103,7 +105,8 @@ def main() -> int:
         if r["setting"] == ref_lab and ref_lab in seen:
             continue
         seen.add(r["setting"])
-        bx.errorbar(r["rise_over_bound"], r["loss"], yerr=r["loss_sd"], fmt="o", capsize=3)
+        bx.errorbar(r["rise_over_bound"], r["loss"], yerr=r["loss_sd"], fmt="o", capsize=3,
+                    color=colour[r["setting"]])
         bx.annotate(r["setting"], (r["rise_over_bound"], r["loss"]), fontsize=8, xytext=(4, 4),
                     textcoords="offset points")
     # the paper's simulated dense start (DESIGN.md: delta eta -0.005, tau 5.0) after as many cycles
