@@ -102,6 +102,39 @@ def test_levels_heave_and_common_test(study):
     assert "dη∞/d(value)" in markdown(s)
 
 
+def test_a_setting_read_from_its_committed_tables_is_the_same_as_from_its_runs(study, tmp_path):
+    # the run folders of a finished setting need not survive: its realisations.csv (what an ensemble
+    # commits) stands in for them, realisation by realisation, and pairs with run folders as they would
+    from ftlab.ensemble import folder as F
+    from ftlab.ensemble.tables import realisation_table
+
+    ens, table, k, _ = study
+    lab, folder, value = ens[1]      # the middle setting, where loose r003 stops at 12 cycles
+    rows = []
+    for start in STARTS:
+        for i in range(R):
+            rd = F.run_dir(folder, start, i)
+            rows.append((start, i, 1000 + 10 * list(STARTS).index(start) + i, rd, F.cycles_done(rd)))
+    tables = tmp_path / "tables"
+    tables.mkdir()
+    realisation_table(rows).to_csv(tables / "realisations.csv", index=False)
+    mixed = [ens[0], (lab, tables, value), ens[2]]
+    t2, k2 = collect(mixed)
+    assert k2 == k
+    cols = ["scene", "start", "setting", "realisation", "seed", "cycle", "eta_bulk", "rise_mm", "cpu_s"]
+    a = table[cols].sort_values(["scene", "realisation", "cycle"]).reset_index(drop=True)
+    b = t2[cols].sort_values(["scene", "realisation", "cycle"]).reset_index(drop=True)
+    assert a.equals(b)
+    # the same answer: the constructed slope's estimate to the last digit
+    s1, s2 = summarise_study(table, n_boot=60), summarise_study(t2, n_boot=60)
+    assert s2["slope"]["loose"]["eta_inf_mehta"]["value"] == s1["slope"]["loose"]["eta_inf_mehta"]["value"]
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "realisations.csv").write_text("scene,cycle\nx,0\n")
+    with pytest.raises(InputError, match="no column"):
+        collect([ens[0], ("bad", bad, 0.2)])
+
+
 def test_refusals(study, tmp_path):
     ens, *_ = study
     with pytest.raises(InputError, match="given twice"):

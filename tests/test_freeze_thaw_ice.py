@@ -329,6 +329,10 @@ def test_front_coordinate_by_hand():
     for w in (0.0, 1.5):
         with pytest.raises(InputError, match="front_width"):
             FT.FreezeThawConfig.from_table({"freeze_front": "wall", "front_width": w}, "s.toml")
+    # a width without a front would be ignored: refused by name (the default width is what a resolved scene writes)
+    with pytest.raises(InputError, match=r"'front_width' = 0.5 is set, but freeze_front = .none."):
+        FT.FreezeThawConfig.from_table({"front_width": 0.5}, "s.toml")
+    assert FT.FreezeThawConfig.from_table({"front_width": 0.25}, "s.toml").freeze_front == "none"
 
 
 def test_a_front_grows_the_same_ice_in_another_order(pile_dir):

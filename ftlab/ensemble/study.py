@@ -7,8 +7,9 @@ one started from the same piles, so realisation *i* of a start is the same
 packing in every setting and the settings are compared pile by pile.
 
 ``collect`` reads the run folders themselves (a running or stopped ensemble
-works too): the realisations of each start that reached ``cycles`` cycles in
-*every* setting, each cut at that cycle. ``summarise_study`` gives, per
+works too), or a folder of an ensemble's committed tables (its
+``realisations.csv``: the run folders need not survive): the realisations
+of each start that reached ``cycles`` cycles in *every* setting, each cut at that cycle. ``summarise_study`` gives, per
 (start, setting), η∞ two ways with intervals (``ftlab.ensemble.stats``),
 η at the first and last cycle, the heave against its bound and the cost; per
 setting, the test of one common η∞ across the starts; per start and pair of
@@ -33,8 +34,31 @@ from ftlab.ensemble.tables import (BOOT_SEED, _frame, common_tests, paired_table
 from ftlab.errors import FtlabError, InputError, NumericalError
 
 
+def _table_source(ens: Path):
+    """The ``realisations.csv`` a setting is read from when ``ens`` is a folder of committed
+    tables (``ftlab ensemble``'s own, or ``partial_tables.py``'s) instead of run folders; else None."""
+    p = ens / "realisations.csv"
+    return p if not (ens / "ensemble.toml").is_file() and p.is_file() else None
+
+
+def _read_source_table(p: Path) -> pd.DataFrame:
+    t = pd.read_csv(p)
+    missing = [k for k in ("scene", "realisation", "seed", "cycle", "eta_bulk") if k not in t.columns]
+    if missing:
+        raise InputError(f"{p}: no column(s) {', '.join(missing)}; not an ensemble's realisations.csv")
+    return t
+
+
 def _reached(ens: Path) -> tuple[dict, dict]:
-    """({(start, i): cycles done}, {(start, i): seed}) of an ensemble folder's realisations."""
+    """({(start, i): cycles done}, {(start, i): seed}) of an ensemble folder's realisations
+    (or of a folder of its tables: the cycles its ``realisations.csv`` holds)."""
+    src = _table_source(ens)
+    if src is not None:
+        t = _read_source_table(src)
+        g = t.groupby(["scene", "realisation"], sort=True)
+        done = {(n, int(i)): int(c) for (n, i), c in g["cycle"].max().items()}
+        seeds = {(n, int(i)): int(v) for (n, i), v in g["seed"].first().items()}
+        return done, seeds
     plan = F.read_plan(ens)
     done, seeds = {}, {}
     for s in plan.get("scenes", []):
@@ -73,8 +97,9 @@ def collect(settings, cycles: int | None = None, starts=None) -> tuple[pd.DataFr
     info = {}
     for lab, ens, _ in settings:
         ens = Path(ens)
-        if not (ens / "ensemble.toml").is_file():
-            raise InputError(f"{ens}: not an ensemble folder (no ensemble.toml); setting '{lab}'")
+        if not (ens / "ensemble.toml").is_file() and _table_source(ens) is None:
+            raise InputError(f"{ens}: not an ensemble folder (no ensemble.toml) nor one of its tables "
+                             f"(no realisations.csv); setting '{lab}'")
         info[lab] = _reached(ens)
     have = [set(n for n, _ in d) for d, _ in info.values()]
     common = sorted(set.intersection(*have))
@@ -96,11 +121,21 @@ def collect(settings, cycles: int | None = None, starts=None) -> tuple[pd.DataFr
         raise InputError("study: fewer than 2 realisations of some start have a cycle in every setting yet")
     frames = []
     for lab, ens, value in settings:
-        rows = []
-        for st in starts:
-            for i in shared(st, cycles):
-                rows.append((f"{st}@{lab}", i, info[lab][1][(st, i)], F.run_dir(ens, st, i), cycles))
-        t = realisation_table(rows)
+        src = _table_source(Path(ens))
+        if src is not None:
+            t = _read_source_table(src)
+            keep = pd.Series(False, index=t.index)
+            for st in starts:
+                keep |= (t["scene"] == st) & t["realisation"].isin(shared(st, cycles))
+            t = t[keep & (t["cycle"] <= cycles)].copy()
+            t["scene"] = t["scene"] + f"@{lab}"
+            t = t.sort_values(["scene", "realisation", "cycle"], kind="stable").reset_index(drop=True)
+        else:
+            rows = []
+            for st in starts:
+                for i in shared(st, cycles):
+                    rows.append((f"{st}@{lab}", i, info[lab][1][(st, i)], F.run_dir(ens, st, i), cycles))
+            t = realisation_table(rows)
         t.insert(1, "start", t["scene"].str.rsplit("@", n=1).str[0])
         t.insert(2, "setting", lab)
         t.insert(3, "value", np.nan if value is None else float(value))

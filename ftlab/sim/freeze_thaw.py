@@ -165,6 +165,11 @@ class FreezeThawConfig(FromTable):
             bad("freeze_front", f"is {self.freeze_front!r}; expected one of " + ", ".join(map(repr, FREEZE_FRONTS)))
         if not 0.0 < self.front_width <= 1.0:
             bad("front_width", f"is {self.front_width}; expected a share of the ramp in (0, 1]")
+        if self.freeze_front == "none" and self.front_width != _DEFAULT_FRONT_WIDTH:
+            # without a front every void grows over the whole ramp: a hand-set width would be ignored silently
+            bad("front_width", f"= {self.front_width:g} is set, but freeze_front = \"none\" grows every void "
+                "over the whole ramp and ignores it: set freeze_front (\"wall\", \"bottom\" or \"top\"), "
+                "or leave front_width out")
         if self.voids_per_grain > 0 and self.void_merge > 0:
             bad("voids_per_grain", f"= {self.voids_per_grain:g} and void_merge = {self.void_merge:g} are both "
                 "set; the target count sets the merge distance: leave void_merge out")
@@ -175,6 +180,7 @@ class FreezeThawConfig(FromTable):
 
 VOID_GROWTH = ("dilation", "water", "pore")
 FREEZE_FRONTS = ("none", "wall", "bottom", "top")
+_DEFAULT_FRONT_WIDTH = FreezeThawConfig.front_width  # likewise for front_width without a front
 _DEFAULT_DILATION = FreezeThawConfig.dilation  # what a resolved scene.toml writes when void_growth sets F
 DRAG_LAWS = ("mass", "uniform")
 # keys added after runs were made: a resumed run's scene.toml that lacks them

@@ -13,6 +13,11 @@
 # (benchmarks/scenes_gap1/, RUNS/ens16_mur0_dry), is kept as the study's measure of the push
 # (benchmarks/speed_accuracy/paired_dt4_water_ice.sh resumes it).
 #
+# SOURCE, when its folder is gone: its pours again, bit for bit, and only them (~0.4 CPU h for the 20 piles):
+#   NUMBA_NUM_THREADS=1 python benchmarks/ensembles/paper/repour.py --out $RUNS/ens_paper
+# At a stop, keep the finished realisations in the repository, and put them back before going on:
+#   python benchmarks/ensembles/archive.py save $RUNS/${PREFIX}SETTING benchmarks/ensembles/physics/runs/SETTING
+#   python benchmarks/ensembles/archive.py restore benchmarks/ensembles/physics/runs/SETTING $RUNS/${PREFIX}SETTING
 # Rerun the same command to go on after any interruption (--resume). Collate what is there with
 #   python benchmarks/ensembles/physics/collate.py --ensemble mur0_dry=$RUNS/ens16_mur0_dry:0 ... --out DEST
 # Cost on the AMD EPYC of 2026-12-24: 48-55 CPU s per dry realisation-cycle at mu_r 0 (medians of the first runs),
@@ -28,8 +33,9 @@ WORKERS=${WORKERS:-2}
 CYCLES=${CYCLES:-20}
 PREFIX=${PREFIX:-ens16_g099_}
 read -r -a EXTRA_ARGS <<< "${EXTRA:-}"
-# the wet mu_r scan first since the seventh session of 2026-12-24 (the shipped scenes are wet), then the dry one
-ORDER="mur0_dry mur0_wet mur0.05_wet mur0.1_wet mur0.02_wet mur0.05_dry mur0.1_dry mur0.02_dry"
+# the wet mu_r scan first since the seventh session of 2026-12-24 (the shipped scenes are wet), then the dry one;
+# since the eighth, mu_r 0.1 before 0.05 (the ends of the scan first: the slope), then 0.05 and 0.02 for its shape
+ORDER="mur0_dry mur0_wet mur0.1_wet mur0.05_wet mur0.02_wet mur0.1_dry mur0.05_dry mur0.02_dry"
 WET=(--set water.buoyancy=true --set 'water.drag="schiller_naumann"' --set water.hindered=true)
 for s in ${ONLY:-$ORDER}; do
   mur=${s#mur}; mur=${mur%_*}; [[ $mur == *.* ]] || mur=$mur.0
