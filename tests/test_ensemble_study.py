@@ -162,6 +162,8 @@ def test_collate_script_writes_its_tables(study, tmp_path):
     # a NaN (the off-line setting's value; a flat start's eta_inf) comes out as null
     assert [r["value"] for r in s["rows"] if r["setting"] == "off_line"] == [None, None]
     assert set(s["slope"]) == set(STARTS) and (tmp_path / "o" / "study.csv").stat().st_size > 200
+    png = (tmp_path / "o" / "study.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
 
 
 def test_paired_ensembles_script_pairs_by_pile(study, tmp_path):

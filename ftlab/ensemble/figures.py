@@ -4,6 +4,8 @@
   cycle with its 95 % interval as a band, and every realisation as a thin line.
 - :func:`plot_map`: per scene, the pairs (η_n, η_{n+1}), the fitted linear map
   F(η) against the diagonal, and its fixed point η* with its interval.
+- :func:`plot_study`: a study over settings, one panel per start (every setting's
+  mean and band) and η∞ against the knob's value.
 - :func:`plot_increment`: the same pairs as the one-cycle change
   η_{n+1} − η_n against η_n, where the map's line crosses zero at η*: the
   departures from the diagonal, too small to see on the map, read directly.
@@ -107,6 +109,92 @@ def plot_increment(real: pd.DataFrame, summary: dict, col: str = "eta_bulk", ax=
     if ax.get_legend_handles_labels()[0]:  # no map fitted (too few pairs): no legend
         ax.legend(fontsize="x-small")
     return ax
+
+
+def plot_study(table: pd.DataFrame, summary: dict, col: str = "eta_bulk"):
+    """A study over settings (``ftlab.ensemble.study``) in one figure: one panel per start with every
+    setting's mean of `col` against the cycle and its 95 % band (over the realisations every setting
+    has), and a last panel of η∞ (Mehta of the mean, and the map's fixed point, with their intervals)
+    against the knob's value for the settings that have one (the others at the right, by label).
+    Returns the Figure."""
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
+
+    from ftlab.ensemble import stats as S
+
+    starts = list(dict.fromkeys(table["start"]))
+    settings = list(dict.fromkeys(table["setting"]))
+    colours = {lab: f"C{k % 10}" for k, lab in enumerate(settings)}
+    fig, axes = plt.subplots(1, len(starts) + 1, figsize=(4.6 * (len(starts) + 1), 4.2))
+    for ax, st in zip(axes, starts):
+        for lab in settings:
+            t = table[(table["start"] == st) & (table["setting"] == lab)]
+            if not len(t):
+                continue
+            m = t.pivot_table(index="realisation", columns="cycle", values=col).sort_index(axis=1)
+            e = m.to_numpy(float)
+            cyc = m.columns.to_numpy()
+            if len(e) >= 2:
+                c = S.cycle_stats(e)
+                ax.fill_between(cyc, c["lo"], c["hi"], color=colours[lab], alpha=0.2, lw=0)
+            ax.plot(cyc, e.mean(0), color=colours[lab], lw=1.8, label=f"{lab} ({len(e)})")
+        ax.set_title(st, fontsize="medium")
+        ax.set_xlabel("cycle n")
+        ax.set_ylabel(f"{col.replace('_', ' ')} (mean, 95 % band)")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.legend(fontsize="x-small")
+    ax = axes[-1]
+    rows = summary.get("rows", [])
+    finite = sorted({float(r["value"]) for r in rows if r.get("value") is not None and np.isfinite(r["value"])})
+    span = (finite[-1] - finite[0]) if len(finite) >= 2 else 1.0
+    off_line = [lab for lab in settings
+                if not any(r["setting"] == lab and r.get("value") is not None and np.isfinite(r["value"])
+                           for r in rows)]
+    xpos = {lab: (finite[-1] if finite else 0.0) + span * 0.25 * (k + 1) for k, lab in enumerate(off_line)}
+    start_colours = ("k", "tab:red", "tab:purple", "tab:brown")  # not the settings' colours of the other panels
+    for j, st in enumerate(starts):
+        for est, mk, dx in (("eta_inf_mehta", "o", -0.012), ("eta_inf_map", "s", 0.012)):
+            xs, ys, lo, hi = [], [], [], []
+            for r in rows:
+                if r["start"] != st or not np.isfinite(r.get(est, np.nan)):
+                    continue
+                v = r.get("value")
+                x = float(v) if v is not None and np.isfinite(v) else xpos[r["setting"]]
+                xs.append(x + dx * span)
+                ys.append(r[est])
+                lo.append(r[est] - r[est + "_lo"])
+                hi.append(r[est + "_hi"] - r[est])
+            if xs:
+                ax.errorbar(xs, ys, yerr=[lo, hi], fmt=mk, color=start_colours[j % 4], ms=4, capsize=2, lw=1,
+                            mfc="none" if est == "eta_inf_map" else start_colours[j % 4],
+                            label=f"{st}: η∞ {'Mehta' if est == 'eta_inf_mehta' else 'map'}")
+    if off_line:
+        ticks = finite + [xpos[lab] for lab in off_line]
+        ax.set_xticks(ticks, [f"{v:g}" for v in finite] + off_line, fontsize="x-small")
+    ax.set_xlabel("setting value")
+    ax.set_ylabel("η∞ (95 % interval)")
+    ax.legend(fontsize="x-small")
+    fig.suptitle(f"{summary.get('cycles', '?')} cycles; the realisations every setting has", fontsize="medium")
+    fig.tight_layout()
+    return fig
+
+
+def write_study_figure(table: pd.DataFrame, summary: dict, out) -> Path:
+    """``OUT/study.png`` of :func:`plot_study`."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    fig = plot_study(table, summary)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    path = Path(out) / "study.png"
+    atomic_write_bytes(path, buf.getvalue())
+    return path
 
 
 def _save(fig, path: Path):

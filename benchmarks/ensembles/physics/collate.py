@@ -9,7 +9,8 @@ ensemble --piles-from``); VALUE is the knob's number for the slope
 dη∞/dVALUE (leave it out for settings off the line, e.g. wet). Uses the
 realisations of each start that reached K cycles in every setting
 (``ftlab.ensemble.study``). DEST gets study.csv (one row per start and
-setting), study.json and study.md.
+setting), study.json, study.md and study.png (each start's mean η(n) per setting
+with its band, and η∞ against the value).
 """
 import argparse
 import json
@@ -62,6 +63,9 @@ def main() -> int:
     pd.DataFrame(s["rows"]).to_csv(a.out / "study.csv", index=False)
     # strict JSON: what is not identifiable (a flat start's eta_inf, a setting with no knob value) is null
     (a.out / "study.json").write_text(json.dumps(_nulls(s), indent=1, default=float, allow_nan=False) + "\n")
+    from ftlab.ensemble.figures import write_study_figure
+
+    write_study_figure(table, s, a.out)
     md = markdown(s)
     (a.out / "study.md").write_text(md)
     print(md)
