@@ -38,13 +38,49 @@ def cpu_model() -> str:
 
 
 def host() -> dict:
-    """Host name, platform string, CPU model and CPU count of this machine."""
+    """Host name, platform string, CPU model and CPU count of this machine, and the CPU numba
+    compiles the kernels for (its round-off is part of what a trajectory is: see `numba_target`)."""
     return {
         "hostname": socket.gethostname(),
         "platform": platform.platform(),
         "cpu_model": cpu_model(),
         "cpu_count": os.cpu_count(),
+        "numba_target": numba_target(),
+        "numpy_simd": numpy_simd(),
     }
+
+
+def numpy_simd() -> dict:
+    """What numpy's run-time SIMD dispatch may use here: whether the CPU has AVX-512 and the
+    targets switched off by ``NPY_DISABLE_CPU_FEATURES``. numpy picks its loops (exp, power,
+    sums) by the CPU it runs on, and their last bits differ between AVX2 and AVX-512; a
+    freeze–thaw trajectory one round-off apart is another realisation (docs/reproduction.md,
+    "The same numbers on another machine")."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as f
+    except ImportError:  # pragma: no cover - numpy < 2
+        try:
+            from numpy.core._multiarray_umath import __cpu_features__ as f
+        except ImportError:
+            f = {}
+    return {"avx512f": bool(f.get("AVX512F", False)),
+            "disabled": os.environ.get("NPY_DISABLE_CPU_FEATURES") or None}
+
+
+def numba_target() -> dict:
+    """The CPU name numba compiles for (``NUMBA_CPU_NAME``, else LLVM's name of this host, e.g.
+    "znver3") and whether it was set by hand; the same code compiled for another CPU may round
+    differently where fast-math lets LLVM reorder sums, and one round-off apart a chaotic
+    trajectory is another realisation."""
+    try:
+        import llvmlite.binding as llvm
+        import numba
+
+        name = numba.config.CPU_NAME or llvm.get_host_cpu_name()
+        return {"cpu_name": name, "set": bool(numba.config.CPU_NAME),
+                "features": numba.config.CPU_FEATURES or None}
+    except Exception:  # pragma: no cover - numba is a dependency; never fail a run's record on it
+        return {"cpu_name": "unknown", "set": False, "features": None}
 
 
 def sha256(path: str | os.PathLike, chunk: int = 1 << 20) -> str:

@@ -305,3 +305,27 @@ def test_every_option_has_help_and_shows_its_default():
                     f"ftlab {' '.join(path)} {act.option_strings[0]}: default {act.default!r} not shown"
         assert "usage:" in text
     assert seen > 30
+
+
+def test_host_records_the_cpu_numba_compiles_for(monkeypatch):
+    # a trajectory is chaotic: the kernels' compile target (their round-off) is part of a run's record
+    import numba
+
+    from ftlab.provenance import host
+
+    monkeypatch.setattr(numba.config, "CPU_NAME", None)
+    monkeypatch.setattr(numba.config, "CPU_FEATURES", None)
+    h = host()["numba_target"]
+    assert isinstance(h["cpu_name"], str) and h["cpu_name"] and h["set"] is False
+    monkeypatch.setattr(numba.config, "CPU_NAME", "znver3")
+    assert host()["numba_target"] == {"cpu_name": "znver3", "set": True, "features": None}
+
+
+def test_host_records_numpys_dispatch(monkeypatch):
+    from ftlab.provenance import host
+
+    monkeypatch.setenv("NPY_DISABLE_CPU_FEATURES", "X86_V4 AVX512_ICL AVX512_SPR")
+    n = host()["numpy_simd"]
+    assert n["disabled"] == "X86_V4 AVX512_ICL AVX512_SPR" and isinstance(n["avx512f"], bool)
+    monkeypatch.delenv("NPY_DISABLE_CPU_FEATURES")
+    assert host()["numpy_simd"]["disabled"] is None

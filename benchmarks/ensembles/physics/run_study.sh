@@ -26,6 +26,10 @@
 # Since the seventh session of 2026-12-24 the shipped paper scenes are wet (the mu_r 0 wet setting's [water]): the dry
 # settings run benchmarks/scenes_dry/ (the scenes shipped until then), so every ensemble of the study resumes as it began.
 set -e
+# numpy's AVX-512 loops round differently from its AVX2 ones, and one round-off apart a trajectory is another
+# realisation: the study's runs use numpy's AVX2 loops on every machine, so they are the same numbers on the AVX2
+# machines they began on and on AVX-512 ones (docs/reproduction.md, "The same numbers on another machine")
+export NPY_DISABLE_CPU_FEATURES=${NPY_DISABLE_CPU_FEATURES-"X86_V4 AVX512_ICL AVX512_SPR"}
 cd "$(dirname "$0")/../../.."
 RUNS=${RUNS:?set RUNS to the folder of long runs}
 SOURCE=${SOURCE:-$RUNS/ens_paper}
