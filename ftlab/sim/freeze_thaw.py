@@ -46,6 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ftlab.sim._libm import cube
+
 from ftlab.errors import InputError, NumericalError
 from ftlab.provenance import atomic_write_text, host, versions, write_json
 from ftlab.sim.config import FromTable
@@ -283,7 +285,7 @@ def void_pore_fraction(void_radii, pore):
     ``void_radii`` (m, at insertion) stand for: sum 4/3 pi r^3 / pore
     (the overlaps of linked voids counted twice, as their growth counts
     them: each void's volume grows by F^3 - 1)."""
-    return float((4.0 / 3.0 * np.pi * np.asarray(void_radii, np.float64) ** 3).sum() / pore)
+    return float((4.0 / 3.0 * np.pi * cube(void_radii)).sum() / pore)
 
 
 def ice_dilation(cfg, fraction):
@@ -467,10 +469,10 @@ def run_cycle(state, scene, cfg, *, threads=None):
     if nv == 0:
         raise InputError("freeze_thaw: no pore could hold a void (pile too small or void_min_radius too large)")
     r0 = vd.radii.copy()
-    vg_grains = float((4.0 / 3.0 * np.pi * st.radius**3).sum())
+    vg_grains = float((4.0 / 3.0 * np.pi * cube(st.radius)).sum())
     phi_v = void_pore_fraction(r0, pore_volume(vg_grains, R, H0))
     F = ice_dilation(cfg, phi_v)
-    mw = cfg.void_density * 4.0 / 3.0 * np.pi * r0**3
+    mw = cfg.void_density * 4.0 / 3.0 * np.pi * cube(r0)
     mi = np.maximum(mw, cfg.void_mass_floor * mg)
     start = int(st.id.max()) + 1
     voids = State(pos=vd.centres, vel=np.zeros((nv, 3)), omega=np.zeros((nv, 3)), radius=r0,

@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 
+from ftlab.sim._libm import cube
+
 from ftlab.errors import InputError
 from ftlab.sim.state import GRAIN, State
 
@@ -123,7 +125,7 @@ def eta_height(state: State, tube_radius: float, *, views: int = 4, step: float 
     H = top_height(state, tube_radius, views=views, step=step, kind=kind) - bottom
     if not H > 0:
         raise InputError(f"eta_height: bed height {H:g} m above bottom = {bottom:g} m is not positive")
-    vol = float((4.0 / 3.0 * np.pi * state.radius[sel] ** 3).sum())
+    vol = float((4.0 / 3.0 * np.pi * cube(state.radius[sel])).sum())
     return vol / (math.pi * tube_radius**2 * H)
 
 
@@ -193,7 +195,7 @@ def sphere_region_volume(pos, radius, z0, z1, r_max) -> np.ndarray:
 
 def _sphere_volume(r) -> float:
     """Total volume (m^3) of spheres of radii ``r`` (m)."""
-    return float((4.0 / 3.0 * np.pi * np.asarray(r, float) ** 3).sum())
+    return float((4.0 / 3.0 * np.pi * cube(r)).sum())
 
 
 def _cap_below(zc, r, t):

@@ -6,6 +6,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ftlab.sim._libm import cube
+
 GRAIN = 0
 VOID = 1
 
@@ -98,7 +100,7 @@ class State:
         pos = np.asarray(pos, np.float64).reshape(-1, 3)
         if radius.size == 1 and len(pos) != 1:
             radius = np.full(len(pos), radius[0])
-        mass = np.asarray(density, np.float64) * 4.0 / 3.0 * np.pi * radius**3
+        mass = np.asarray(density, np.float64) * 4.0 / 3.0 * np.pi * cube(radius)
         n = len(radius)
         rng = np.random.default_rng(seed)
         return cls(pos=pos, vel=np.zeros((n, 3)) if vel is None else vel,
