@@ -60,15 +60,17 @@ def save(ens: Path, dest: Path) -> int:
         raise InputError(f"{ens}: not an ensemble folder (no ensemble.toml)")
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(ens / "ensemble.toml", dest / "ensemble.toml")
+    return _transfer(ens, dest)
+
+
+def _transfer(src: Path, dst: Path) -> int:
+    """Copy every finished realisation of `src` that `dst` lacks or has with fewer cycles; how many."""
     n = 0
-    for name, i, rd in _realisations(ens):
-        if not _finished(rd):
-            continue
-        to = F.run_dir(dest, name, i)
-        if F.cycles_done(to) >= F.cycles_done(rd):
-            continue
-        _copy(rd, to)
-        n += 1
+    for name, i, rd in _realisations(src):
+        to = F.run_dir(dst, name, i)
+        if _finished(rd) and F.cycles_done(to) < F.cycles_done(rd):
+            _copy(rd, to)
+            n += 1
     return n
 
 
@@ -84,16 +86,7 @@ def restore(src: Path, ens: Path) -> int:
     else:
         ens.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(src / "ensemble.toml", ens / "ensemble.toml")
-    n = 0
-    for name, i, rd in _realisations(src):
-        if not _finished(rd):
-            continue
-        to = F.run_dir(ens, name, i)
-        if F.cycles_done(to) >= F.cycles_done(rd):
-            continue
-        _copy(rd, to)
-        n += 1
-    return n
+    return _transfer(src, ens)
 
 
 def main(argv=None) -> int:
