@@ -102,6 +102,24 @@ def test_levels_heave_and_common_test(study):
     assert "dη∞/d(value)" in markdown(s)
 
 
+def test_settings_pair_by_pile_when_their_resettle_moved_the_start(study):
+    # a setting at another contact resettles the same source pile to another cycle-0 eta (the loose pile
+    # poured with rolling resistance stays at 0.5565 at mu_r 0.1 and collapses to 0.579 at 0): it is still
+    # the same pile, so the study pairs it, start by start, and the difference includes that move
+    ens, table, k, _ = study
+    t = table.copy()
+    moved = (t["setting"] == "v0.1") & (t["cycle"] == 0)
+    t.loc[moved, "eta_bulk"] += 0.004
+    s = summarise_study(t, n_boot=60)
+    p = {(q["a"], q["b"]): q for q in s["paired_last_cycle"]}
+    for start in STARTS:
+        q = p[(f"{start}@v0.0", f"{start}@v0.1")]
+        assert q["n"] == (R - 1 if start == "loose" else R)
+        assert q["lo"] < SLOPE * 0.1 < q["hi"]          # the last cycle is not moved: the same answer
+    # and never a loose pile against a dense one, though the two starts share their seeds
+    assert all(q["a"].split("@")[0] == q["b"].split("@")[0] for q in s["paired_last_cycle"])
+
+
 def test_a_setting_read_from_its_committed_tables_is_the_same_as_from_its_runs(study, tmp_path):
     # the run folders of a finished setting need not survive: its realisations.csv (what an ensemble
     # commits) stands in for them, realisation by realisation, and pairs with run folders as they would

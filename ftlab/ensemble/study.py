@@ -204,7 +204,20 @@ def summarise_study(table: pd.DataFrame, *, n_boot: int = 400) -> dict:
             scenes[st] = s
             rows.append({"start": st, "setting": lab, "value": values[lab], **_flat(s)})
         per_setting[lab] = {"common_eta_inf": common_tests(scenes)}
-    paired = paired_table(table)
+    # every pair of settings, start by start, over the realisations `collect` kept: the same source pile
+    # (the same seed) in each. Not `paired_scenes`' test of the same cycle-0 η: a setting's own resettle
+    # (another contact) moves the start, and that move is part of what the settings differ by.
+    pairs = []
+    for st in starts:
+        labs = [lab for lab in settings if len(table[table["scene"] == f"{st}@{lab}"])]
+        for i, a in enumerate(labs):
+            for b in labs[i + 1:]:
+                ra = set(table[table["scene"] == f"{st}@{a}"]["realisation"])
+                rb = set(table[table["scene"] == f"{st}@{b}"]["realisation"])
+                both = sorted(ra & rb)
+                if len(both) >= 2:
+                    pairs.append((f"{st}@{a}", f"{st}@{b}", both))
+    paired = paired_table(table, pairs=pairs)
     last = int(table["cycle"].max())
     pairs = []
     for (a, b), g in paired.groupby(["a", "b"], sort=False):

@@ -156,12 +156,13 @@ def paired_scenes(table: pd.DataFrame) -> list[tuple[str, str, list[int]]]:
     return out
 
 
-def paired_table(table: pd.DataFrame, margin: float = EQUIVALENCE_MARGIN) -> pd.DataFrame:
-    """Per pair of scenes on the same piles (`paired_scenes`) and cycle: the
-    paired difference b − a of eta_bulk (n, mean, sd, sem, lo, hi) and
-    whether its interval lies inside ±margin."""
+def paired_table(table: pd.DataFrame, margin: float = EQUIVALENCE_MARGIN, pairs=None) -> pd.DataFrame:
+    """Per pair of scenes on the same piles (`paired_scenes`, or the given
+    ``pairs``: (a, b, realisations)) and cycle: the paired difference b − a of
+    eta_bulk (n, mean, sd, sem, lo, hi) and whether its interval lies inside
+    ±margin."""
     rows = []
-    for a, b, reals in paired_scenes(table):
+    for a, b, reals in (paired_scenes(table) if pairs is None else pairs):
         fa, fb = _frame(table, a, "eta_bulk").loc[reals], _frame(table, b, "eta_bulk").loc[reals]
         k = min(fa.shape[1], fb.shape[1])
         ea, eb = fa.to_numpy(float)[:, :k], fb.to_numpy(float)[:, :k]
