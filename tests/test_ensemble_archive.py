@@ -87,3 +87,15 @@ def test_restore_never_replaces_a_longer_run_and_refuses_another_plan(tmp_path):
 def test_usage_errors_name_the_command(cmd):
     r = _run(cmd)
     assert r.returncode == 2 and cmd in r.stderr
+
+
+def test_partial_tables_refuse_a_start_with_too_few_realisations(tmp_path):
+    # benchmarks/ensembles/partial_tables.py at a stop: a setting just begun (one start has fewer than 2
+    # realisations at the cycles asked) gets no tables, and says so, instead of an empty realisations.csv
+    script = REPO / "benchmarks" / "ensembles" / "partial_tables.py"
+    ens = _ensemble(tmp_path / "e", {("loose", 0): ("done", 4), ("loose", 1): ("done", 4), ("dense", 0): ("done", 4),
+                                      ("dense", 1): ("running", 2)})
+    r = subprocess.run([sys.executable, str(script), str(ens), "--out", str(tmp_path / "t"), "--cycles", "4"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "fewer than 2 realisation(s) of dense" in r.stderr
+    assert not (tmp_path / "t").exists()

@@ -62,6 +62,11 @@ def main() -> int:
             seed = tomllib.loads((rd / "scene.toml").read_text())["seed"]
             real.append((name, i, seed, rd, a.cycles))
             reached[name] = reached.get(name, 0) + 1
+    short = [name for name, _ in scenes if reached.get(name, 0) < a.min_realisations]
+    if short:
+        print(f"{a.ensemble}: fewer than {a.min_realisations} realisation(s) of {', '.join(short)} have "
+              f"{a.cycles} cycles yet; no tables written", file=sys.stderr)
+        return 2
     a.out.mkdir(parents=True, exist_ok=True)
     s = write_tables(a.out, real, n_boot=a.bootstrap,
                      extra={"partial": {"cycles": a.cycles, "realisations_reached": reached,
