@@ -469,3 +469,38 @@ def test_piles_from_bad_input_one_line(reference, tmp_path, capsys):
                  "--quiet", "--piles-from", str(ref)])
     err = capsys.readouterr().err
     assert code == 2 and "is the --out folder itself" in err
+
+
+def test_repour_makes_an_ensembles_piles_again_bit_for_bit(tmp_path):
+    # benchmarks/ensembles/paper/repour.py: where an ensemble's run folders are gone, its piles are poured
+    # again and checked against its committed cycle 0; the same seed, the same pile (steps and eta_bulk)
+    import csv
+    import subprocess
+    import sys
+
+    sc = _scene(tmp_path / "tiny.toml")
+    out = tmp_path / "ens"
+    assert main(["ensemble", str(sc), "--realisations", "2", "--cycles", "1", "--out", str(out), "--workers", "1",
+                 "--quiet"]) == 0
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "ensembles" / "paper" / "repour.py"
+    again = tmp_path / "again"
+    r = subprocess.run([sys.executable, str(script), "--out", str(again), "--scenes", str(sc), "--cycles", "1",
+                        "--realisations", "2", "--workers", "1", "--table", str(out / "realisations.csv")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "2 of 2 piles as the original ensemble's" in r.stdout
+    # the new folder serves --piles-from as the original would
+    assert (again / "runs" / "tiny_loose" / "r001" / "out" / "pile" / "manifest.json").is_file()
+    # a table that disagrees is named, with exit status 1
+    rows = list(csv.DictReader(open(out / "realisations.csv")))
+    for row in rows:
+        if row["cycle"] == "0" and row["realisation"] == "1":
+            row["eta_bulk"] = repr(float(row["eta_bulk"]) + 1e-9)
+    bad = tmp_path / "bad.csv"
+    with open(bad, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    r = subprocess.run([sys.executable, str(script), "--out", str(again), "--scenes", str(sc), "--cycles", "1",
+                        "--realisations", "2", "--workers", "1", "--table", str(bad)], capture_output=True, text=True)
+    assert r.returncode == 1 and "tiny_loose r001" in r.stdout and "DIFFERS" in r.stdout

@@ -11,7 +11,9 @@ reads it as it read the original, and checks every pile against the original ens
     NUMBA_NUM_THREADS=1 nice -n 5 python benchmarks/ensembles/paper/repour.py --out RUNS/ens_paper [--workers 2]
 
 Rerun it to go on (a finished pile is kept, a killed pour resumes from its checkpoint). Exit status 1 when
-a pile differs from the original's (it says which, and by how much).
+a pile differs from the original's (it says which, and by how much). ``--scenes``, ``--cycles`` and
+``--table`` name another ensemble's scenes, planned cycles and committed ``realisations.csv``
+(tested on a small one: tests/test_ensemble.py).
 """
 from __future__ import annotations
 
@@ -51,16 +53,26 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True, help="the ensemble folder to make (RUNS/ens_paper)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--realisations", type=int, default=10)
+    ap.add_argument("--scenes", nargs="+", type=Path, default=SCENES,
+                    help="the ensemble's scenes (default: the dilation-1.10 paper scenes)")
+    ap.add_argument("--cycles", type=int, default=20, help="the cycles its plan asked for (default 20)")
+    ap.add_argument("--table", type=Path, default=TABLE,
+                    help="its committed realisations.csv, whose cycle 0 each pile is checked against")
     a = ap.parse_args(argv)
-    scenes = [F.load_scene_for_ensemble(p, cycles=20) for p in SCENES]
+    scenes = [F.load_scene_for_ensemble(p, cycles=a.cycles) for p in a.scenes]
     runs = F.prepare(a.out, scenes, a.realisations, resume=True, piles_from=None)
-    ref = {(r["scene"], int(r["realisation"])): r for r in csv.DictReader(open(TABLE)) if r["cycle"] == "0"}
+    with open(a.table, newline="") as f:
+        ref = {(r["scene"], int(r["realisation"])): r for r in csv.DictReader(f) if r["cycle"] == "0"}
     index = {str(rd): (s.name, i) for s, i, _, rd in runs}
     bad = 0
     with ProcessPoolExecutor(max_workers=a.workers) as ex:
         for rd, steps, eta, cpu in ex.map(_pour, [str(rd) for *_, rd in runs]):
             name, i = index[rd]
-            r = ref[(name, i)]
+            r = ref.get((name, i))
+            if r is None:
+                bad += 1
+                print(f"{name} r{i:03d}: {steps} steps, eta_bulk {eta:.10f}: not in {a.table}", flush=True)
+                continue
             d_eta = eta - float(r["eta_bulk"])
             same = steps == int(float(r["steps"])) and abs(d_eta) <= 1e-12
             bad += not same
