@@ -170,7 +170,8 @@ def test_collate_script_writes_its_tables(study, tmp_path):
     args = [a for lab, d, v in ens for a in ("--ensemble", f"{lab}={d}:{v}")]
     args += ["--ensemble", f"off_line={ens[0][1]}"]     # a setting with no knob value (as 'wet'): value NaN
     res = subprocess.run([sys.executable, str(REPO / "benchmarks/ensembles/physics/collate.py"), *args,
-                          "--out", str(tmp_path / "o"), "--bootstrap", "10"], capture_output=True, text=True)
+                          "--out", str(tmp_path / "o"), "--bootstrap", "10", "--reference", "loose=0.6"],
+                         capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-2000:]
 
     def refuse(c):
@@ -180,6 +181,10 @@ def test_collate_script_writes_its_tables(study, tmp_path):
     # a NaN (the off-line setting's value; a flat start's eta_inf) comes out as null
     assert [r["value"] for r in s["rows"] if r["setting"] == "off_line"] == [None, None]
     assert set(s["slope"]) == set(STARTS) and (tmp_path / "o" / "study.csv").stat().st_size > 200
+    assert s["reference"] == {"loose": 0.6}
+    bad = subprocess.run([sys.executable, str(REPO / "benchmarks/ensembles/physics/collate.py"), *args,
+                          "--out", str(tmp_path / "o2"), "--reference", "loose"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "expected START=ETA" in bad.stderr
     png = (tmp_path / "o" / "study.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
 

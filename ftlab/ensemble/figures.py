@@ -111,12 +111,13 @@ def plot_increment(real: pd.DataFrame, summary: dict, col: str = "eta_bulk", ax=
     return ax
 
 
-def plot_study(table: pd.DataFrame, summary: dict, col: str = "eta_bulk"):
+def plot_study(table: pd.DataFrame, summary: dict, col: str = "eta_bulk", reference: dict | None = None):
     """A study over settings (``ftlab.ensemble.study``) in one figure: one panel per start with every
     setting's mean of `col` against the cycle and its 95 % band (over the realisations every setting
     has), and a last panel of η∞ (Mehta of the mean, and the map's fixed point, with their intervals)
     against the knob's value for the settings that have one (the others at the right, by label).
-    Returns the Figure."""
+    ``reference``: {start: η∞} to compare with (e.g. the paper's), a dashed line in the start's panel and
+    in the η∞ panel. Returns the Figure."""
     import matplotlib.pyplot as plt
     from matplotlib.ticker import MaxNLocator
 
@@ -138,6 +139,8 @@ def plot_study(table: pd.DataFrame, summary: dict, col: str = "eta_bulk"):
                 c = S.cycle_stats(e)
                 ax.fill_between(cyc, c["lo"], c["hi"], color=colours[lab], alpha=0.2, lw=0)
             ax.plot(cyc, e.mean(0), color=colours[lab], lw=1.8, label=f"{lab} ({len(e)})")
+        if reference and st in reference:
+            ax.axhline(reference[st], color="0.3", ls="--", lw=1, label=f"reference η∞ {reference[st]:g}")
         ax.set_title(st, fontsize="medium")
         ax.set_xlabel("cycle n")
         ax.set_ylabel(f"{col.replace('_', ' ')} (mean, 95 % band)")
@@ -168,6 +171,9 @@ def plot_study(table: pd.DataFrame, summary: dict, col: str = "eta_bulk"):
                 ax.errorbar(xs, ys, yerr=[lo, hi], fmt=mk, color=start_colours[j % 4], ms=4, capsize=2, lw=1,
                             mfc="none" if est == "eta_inf_map" else start_colours[j % 4],
                             label=f"{st}: η∞ {'Mehta' if est == 'eta_inf_mehta' else 'map'}")
+    for j, st in enumerate(starts):
+        if reference and st in reference:
+            ax.axhline(reference[st], color=start_colours[j % 4], ls="--", lw=1, label=f"{st}: reference")
     if off_line:
         ticks = finite + [xpos[lab] for lab in off_line]
         ax.set_xticks(ticks, [f"{v:g}" for v in finite] + off_line, fontsize="x-small")
@@ -179,7 +185,7 @@ def plot_study(table: pd.DataFrame, summary: dict, col: str = "eta_bulk"):
     return fig
 
 
-def write_study_figure(table: pd.DataFrame, summary: dict, out) -> Path:
+def write_study_figure(table: pd.DataFrame, summary: dict, out, reference: dict | None = None) -> Path:
     """``OUT/study.png`` of :func:`plot_study`."""
     import io
 
@@ -188,7 +194,7 @@ def write_study_figure(table: pd.DataFrame, summary: dict, out) -> Path:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    fig = plot_study(table, summary)
+    fig = plot_study(table, summary, reference=reference)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
     plt.close(fig)

@@ -53,10 +53,21 @@ def main() -> int:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--cycles", type=int, default=None)
     ap.add_argument("--bootstrap", type=int, default=400)
+    ap.add_argument("--reference", action="append", default=[], metavar="START=ETA",
+                    help="a level to compare a start's eta_inf with in study.png (e.g. the paper's); repeatable")
     a = ap.parse_args()
+    reference = {}
+    for text in a.reference:
+        start, _, value = text.partition("=")
+        try:
+            reference[start] = float(value)
+        except ValueError:
+            ap.error(f"--reference {text!r}: expected START=ETA, e.g. paper_loose=0.594")
     table, k = collect(a.ensemble, a.cycles)
     s = summarise_study(table, n_boot=a.bootstrap)
     s["ensembles"] = {lab: str(d) for lab, d, _ in a.ensemble}
+    if reference:
+        s["reference"] = reference
     a.out.mkdir(parents=True, exist_ok=True)
     import pandas as pd
 
@@ -65,7 +76,7 @@ def main() -> int:
     (a.out / "study.json").write_text(json.dumps(_nulls(s), indent=1, default=float, allow_nan=False) + "\n")
     from ftlab.ensemble.figures import write_study_figure
 
-    write_study_figure(table, s, a.out)
+    write_study_figure(table, s, a.out, reference=reference)
     md = markdown(s)
     (a.out / "study.md").write_text(md)
     print(md)

@@ -21,5 +21,6 @@ for s in mur0.02_wet mur0.05_wet mur0.1_wet mur0.02_dry mur0.05_dry mur0.1_dry; 
   fi
 done
 if [ ${#scan[@]} -gt 2 ]; then
-  $PY $P/collate.py "${scan[@]}" --out $P/scan_wet --cycles 20
+  # the paper's simulated levels (shared/DESIGN.md) drawn beside the scan's
+  $PY $P/collate.py "${scan[@]}" --out $P/scan_wet --cycles 20 --reference paper_loose=0.594 --reference paper_dense=0.600
 fi
