@@ -29,7 +29,8 @@
 set -e
 # numpy's AVX-512 loops round differently from its AVX2 ones, and one round-off apart a trajectory is another
 # realisation: the study's runs use numpy's AVX2 loops on every machine, so they are the same numbers on the AVX2
-# machines they began on and on AVX-512 ones (docs/reproduction.md, "The same numbers on another machine")
+# machines they began on and on AVX-512 ones (docs/reproduction.md, "The same numbers on another machine"). Since
+# ftlab.sim._libm the cycle's own powers no longer depend on it; it stays for any numpy loop on another path
 export NPY_DISABLE_CPU_FEATURES=${NPY_DISABLE_CPU_FEATURES-"X86_V4 AVX512_ICL AVX512_SPR"}
 cd "$(dirname "$0")/../../.."
 RUNS=${RUNS:?set RUNS to the folder of long runs}
