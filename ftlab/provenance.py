@@ -52,8 +52,8 @@ def host() -> dict:
 
 def numpy_simd() -> dict:
     """What numpy's run-time SIMD dispatch may use here: whether the CPU has AVX-512 and the
-    targets switched off by ``NPY_DISABLE_CPU_FEATURES``. numpy picks its loops (exp, power,
-    sums) by the CPU it runs on, and their last bits differ between AVX2 and AVX-512; a
+    targets switched off by ``NPY_DISABLE_CPU_FEATURES``. numpy picks its loops (its array powers,
+    for one) by the CPU it runs on, and their last bits may differ between AVX2 and AVX-512; a
     freeze–thaw trajectory one round-off apart is another realisation (docs/reproduction.md,
     "The same numbers on another machine")."""
     try:

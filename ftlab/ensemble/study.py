@@ -9,8 +9,8 @@ packing in every setting and the settings are compared pile by pile.
 ``collect`` reads the run folders themselves (a running or stopped ensemble
 works too), or a folder of an ensemble's committed tables (its
 ``realisations.csv``: the run folders need not survive): the realisations
-of each start that reached ``cycles`` cycles in *every* setting, each cut at that cycle. ``summarise_study`` gives, per
-(start, setting), η∞ two ways with intervals (``ftlab.ensemble.stats``),
+of each start that reached ``cycles`` cycles in *every* setting, each cut
+at that cycle. ``summarise_study`` gives, per (start, setting), η∞ two ways with intervals (``ftlab.ensemble.stats``),
 η at the first and last cycle, the heave against its bound and the cost; per
 setting, the test of one common η∞ across the starts; per start and pair of
 settings, the paired difference at the last cycle; and per start, the slope
@@ -207,7 +207,7 @@ def summarise_study(table: pd.DataFrame, *, n_boot: int = 400) -> dict:
     # every pair of settings, start by start, over the realisations `collect` kept: the same source pile
     # (the same seed) in each. Not `paired_scenes`' test of the same cycle-0 η: a setting's own resettle
     # (another contact) moves the start, and that move is part of what the settings differ by.
-    pairs = []
+    pile_pairs = []
     for st in starts:
         labs = [lab for lab in settings if len(table[table["scene"] == f"{st}@{lab}"])]
         for i, a in enumerate(labs):
@@ -216,8 +216,8 @@ def summarise_study(table: pd.DataFrame, *, n_boot: int = 400) -> dict:
                 rb = set(table[table["scene"] == f"{st}@{b}"]["realisation"])
                 both = sorted(ra & rb)
                 if len(both) >= 2:
-                    pairs.append((f"{st}@{a}", f"{st}@{b}", both))
-    paired = paired_table(table, pairs=pairs)
+                    pile_pairs.append((f"{st}@{a}", f"{st}@{b}", both))
+    paired = paired_table(table, pairs=pile_pairs)
     last = int(table["cycle"].max())
     pairs = []
     for (a, b), g in paired.groupby(["a", "b"], sort=False):

@@ -46,10 +46,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ftlab.sim._libm import cube
-
 from ftlab.errors import InputError, NumericalError
 from ftlab.provenance import atomic_write_text, host, versions, write_json
+from ftlab.sim._libm import cube
 from ftlab.sim.config import FromTable
 
 __all__ = ["FreezeThawConfig", "run_protocol", "run_cycle", "void_params", "CYCLE_COLUMNS",

@@ -12,9 +12,8 @@ import math
 
 import numpy as np
 
-from ftlab.sim._libm import cube
-
 from ftlab.errors import InputError
+from ftlab.sim._libm import cube
 from ftlab.sim.state import GRAIN, State
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
