@@ -148,22 +148,24 @@ def plot_study(table: pd.DataFrame, summary: dict, col: str = "eta_bulk", refere
         ax.legend(fontsize="x-small")
     ax = axes[-1]
     rows = summary.get("rows", [])
-    finite = sorted({float(r["value"]) for r in rows if r.get("value") is not None and np.isfinite(r["value"])})
+    # each setting's knob value (summary["settings"]), None/NaN for one off the line (e.g. "wet")
+    value = {lab: summary["settings"][lab].get("value") for lab in settings}
+    on_line = {lab: float(v) for lab, v in value.items() if v is not None and np.isfinite(v)}
+    finite = sorted(set(on_line.values()))
     span = (finite[-1] - finite[0]) if len(finite) >= 2 else 1.0
-    off_line = [lab for lab in settings
-                if not any(r["setting"] == lab and r.get("value") is not None and np.isfinite(r["value"])
-                           for r in rows)]
-    xpos = {lab: (finite[-1] if finite else 0.0) + span * 0.25 * (k + 1) for k, lab in enumerate(off_line)}
+    off_line = [lab for lab in settings if lab not in on_line]
+    xpos = dict(on_line)
+    xpos.update({lab: (finite[-1] if finite else 0.0) + span * 0.25 * (k + 1) for k, lab in enumerate(off_line)})
     start_colours = ("k", "tab:red", "tab:purple", "tab:brown")  # not the settings' colours of the other panels
     for j, st in enumerate(starts):
+        if reference and st in reference:
+            ax.axhline(reference[st], color=start_colours[j % 4], ls="--", lw=1, label=f"{st}: reference")
         for est, mk, dx in (("eta_inf_mehta", "o", -0.012), ("eta_inf_map", "s", 0.012)):
             xs, ys, lo, hi = [], [], [], []
             for r in rows:
                 if r["start"] != st or not np.isfinite(r.get(est, np.nan)):
                     continue
-                v = r.get("value")
-                x = float(v) if v is not None and np.isfinite(v) else xpos[r["setting"]]
-                xs.append(x + dx * span)
+                xs.append(xpos[r["setting"]] + dx * span)
                 ys.append(r[est])
                 lo.append(r[est] - r[est + "_lo"])
                 hi.append(r[est + "_hi"] - r[est])
@@ -171,9 +173,6 @@ def plot_study(table: pd.DataFrame, summary: dict, col: str = "eta_bulk", refere
                 ax.errorbar(xs, ys, yerr=[lo, hi], fmt=mk, color=start_colours[j % 4], ms=4, capsize=2, lw=1,
                             mfc="none" if est == "eta_inf_map" else start_colours[j % 4],
                             label=f"{st}: η∞ {'Mehta' if est == 'eta_inf_mehta' else 'map'}")
-    for j, st in enumerate(starts):
-        if reference and st in reference:
-            ax.axhline(reference[st], color=start_colours[j % 4], ls="--", lw=1, label=f"{st}: reference")
     if off_line:
         ticks = finite + [xpos[lab] for lab in off_line]
         ax.set_xticks(ticks, [f"{v:g}" for v in finite] + off_line, fontsize="x-small")
