@@ -81,6 +81,11 @@ def test_restore_never_replaces_a_longer_run_and_refuses_another_plan(tmp_path):
     assert r.returncode == 2 and "restore into the ensemble it was saved from" in r.stderr
     r = _run("save", tmp_path / "nowhere", keep)
     assert r.returncode == 2 and "not an ensemble folder" in r.stderr
+    # a setting with nothing finished leaves no folder behind in the repository
+    started = _ensemble(tmp_path / "d", {("loose", 0): ("running", 1)})
+    r = _run("save", started, tmp_path / "repo_d")
+    assert r.returncode == 0 and "0 realisation(s) saved" in r.stdout
+    assert not (tmp_path / "repo_d").exists()
 
 
 @pytest.mark.parametrize("cmd", ["save", "restore"])

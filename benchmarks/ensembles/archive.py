@@ -58,6 +58,8 @@ def _copy(src_rd: Path, dst_rd: Path) -> None:
 def save(ens: Path, dest: Path) -> int:
     if not (ens / "ensemble.toml").is_file():
         raise InputError(f"{ens}: not an ensemble folder (no ensemble.toml)")
+    if not any(_finished(rd) for _, _, rd in _realisations(ens)):
+        return 0  # nothing finished yet: no folder in the repository for it
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(ens / "ensemble.toml", dest / "ensemble.toml")
     return _transfer(ens, dest)
