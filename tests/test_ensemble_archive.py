@@ -104,3 +104,25 @@ def test_partial_tables_refuse_a_start_with_too_few_realisations(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2 and "fewer than 2 realisation(s) of dense" in r.stderr
     assert not (tmp_path / "t").exists()
+
+
+def test_roundoff_counts_the_rows_that_are_the_same_to_the_last_digit(tmp_path):
+    """roundoff.py on two constructed tables: the rms of B − A per start and cycle, and the identical rows."""
+    import pandas as pd
+
+    script = REPO / "benchmarks" / "ensembles" / "physics" / "roundoff.py"
+    rows = [{"scene": s, "realisation": i, "seed": 7 + i, "cycle": c, "eta_bulk": 0.58 + 0.001 * c + 0.01 * i}
+            for s in ("paper_loose", "paper_dense") for i in range(2) for c in range(3)]
+    a = pd.DataFrame(rows)
+    b = a.copy()
+    # one pile of one start moved by ±3e-4 at cycles 1 and 2: rms over the 2 piles = 3e-4 / sqrt(2)
+    sel = (b["scene"] == "paper_loose") & (b["realisation"] == 1) & (b["cycle"] > 0)
+    b.loc[sel, "eta_bulk"] += 3e-4 * b.loc[sel, "cycle"].map({1: 1, 2: -1})
+    a.to_csv(tmp_path / "a.csv", index=False)
+    b.iloc[:-1].to_csv(tmp_path / "b.csv", index=False)        # B lacks one row: only the common rows count
+    r = subprocess.run([sys.executable, str(script), str(tmp_path / "a.csv"), str(tmp_path / "b.csv"),
+                        "--cycles", "1", "2"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "| paper_loose | 1 | 2 | 0.0002 |" in r.stdout          # 2.12e-4
+    assert "| paper_dense | 2 | 1 | 0.0000 |" in r.stdout          # the row B lacks is not a pile of cycle 2
+    assert "rows (pile, cycle) that both have: 11; the same eta_bulk to the last digit: 9" in r.stdout

@@ -4,7 +4,8 @@
 
 A and B are two ensembles' tables of the same starts and seeds (e.g. the same setting on two machines);
 prints a Markdown table (one row per start and pile) and, per start, the sd of B − A at each cycle beside the
-sd over A's piles at that cycle (how much of the scatter between piles one round-off makes).
+sd over A's piles at that cycle (how much of the scatter between piles one round-off makes); last, how many of the
+rows both have are the same to the last digit (all of them for a rerun that reproduces).
 """
 import argparse
 
@@ -39,7 +40,11 @@ def main() -> int:
             sd = a[(a["scene"] == sc) & (a["cycle"] == c)]["eta_bulk"].std()
             if len(h):
                 print(f"| {sc} | {c} | {len(h)} | {(h['d'] ** 2).mean() ** 0.5:.4f} | {sd:.4f} |")
-    return 0
+    # the same realisations to the last digit? (a rerun of the same setting on the same code: every row)
+    same = int((m["eta_bulk_a"] == m["eta_bulk_b"]).sum())
+    print()
+    print(f"rows (pile, cycle) that both have: {len(m)}; the same eta_bulk to the last digit: {same}")
+    return 0 if len(m) else 2
 
 
 if __name__ == "__main__":
