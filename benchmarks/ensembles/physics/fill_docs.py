@@ -12,7 +12,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[3]
 DOC = ROOT / "docs" / "freeze_thaw.md"
 P = ROOT / "benchmarks" / "ensembles" / "physics"
-FILES = {"SCANWET": P / "scan_wet" / "study.md", "PROBETABLE": P / "probes_dense" / "probes.md"}
+FILES = {"SCANWET": P / "scan_wet" / "study.md", "SCANDRY": P / "scan_dry" / "study.md", "PROBETABLE": P / "probes_dense" / "probes.md"}
 
 
 def main() -> int:
